@@ -1,0 +1,164 @@
+//! Configuration of the observer: the vehicle, the poles, the measured channels and psi0.
+//!
+//! Every key has a default (the report's values), so an empty file is a valid configuration;
+//! an unknown key or a bad value is an error that names it.
+
+use faer::c64;
+use serde::{Deserialize, Serialize};
+
+use crate::params::{Params, ParamsError};
+use crate::place::Method;
+use crate::state::{Channel, N_STATES};
+
+/// A pole: a real number, or `[re, im]` for one member of a complex pair.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Pole {
+    /// A real pole.
+    Real(f64),
+    /// A complex pole `[re, im]`; its conjugate must be listed too.
+    Complex([f64; 2]),
+}
+
+impl Pole {
+    /// The pole as a complex number.
+    pub fn value(self) -> c64 {
+        match self {
+            Pole::Real(re) => c64::new(re, 0.0),
+            Pole::Complex([re, im]) => c64::new(re, im),
+        }
+    }
+}
+
+/// Settings of the observer itself.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ObserverSettings {
+    /// Eigenvalues of A - H C, one per state (1/s).
+    pub poles: Vec<Pole>,
+    /// The states the sensors measure (the rows of C), in any order.
+    pub measured: Vec<Channel>,
+    /// Yaw of the linearisation point, rad.
+    pub psi0: f64,
+    /// Eigenvector choice of the pole placement.
+    pub method: Method,
+}
+
+impl Default for ObserverSettings {
+    fn default() -> Self {
+        ObserverSettings {
+            poles: (12..=23).rev().map(|p| Pole::Real(-(p as f64))).collect(),
+            measured: Channel::ALL.to_vec(),
+            psi0: 0.0,
+            method: Method::TitsYang,
+        }
+    }
+}
+
+/// The whole configuration: `[vehicle]` and `[observer]` tables.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// The quadrotor's physical parameters.
+    pub vehicle: Params,
+    /// The observer's design.
+    pub observer: ObserverSettings,
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The text is not valid TOML for this schema (the message names the key and line).
+    #[error("{0}")]
+    Syntax(String),
+    /// A vehicle parameter is out of range.
+    #[error(transparent)]
+    Vehicle(#[from] ParamsError),
+    /// No channel is measured.
+    #[error("observer.measured is empty: at least one state must be measured")]
+    NothingMeasured,
+    /// A channel is listed twice.
+    #[error("observer.measured lists `{0}` twice")]
+    DuplicateChannel(Channel),
+    /// psi0 is not finite.
+    #[error("observer.psi0 = {0} is not finite")]
+    NonFinitePsi0(f64),
+}
+
+impl Config {
+    /// Parses and validates a TOML configuration.
+    pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
+        let config: Config =
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks everything the TOML schema cannot (pole sets are checked by the placement).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.vehicle.validate()?;
+        let measured = &self.observer.measured;
+        if measured.is_empty() {
+            return Err(ConfigError::NothingMeasured);
+        }
+        let mut seen = [false; N_STATES];
+        for c in measured {
+            if std::mem::replace(&mut seen[c.index()], true) {
+                return Err(ConfigError::DuplicateChannel(*c));
+            }
+        }
+        if !self.observer.psi0.is_finite() {
+            return Err(ConfigError::NonFinitePsi0(self.observer.psi0));
+        }
+        Ok(())
+    }
+
+    /// The poles as complex numbers.
+    pub fn poles(&self) -> Vec<c64> {
+        self.observer.poles.iter().map(|p| p.value()).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_is_the_report_configuration() {
+        let c = Config::from_toml_str("").unwrap();
+        assert_eq!(c, Config::default());
+        assert_eq!(c.poles()[0], c64::new(-23.0, 0.0));
+        assert_eq!(c.poles()[11], c64::new(-12.0, 0.0));
+        assert_eq!(c.observer.measured.len(), 12);
+    }
+
+    #[test]
+    fn keys_parse_and_errors_name_the_key() {
+        let c = Config::from_toml_str(
+            "[vehicle]\nmass = 2.0\nframe = \"quad-plus\"\n[observer]\npoles = [-1, [-2, 3], [-2, -3]]\nmeasured = [\"n\", \"yaw\"]\nmethod = \"knv0\"\n",
+        )
+        .unwrap();
+        assert_eq!(c.vehicle.mass, 2.0);
+        assert_eq!(c.poles()[1], c64::new(-2.0, 3.0));
+        assert_eq!(c.observer.measured, vec![Channel::N, Channel::Yaw]);
+
+        let err = Config::from_toml_str("[vehicle]\nmas = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("mas"), "{err}");
+        let err = Config::from_toml_str("[observer]\nmeasured = [\"x\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("measured") || err.contains("x"), "{err}");
+        let err = Config::from_toml_str("[vehicle]\nmass = -1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("mass"), "{err}");
+        let err = Config::from_toml_str("[observer]\nmeasured = [\"n\", \"n\"]\n").unwrap_err();
+        assert_eq!(err, ConfigError::DuplicateChannel(Channel::N));
+        assert_eq!(
+            Config::from_toml_str("[observer]\nmeasured = []\n").unwrap_err(),
+            ConfigError::NothingMeasured
+        );
+    }
+}

@@ -1,0 +1,19 @@
+//! The mathematics of the SITL diagnostic observer, with no I/O.
+//!
+//! - [`model`]: the quadrotor's nonlinear dynamics in NED and its linearisation at hover;
+//! - [`mixer`]: motor PWM to virtual inputs (thrust and body torques);
+//! - [`place`]: robust pole placement (KNV method 0, Tits-Yang) on faer;
+//! - [`discrete`]: the exact zero-order-hold discretisation of the observer;
+//! - [`observer`]: the per-frame Luenberger observer and its residual;
+//! - [`config`]: the vehicle and observer configuration, loadable from TOML.
+
+pub mod config;
+pub mod design;
+pub mod discrete;
+pub mod expm;
+pub mod mixer;
+pub mod model;
+pub mod observer;
+pub mod params;
+pub mod place;
+pub mod state;

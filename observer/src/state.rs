@@ -1,0 +1,155 @@
+//! The observer's state vector, its channel names, and angle wrapping.
+
+use std::f64::consts::PI;
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+/// Number of states: position NED, velocity NED, body rates, Euler angles.
+pub const N_STATES: usize = 12;
+/// Number of virtual inputs: total thrust and the three body torques.
+pub const N_INPUTS: usize = 4;
+
+/// One of the 12 states, in the report's order `[n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// North position, m.
+    N,
+    /// East position, m.
+    E,
+    /// Down position, m.
+    D,
+    /// North velocity, m/s.
+    Vn,
+    /// East velocity, m/s.
+    Ve,
+    /// Down velocity, m/s.
+    Vd,
+    /// Body roll rate, rad/s.
+    P,
+    /// Body pitch rate, rad/s.
+    Q,
+    /// Body yaw rate, rad/s.
+    R,
+    /// Roll angle, rad.
+    Roll,
+    /// Pitch angle, rad.
+    Pitch,
+    /// Yaw angle, rad (wrapped to [-pi, pi)).
+    Yaw,
+}
+
+impl Channel {
+    /// All channels in state order.
+    pub const ALL: [Channel; N_STATES] = [
+        Channel::N,
+        Channel::E,
+        Channel::D,
+        Channel::Vn,
+        Channel::Ve,
+        Channel::Vd,
+        Channel::P,
+        Channel::Q,
+        Channel::R,
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::Yaw,
+    ];
+
+    /// Position of this channel in the state vector.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Short lowercase name, as used in configuration files and CSV headers.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Channel::N => "n",
+            Channel::E => "e",
+            Channel::D => "d",
+            Channel::Vn => "vn",
+            Channel::Ve => "ve",
+            Channel::Vd => "vd",
+            Channel::P => "p",
+            Channel::Q => "q",
+            Channel::R => "r",
+            Channel::Roll => "roll",
+            Channel::Pitch => "pitch",
+            Channel::Yaw => "yaw",
+        }
+    }
+
+    /// Physical unit of the channel.
+    pub const fn unit(self) -> &'static str {
+        match self {
+            Channel::N | Channel::E | Channel::D => "m",
+            Channel::Vn | Channel::Ve | Channel::Vd => "m/s",
+            Channel::P | Channel::Q | Channel::R => "rad/s",
+            Channel::Roll | Channel::Pitch | Channel::Yaw => "rad",
+        }
+    }
+}
+
+impl fmt::Display for Channel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A channel name that is not one of the 12 states.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown state channel {0:?} (expected one of n e d vn ve vd p q r roll pitch yaw)")]
+pub struct UnknownChannel(pub String);
+
+impl FromStr for Channel {
+    type Err = UnknownChannel;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Channel::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| UnknownChannel(s.to_owned()))
+    }
+}
+
+/// Wraps an angle to [-pi, pi).
+pub fn wrap_angle(angle: f64) -> f64 {
+    let wrapped = (angle + PI).rem_euclid(2.0 * PI) - PI;
+    // rem_euclid may round up to exactly 2 pi for inputs just below a multiple of it.
+    if wrapped >= PI {
+        wrapped - 2.0 * PI
+    } else {
+        wrapped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_in_state_order() {
+        for (i, c) in Channel::ALL.into_iter().enumerate() {
+            assert_eq!(c.index(), i);
+            assert_eq!(c.name().parse::<Channel>().unwrap(), c);
+        }
+        assert!("yaw_rate".parse::<Channel>().is_err());
+    }
+
+    #[test]
+    fn wrap_angle_lands_in_half_open_interval() {
+        assert_eq!(wrap_angle(PI), -PI);
+        assert_eq!(wrap_angle(-PI), -PI);
+        assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-15);
+        assert!((wrap_angle(-7.0) - (-7.0 + 2.0 * PI)).abs() < 1e-15);
+        for k in -1000..1000 {
+            let a = k as f64 * 0.0137;
+            let w = wrap_angle(a);
+            assert!((-PI..PI).contains(&w), "{a} -> {w}");
+            let turns = (a - w) / (2.0 * PI);
+            assert!((turns - turns.round()).abs() < 1e-9);
+        }
+    }
+}
