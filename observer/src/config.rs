@@ -89,7 +89,7 @@ impl Config {
     /// Parses and validates a TOML configuration.
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
         let config: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Syntax(e.to_string()))?;
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(one_line(text, &e)))?;
         config.validate()?;
         Ok(config)
     }
@@ -116,6 +116,20 @@ impl Config {
     /// The poles as complex numbers.
     pub fn poles(&self) -> Vec<c64> {
         self.observer.poles.iter().map(|p| p.value()).collect()
+    }
+}
+
+/// A TOML error as one line: where, the offending line itself, and what is wrong.
+fn one_line(text: &str, err: &toml::de::Error) -> String {
+    let message = err.message().trim().replace('\n', "; ");
+    match err.span() {
+        Some(span) => {
+            let start = span.start.min(text.len());
+            let line_no = text[..start].matches('\n').count() + 1;
+            let line = text.lines().nth(line_no - 1).unwrap_or("").trim();
+            format!("line {line_no} `{line}`: {message}")
+        }
+        None => message,
     }
 }
 

@@ -1,0 +1,229 @@
+//! The `sitl-observer` binary run as a separate process: `place` answers checked independently
+//! (nalgebra eigenvalues of A - B K), every rejection a non-zero exit with one line on stderr.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use nalgebra::{Complex, DMatrix};
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+use serde_json::{Value, json};
+
+fn sitl_observer(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn place_file(dir: &Path, name: &str, problem: &Value) -> Output {
+    let path = dir.join(name);
+    std::fs::write(&path, problem.to_string()).unwrap();
+    sitl_observer(&["place", "--input", path.to_str().unwrap()])
+}
+
+fn to_matrix(v: &Value) -> DMatrix<f64> {
+    let rows = v.as_array().unwrap();
+    let cols = rows[0].as_array().unwrap().len();
+    DMatrix::from_fn(rows.len(), cols, |i, j| rows[i][j].as_f64().unwrap())
+}
+
+fn pole_of(v: &Value) -> Complex<f64> {
+    match v {
+        Value::Array(p) => Complex::new(p[0].as_f64().unwrap(), p[1].as_f64().unwrap()),
+        n => Complex::new(n.as_f64().unwrap(), 0.0),
+    }
+}
+
+/// Largest relative distance from a requested pole to its own eigenvalue of A - B K.
+fn check_answer(problem: &Value, answer: &Value) -> f64 {
+    let a = to_matrix(&problem["A"]);
+    let b = to_matrix(&problem["B"]);
+    let k = to_matrix(&answer["K"]);
+    assert_eq!((k.nrows(), k.ncols()), (b.ncols(), a.nrows()));
+    let eig = (a - b * k).complex_eigenvalues();
+    let mut taken = vec![false; eig.len()];
+    let mut worst = 0.0f64;
+    for p in problem["poles"].as_array().unwrap().iter().map(pole_of) {
+        let (j, d) = (0..eig.len())
+            .filter(|j| !taken[*j])
+            .map(|j| (j, (eig[j] - p).norm()))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .unwrap();
+        taken[j] = true;
+        worst = worst.max(d / p.norm());
+    }
+    worst
+}
+
+#[test]
+fn place_answers_random_systems_with_k_poles_cond_and_iterations() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = StdRng::seed_from_u64(42);
+    for (n, m, complex) in [
+        (3, 1, false),
+        (5, 2, true),
+        (12, 3, true),
+        (12, 4, false),
+        (20, 5, true),
+        (30, 6, true),
+        (6, 6, true),
+    ] {
+        let a: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..n).map(|_| rng.random_range(-1.0..1.0)).collect())
+            .collect();
+        let b: Vec<Vec<f64>> = (0..n)
+            .map(|_| (0..m).map(|_| rng.random_range(-1.0..1.0)).collect())
+            .collect();
+        let mut poles = Vec::new();
+        while poles.len() < n {
+            let re = -1.0 - poles.len() as f64 * 0.37;
+            if complex && n - poles.len() >= 2 && poles.len() % 3 == 0 {
+                poles.push(json!([re, 0.8]));
+                poles.push(json!([re, -0.8]));
+            } else {
+                poles.push(json!(re));
+            }
+        }
+        let problem = json!({"A": a, "B": b, "poles": poles});
+        let out = place_file(dir.path(), "p.json", &problem);
+        assert!(
+            out.status.success(),
+            "n={n} m={m}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let answer: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(answer["computed_poles"].as_array().unwrap().len(), n);
+        assert!(answer["cond"].as_f64().unwrap() >= 1.0);
+        assert!(answer["iterations"].as_u64().is_some());
+        let err = check_answer(&problem, &answer);
+        let tolerance = if m >= 3 || m == n { 1e-9 } else { 1e-6 };
+        assert!(err < tolerance, "n={n} m={m}: relative pole error {err:e}");
+        // the reported achieved poles are the closed loop's
+        for (want, got) in problem["poles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(answer["computed_poles"].as_array().unwrap())
+        {
+            assert!((pole_of(want) - pole_of(got)).norm() <= 1e-6 * pole_of(want).norm());
+        }
+    }
+}
+
+fn assert_refused(out: &Output, needle: &str) {
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        stderr.to_lowercase().contains(&needle.to_lowercase()),
+        "{needle:?} not in {stderr:?}"
+    );
+}
+
+#[test]
+fn place_refuses_bad_input_with_one_line_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = json!([[0.0, 1.0], [2.0, -1.0]]);
+    let b = json!([[0.0], [1.0]]);
+    let cases = [
+        (
+            json!({"A": a, "B": b, "poles": [-1.0]}),
+            "1 poles given for 2 states",
+        ),
+        (
+            json!({"A": a, "B": b, "poles": [[-1.0, 1.0], -2.0]}),
+            "no conjugate",
+        ),
+        (
+            json!({"A": a, "B": b, "poles": [-1.0, -1.0]}),
+            "rank(B) = 1",
+        ),
+        (
+            json!({"A": [[1.0, 0.0], [0.0, 2.0]], "B": [[1.0], [0.0]], "poles": [-1.0, -2.0]}),
+            "not controllable",
+        ),
+        (
+            json!({"A": [[0.0, 1.0, 0.0], [2.0, -1.0]], "B": b, "poles": [-1.0, -2.0]}),
+            "ragged",
+        ),
+        (
+            json!({"A": a, "B": [[1.0]], "poles": [-1.0, -2.0]}),
+            "B has 1 rows",
+        ),
+        (json!({"A": a, "poles": [-1.0, -2.0]}), "missing field `B`"),
+        (
+            json!({"A": a, "B": b, "poles": [-1.0, -2.0], "Q": 1}),
+            "unknown field `Q`",
+        ),
+    ];
+    for (i, (problem, needle)) in cases.iter().enumerate() {
+        assert_refused(
+            &place_file(dir.path(), &format!("bad{i}.json"), problem),
+            needle,
+        );
+    }
+    let path = dir.path().join("nan.json");
+    std::fs::write(
+        &path,
+        r#"{"A": [[0, 1], [2, NaN]], "B": [[0], [1]], "poles": [-1, -2]}"#,
+    )
+    .unwrap();
+    assert_refused(
+        &sitl_observer(&["place", "--input", path.to_str().unwrap()]),
+        "not a valid placement problem",
+    );
+    std::fs::write(
+        &path,
+        r#"{"A": [[0, 1], [2, 1e999]], "B": [[0], [1]], "poles": [-1, -2]}"#,
+    )
+    .unwrap();
+    assert_refused(
+        &sitl_observer(&["place", "--input", path.to_str().unwrap()]),
+        "not a valid placement problem",
+    );
+    assert_refused(
+        &sitl_observer(&["place", "--input", "/nonexistent/p.json"]),
+        "cannot read",
+    );
+}
+
+#[test]
+fn gain_prints_h_and_honours_a_config_or_names_its_error() {
+    let out = sitl_observer(&["gain", "--json"]);
+    assert!(out.status.success());
+    let g: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let h = to_matrix(&g["H"]);
+    assert_eq!((h.nrows(), h.ncols()), (12, 12));
+    assert_eq!(h[(0, 0)], 23.0);
+    assert_eq!(h[(11, 11)], 12.0);
+    assert_eq!(h[(3, 10)], -9.807);
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.toml");
+    std::fs::write(&path, "[observer]\nmeasured = [\"n\", \"e\", \"d\", \"p\", \"q\", \"r\", \"roll\", \"pitch\", \"yaw\"]\npsi0 = 1.0\n").unwrap();
+    let out = sitl_observer(&["gain", "--json", "--config", path.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let g: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(to_matrix(&g["H"]).ncols(), 9);
+    assert!(g["max_relative_error"].as_f64().unwrap() < 1e-9);
+
+    let out = sitl_observer(&["gain", "--config", path.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Eigenvalues of A - H C"));
+
+    std::fs::write(&path, "[vehicle]\nmass = \"heavy\"\n").unwrap();
+    assert_refused(
+        &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
+        "mass",
+    );
+    std::fs::write(&path, "[observer]\npoles = [-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1]\nmeasured = [\"n\"]\n").unwrap();
+    assert_refused(
+        &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
+        "cannot be placed",
+    );
+}
