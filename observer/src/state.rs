@@ -116,10 +116,15 @@ impl FromStr for Channel {
 
 /// Wraps an angle to [-pi, pi).
 pub fn wrap_angle(angle: f64) -> f64 {
-    let wrapped = (angle + PI).rem_euclid(2.0 * PI) - PI;
-    // rem_euclid may round up to exactly 2 pi for inputs just below a multiple of it.
+    if (-PI..PI).contains(&angle) {
+        return angle; // the per-frame case: no division
+    }
+    let wrapped = angle - 2.0 * PI * ((angle + PI) / (2.0 * PI)).floor();
+    // the product may round to just outside the interval
     if wrapped >= PI {
         wrapped - 2.0 * PI
+    } else if wrapped < -PI {
+        wrapped + 2.0 * PI
     } else {
         wrapped
     }

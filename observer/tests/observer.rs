@@ -1,5 +1,6 @@
 //! The discrete observer against an independent fine-step integration of its ODE, its design's
 //! eigenvalues, and the yaw residual across +-pi.
+#![allow(clippy::needless_range_loop)] // matrix entries read clearer by index
 
 use std::f64::consts::PI;
 

@@ -50,8 +50,8 @@ pub(super) struct Chosen {
 
 /// Orthonormal basis of a pole's admissible subspace.
 enum Kernel {
-    Real(Mat<f64>),
-    Complex(Mat<c64>),
+    Real(Basis<f64>),
+    Complex(Basis<c64>),
 }
 
 /// Chooses X for `A - B K = X Lambda X^-1`, given U1 (orthonormal complement of range(B)).
@@ -76,16 +76,13 @@ pub(super) fn choose(
         })
         .collect();
 
-    let mut state = Ascent {
-        x: initial_columns(&kernels, n)?,
-        x_inv: Mat::zeros(n, n),
-    };
+    let mut state = Ascent::new(initial_columns(&kernels, n)?);
     let mut log_det = state.refresh()?;
     let mut iterations = 0;
     if rank == 1 {
         // every admissible subspace is a line: X is already determined
         return Ok(Chosen {
-            x: state.x,
+            x: state.into_matrix(),
             iterations,
         });
     }
@@ -115,7 +112,7 @@ pub(super) fn choose(
         }
         for (s, k) in kernels.iter().enumerate() {
             if let Kernel::Complex(basis) = k {
-                state.update_complex_pair(columns[s], basis.as_ref());
+                state.update_complex_pair(columns[s], basis);
             }
         }
         let next = state.refresh()?;
@@ -126,14 +123,14 @@ pub(super) fn choose(
         }
     }
     Ok(Chosen {
-        x: state.x,
+        x: state.into_matrix(),
         iterations,
     })
 }
 
-fn real_kernel(k: &Kernel) -> MatRef<'_, f64> {
+fn real_kernel(k: &Kernel) -> &Basis<f64> {
     match k {
-        Kernel::Real(basis) => basis.as_ref(),
+        Kernel::Real(basis) => basis,
         Kernel::Complex(_) => unreachable!("real slots have real kernels"),
     }
 }
@@ -147,7 +144,7 @@ fn kernel(a: MatRef<'_, f64>, u1: MatRef<'_, f64>, lambda: c64, rank: usize) -> 
         });
         let space = u1.transpose() * &shifted;
         let q = space.transpose().qr().compute_Q();
-        Kernel::Real(q.subcols(n - rank, rank).to_owned())
+        Kernel::Real(Basis::from_mat(q.subcols(n - rank, rank)))
     } else {
         let shifted = Mat::from_fn(n, n, |i, j| {
             c64::new(a[(i, j)], 0.0) - if i == j { lambda } else { c64::new(0.0, 0.0) }
@@ -155,7 +152,7 @@ fn kernel(a: MatRef<'_, f64>, u1: MatRef<'_, f64>, lambda: c64, rank: usize) -> 
         let u1c = Mat::from_fn(u1.nrows(), u1.ncols(), |i, j| c64::new(u1[(i, j)], 0.0));
         let space = u1c.transpose() * &shifted;
         let q = space.adjoint().qr().compute_Q();
-        Kernel::Complex(q.subcols(n - rank, rank).to_owned())
+        Kernel::Complex(Basis::from_mat(q.subcols(n - rank, rank)))
     }
 }
 
@@ -163,24 +160,26 @@ fn kernel(a: MatRef<'_, f64>, u1: MatRef<'_, f64>, lambda: c64, rank: usize) -> 
 /// so that repeated poles get independent vectors and X starts well away from singular.
 fn initial_columns(kernels: &[Kernel], n: usize) -> Result<Mat<f64>, PlaceError> {
     let mut x = Mat::<f64>::zeros(n, n);
-    let mut basis = Mat::<f64>::zeros(n, n); // orthonormal basis of the columns chosen so far
+    let mut chosen = Mat::<f64>::zeros(n, n); // orthonormal basis of the columns chosen so far
     let mut filled = 0;
     for k in kernels {
         match k {
-            Kernel::Real(s) => {
-                let coef = s.transpose() * basis.subcols(0, filled);
-                let residual = s - basis.subcols(0, filled) * coef.transpose();
+            Kernel::Real(basis) => {
+                let s = basis.as_mat();
+                let coef = s.transpose() * chosen.subcols(0, filled);
+                let residual = s - chosen.subcols(0, filled) * coef.transpose();
                 let v = top_right_singular_vector_real(residual.as_ref())?;
                 let col = s * &v;
                 let norm = col.norm_l2();
                 for i in 0..n {
                     x[(i, filled)] = col[i] / norm;
                 }
-                push_orthonormal(&mut basis, filled, x.col(filled));
+                push_orthonormal(&mut chosen, filled, x.col(filled));
                 filled += 1;
             }
-            Kernel::Complex(s) => {
-                let bc = Mat::from_fn(n, filled, |i, j| c64::new(basis[(i, j)], 0.0));
+            Kernel::Complex(basis) => {
+                let s = basis.as_mat();
+                let bc = Mat::from_fn(n, filled, |i, j| c64::new(chosen[(i, j)], 0.0));
                 let residual = s - &bc * (bc.transpose() * s);
                 let v = top_right_singular_vector_complex(residual.as_ref())?;
                 let col = s * &v;
@@ -189,8 +188,8 @@ fn initial_columns(kernels: &[Kernel], n: usize) -> Result<Mat<f64>, PlaceError>
                     x[(i, filled)] = col[i].re / norm;
                     x[(i, filled + 1)] = col[i].im / norm;
                 }
-                push_orthonormal(&mut basis, filled, x.col(filled));
-                push_orthonormal(&mut basis, filled + 1, x.col(filled + 1));
+                push_orthonormal(&mut chosen, filled, x.col(filled));
+                push_orthonormal(&mut chosen, filled + 1, x.col(filled + 1));
                 filled += 2;
             }
         }
@@ -229,65 +228,97 @@ fn push_orthonormal(basis: &mut Mat<f64>, k: usize, v: ColRef<'_, f64>) {
     }
 }
 
-/// X and its inverse during the ascent.
+/// X (by columns) and X^-1 (by rows) during the ascent, in flat arrays so that every update is a
+/// few contiguous dot products and axpys; the scratch vectors are reused, not reallocated.
 struct Ascent {
-    x: Mat<f64>,
-    x_inv: Mat<f64>,
+    n: usize,
+    /// X, column-major: column j is `x[j n .. (j + 1) n]`.
+    x: Vec<f64>,
+    /// X^-1, row-major: row i is `inv[i n .. (i + 1) n]`.
+    inv: Vec<f64>,
+    q1: Vec<f64>,
+    q2: Vec<f64>,
+    new: [Vec<f64>; 2],
+    rows: [Vec<f64>; 2],
+    w: Vec<[f64; 2]>,
 }
 
 impl Ascent {
+    fn new(x: Mat<f64>) -> Self {
+        let n = x.nrows();
+        let flat = (0..n * n).map(|k| x[(k % n, k / n)]).collect();
+        let v = || vec![0.0; n];
+        Ascent {
+            n,
+            x: flat,
+            inv: v().repeat(n),
+            q1: v(),
+            q2: v(),
+            new: [v(), v()],
+            rows: [v(), v()],
+            w: vec![[0.0; 2]; n],
+        }
+    }
+
+    /// X as a matrix.
+    fn into_matrix(self) -> Mat<f64> {
+        let n = self.n;
+        Mat::from_fn(n, n, |i, j| self.x[j * n + i])
+    }
+
     /// Recomputes X^-1 from an LU factorisation and returns ln|det X|.
     fn refresh(&mut self) -> Result<f64, PlaceError> {
-        let lu = self.x.partial_piv_lu();
+        let n = self.n;
+        let lu = Mat::from_fn(n, n, |i, j| self.x[j * n + i]).partial_piv_lu();
         let u = lu.U();
-        let log_det: f64 = (0..u.nrows()).map(|i| u[(i, i)].abs().ln()).sum();
+        let log_det: f64 = (0..n).map(|i| u[(i, i)].abs().ln()).sum();
         if !log_det.is_finite() {
             return Err(PlaceError::DependentEigenvectors);
         }
-        self.x_inv = lu.inverse();
+        let inv = lu.inverse();
+        for i in 0..n {
+            for j in 0..n {
+                self.inv[i * n + j] = inv[(i, j)];
+            }
+        }
         Ok(log_det)
     }
 
-    /// Row `i` of X^-1: orthogonal to every column of X but column `i`.
-    fn dual_row(&self, i: usize) -> Vec<f64> {
-        (0..self.x.nrows()).map(|k| self.x_inv[(i, k)]).collect()
-    }
-
-    /// Orthonormal pair spanning the directions orthogonal to all columns but `i` and `j`.
-    fn complement_pair(&self, i: usize, j: usize) -> (Vec<f64>, Vec<f64>) {
-        let mut q1 = self.dual_row(i);
-        normalise(&mut q1);
-        let mut q2 = self.dual_row(j);
+    /// Sets q1, q2 to an orthonormal pair spanning the directions orthogonal to all columns of X
+    /// but `i` and `j`.
+    fn complement_pair(&mut self, i: usize, j: usize) {
+        let n = self.n;
+        self.q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
+        self.q2.copy_from_slice(&self.inv[j * n..(j + 1) * n]);
+        normalise(&mut self.q1);
         for _ in 0..2 {
-            let d = dot(&q1, &q2);
-            q2.iter_mut().zip(&q1).for_each(|(b, a)| *b -= d * a);
+            let d = dot(&self.q1, &self.q2);
+            axpy(-d, &self.q1, &mut self.q2);
         }
-        normalise(&mut q2);
-        (q1, q2)
+        normalise(&mut self.q2);
     }
 
     /// KNV method 0: column `i` becomes the unit vector of S closest to the dual direction.
-    fn update_real_column(&mut self, i: usize, s: MatRef<'_, f64>) {
-        let mut y = self.dual_row(i);
-        normalise(&mut y);
-        let mut coef: Vec<f64> = (0..s.ncols())
-            .map(|c| (0..s.nrows()).map(|r| s[(r, c)] * y[r]).sum())
-            .collect();
+    fn update_real_column(&mut self, i: usize, s: &Basis<f64>) {
+        let n = self.n;
+        self.q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
+        normalise(&mut self.q1);
+        let mut coef = s.project(&self.q1);
         if norm(&coef) <= f64::EPSILON {
             return;
         }
         normalise(&mut coef);
-        let new = combine_real(s, &coef);
-        self.replace(&[(i, new)]);
+        s.combine_into(&coef, &mut self.new[0]);
+        self.replace(&[i]);
     }
 
     /// Tits-Yang real pair: columns `i`, `j` maximise det([q1 q2]^T [x_i x_j]) = a^T M b over unit
     /// a, b, with `M = S_i^T (q1 q2^T - q2 q1^T) S_j`, a rank-two matrix whose top singular pair is
     /// found in the plane of its factors.
-    fn update_real_pair(&mut self, i: usize, si: MatRef<'_, f64>, j: usize, sj: MatRef<'_, f64>) {
-        let (q1, q2) = self.complement_pair(i, j);
-        let (a1, a2) = (project_real(si, &q1), project_real(si, &q2));
-        let (b1, b2) = (project_real(sj, &q1), project_real(sj, &q2));
+    fn update_real_pair(&mut self, i: usize, si: &Basis<f64>, j: usize, sj: &Basis<f64>) {
+        self.complement_pair(i, j);
+        let (a1, a2) = (si.project(&self.q1), si.project(&self.q2));
+        let (b1, b2) = (sj.project(&self.q1), sj.project(&self.q2));
         // M = [a1, -a2] [b2, b1]^T
         let neg_a2: Vec<f64> = a2.iter().map(|v| -v).collect();
         let (pa, ra) = thin_qr2(&a1, &neg_a2);
@@ -306,10 +337,10 @@ impl Ascent {
         let Some((u, v)) = top_singular_pair_2x2(core) else {
             return;
         };
-        let mut coef_i: Vec<f64> = (0..si.ncols())
+        let mut coef_i: Vec<f64> = (0..si.cols)
             .map(|r| pa[0][r] * u[0] + pa[1][r] * u[1])
             .collect();
-        let mut coef_j: Vec<f64> = (0..sj.ncols())
+        let mut coef_j: Vec<f64> = (0..sj.cols)
             .map(|r| pb[0][r] * v[0] + pb[1][r] * v[1])
             .collect();
         if norm(&coef_i) <= f64::EPSILON || norm(&coef_j) <= f64::EPSILON {
@@ -317,22 +348,23 @@ impl Ascent {
         }
         normalise(&mut coef_i);
         normalise(&mut coef_j);
-        let new_i = combine_real(si, &coef_i);
-        let new_j = combine_real(sj, &coef_j);
-        self.replace(&[(i, new_i), (j, new_j)]);
+        let [new_i, new_j] = &mut self.new;
+        si.combine_into(&coef_i, new_i);
+        sj.combine_into(&coef_j, new_j);
+        self.replace(&[i, j]);
     }
 
     /// Tits-Yang complex pair at columns `c`, `c + 1` = [Re x, Im x], x = S a, |a| = 1:
     /// det([q1 q2]^T [Re x, Im x]) = Im(conj(p1^T a) p2^T a) = a^H K a with the Hermitian
     /// `K = (conj(p1) p2^T - conj(p2) p1^T) / 2i`, `p = S^T q`; the best a is K's eigenvector of
     /// largest |eigenvalue|, found in the plane of conj(p1), conj(p2).
-    fn update_complex_pair(&mut self, c: usize, s: MatRef<'_, c64>) {
-        if s.ncols() < 2 {
+    fn update_complex_pair(&mut self, c: usize, s: &Basis<c64>) {
+        if s.cols < 2 {
             return;
         }
-        let (q1, q2) = self.complement_pair(c, c + 1);
-        let p1 = project_complex(s, &q1);
-        let p2 = project_complex(s, &q2);
+        self.complement_pair(c, c + 1);
+        let p1 = s.project(&self.q1);
+        let p2 = s.project(&self.q2);
         let w1: Vec<c64> = p1.iter().map(|v| v.conj()).collect();
         let w2: Vec<c64> = p2.iter().map(|v| v.conj()).collect();
         let basis = orthonormal_pair_complex(&w1, &w2);
@@ -342,75 +374,127 @@ impl Ascent {
             let t2 = cdot_t(&p2, wa).conj() * cdot_t(&p1, wb);
             (t1 - t2) / c64::new(0.0, 2.0)
         };
-        let Some(e) = (match &basis {
+        let e: Vec<c64> = match &basis {
             [Some(b0), Some(b1)] => {
                 let k00 = k_entry(b0, b0).re;
                 let k11 = k_entry(b1, b1).re;
                 let k01 = k_entry(b0, b1);
                 let e = dominant_eigenvector_hermitian_2x2(k00, k01, k11);
-                Some(
-                    b0.iter()
-                        .zip(b1)
-                        .map(|(x0, x1)| *x0 * e[0] + *x1 * e[1])
-                        .collect::<Vec<c64>>(),
-                )
+                b0.iter()
+                    .zip(b1)
+                    .map(|(x0, x1)| *x0 * e[0] + *x1 * e[1])
+                    .collect()
             }
-            [Some(b0), None] => Some(b0.clone()),
-            _ => None,
-        }) else {
-            return;
+            [Some(b0), None] => b0.clone(),
+            _ => return,
         };
-        let x = combine_complex(s, &e);
-        let re: Vec<f64> = x.iter().map(|v| v.re).collect();
-        let im: Vec<f64> = x.iter().map(|v| v.im).collect();
-        self.replace(&[(c, re), (c + 1, im)]);
+        let [new_re, new_im] = &mut self.new;
+        for (r, (re, im)) in new_re.iter_mut().zip(new_im.iter_mut()).enumerate() {
+            let v: c64 = (0..s.cols).map(|k| s.data[k * s.rows + r] * e[k]).sum();
+            (*re, *im) = (v.re, v.im);
+        }
+        self.replace(&[c, c + 1]);
     }
 
-    /// Replaces columns of X and updates X^-1 by Sherman-Morrison-Woodbury:
+    /// Replaces columns `cols` of X by `self.new[..]` and updates X^-1 by Sherman-Morrison-Woodbury:
     /// `(X + D E^T)^-1 = X^-1 - W (I + E^T W)^-1 E^T X^-1` with `W = X^-1 D`.
-    fn replace(&mut self, new: &[(usize, Vec<f64>)]) {
-        let n = self.x.nrows();
-        let k = new.len();
-        let mut w = vec![vec![0.0; n]; k];
-        for (c, (col, v)) in new.iter().enumerate() {
-            for (row, wr) in w[c].iter_mut().enumerate() {
-                *wr = (0..n)
-                    .map(|t| self.x_inv[(row, t)] * (v[t] - self.x[(t, *col)]))
-                    .sum();
+    fn replace(&mut self, cols: &[usize]) {
+        let n = self.n;
+        let k = cols.len();
+        // D's columns, in place of the new ones (restored below)
+        for (c, &col) in cols.iter().enumerate() {
+            axpy(-1.0, &self.x[col * n..(col + 1) * n], &mut self.new[c]);
+        }
+        for (r, w) in self.w.iter_mut().enumerate() {
+            let row = &self.inv[r * n..(r + 1) * n];
+            for (wc, d) in w.iter_mut().zip(&self.new[..k]) {
+                *wc = dot(row, d);
             }
         }
-        // T = I + E^T W (k x k), then R = T^-1 E^T X^-1 (k x n)
-        let t = |r: usize, c: usize| f64::from(u8::from(r == c)) + w[c][new[r].0];
-        let rows: Vec<Vec<f64>> = new.iter().map(|(col, _)| self.dual_row(*col)).collect();
-        let r: Vec<Vec<f64>> = if k == 1 {
-            let inv = 1.0 / t(0, 0);
-            vec![rows[0].iter().map(|v| v * inv).collect()]
+        // T = I + E^T W (k x k); rows of T^-1 E^T X^-1 into self.rows
+        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + self.w[cols[a]][b];
+        let t_inv = if k == 1 {
+            [[1.0 / t(0, 0), 0.0], [0.0, 0.0]]
         } else {
             let det = t(0, 0) * t(1, 1) - t(0, 1) * t(1, 0);
-            let inv = [
+            [
                 [t(1, 1) / det, -t(0, 1) / det],
                 [-t(1, 0) / det, t(0, 0) / det],
-            ];
-            (0..2)
-                .map(|a| {
-                    (0..n)
-                        .map(|col| inv[a][0] * rows[0][col] + inv[a][1] * rows[1][col])
-                        .collect()
-                })
-                .collect()
+            ]
         };
-        for row in 0..n {
-            for col in 0..n {
-                let delta: f64 = (0..k).map(|c| w[c][row] * r[c][col]).sum();
-                self.x_inv[(row, col)] -= delta;
+        for (target, t_row) in self.rows[..k].iter_mut().zip(&t_inv) {
+            target.fill(0.0);
+            for (&coef, &col) in t_row.iter().zip(cols) {
+                axpy(coef, &self.inv[col * n..(col + 1) * n], target);
             }
         }
-        for (col, v) in new {
-            for (row, value) in v.iter().enumerate() {
-                self.x[(row, *col)] = *value;
+        for (r, w) in self.w.iter().enumerate() {
+            let row = &mut self.inv[r * n..(r + 1) * n];
+            for (wc, r) in w.iter().zip(&self.rows[..k]) {
+                axpy(-wc, r, row);
+            }
+        }
+        for (c, &col) in cols.iter().enumerate() {
+            let column = &mut self.x[col * n..(col + 1) * n];
+            for (x, d) in column.iter_mut().zip(&self.new[c]) {
+                *x += d;
             }
         }
     }
+}
+
+/// An orthonormal basis (n x r, column-major) of an admissible subspace.
+struct Basis<T> {
+    rows: usize,
+    cols: usize,
+    data: Vec<T>,
+}
+
+impl<T: Copy + faer::traits::ComplexField> Basis<T> {
+    fn from_mat(m: MatRef<'_, T>) -> Self {
+        let (rows, cols) = (m.nrows(), m.ncols());
+        Basis {
+            rows,
+            cols,
+            data: (0..rows * cols).map(|k| m[(k % rows, k / rows)]).collect(),
+        }
+    }
+
+    fn as_mat(&self) -> MatRef<'_, T> {
+        MatRef::from_column_major_slice(&self.data, self.rows, self.cols)
+    }
+
+    fn col(&self, c: usize) -> &[T] {
+        &self.data[c * self.rows..(c + 1) * self.rows]
+    }
+}
+
+impl Basis<f64> {
+    /// `S^T q`.
+    fn project(&self, q: &[f64]) -> Vec<f64> {
+        (0..self.cols).map(|c| dot(self.col(c), q)).collect()
+    }
+
+    /// `out = S a`.
+    fn combine_into(&self, a: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+        for (c, &ac) in a.iter().enumerate() {
+            axpy(ac, self.col(c), out);
+        }
+    }
+}
+
+impl Basis<c64> {
+    /// `S^T q` (no conjugation) for a real q.
+    fn project(&self, q: &[f64]) -> Vec<c64> {
+        (0..self.cols)
+            .map(|c| self.col(c).iter().zip(q).map(|(s, q)| s * q).sum())
+            .collect()
+    }
+}
+
+fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
+    y.iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
@@ -426,34 +510,6 @@ fn normalise(a: &mut [f64]) {
     if n > 0.0 {
         a.iter_mut().for_each(|v| *v /= n);
     }
-}
-
-/// `S^T q` for a real basis.
-fn project_real(s: MatRef<'_, f64>, q: &[f64]) -> Vec<f64> {
-    (0..s.ncols())
-        .map(|c| (0..s.nrows()).map(|r| s[(r, c)] * q[r]).sum())
-        .collect()
-}
-
-/// `S^T q` (no conjugation) for a complex basis and a real q.
-fn project_complex(s: MatRef<'_, c64>, q: &[f64]) -> Vec<c64> {
-    (0..s.ncols())
-        .map(|c| (0..s.nrows()).map(|r| s[(r, c)] * q[r]).sum())
-        .collect()
-}
-
-/// `S a` for a real basis.
-fn combine_real(s: MatRef<'_, f64>, a: &[f64]) -> Vec<f64> {
-    (0..s.nrows())
-        .map(|r| (0..s.ncols()).map(|c| s[(r, c)] * a[c]).sum())
-        .collect()
-}
-
-/// `S a` for a complex basis.
-fn combine_complex(s: MatRef<'_, c64>, a: &[c64]) -> Vec<c64> {
-    (0..s.nrows())
-        .map(|r| (0..s.ncols()).map(|c| s[(r, c)] * a[c]).sum())
-        .collect()
 }
 
 /// `p^T w` (no conjugation).

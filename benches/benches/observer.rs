@@ -1,0 +1,122 @@
+//! The observer's per-frame cost against the report's adaptive Runge-Kutta, in one run, and the
+//! cost of pole placement. Run with `cargo bench -p benchmarks`.
+//!
+//! Before timing, it prints each method's error over one frame against a fine RK4 reference, so
+//! that the speed ratio is read at known accuracy.
+
+use benchmarks::{Drive, dopri5, rk4};
+use divan::{Bencher, black_box};
+use faer::{Mat, c64};
+use observer::config::Config;
+use observer::design::Design;
+use observer::discrete::discretise;
+use observer::model::{StateVector, hover_input};
+use observer::observer::Observer;
+use observer::place::place;
+use rand::rngs::StdRng;
+use rand::{RngExt, SeedableRng};
+
+/// The report's frame period, s.
+const FRAME: f64 = 3e-3;
+
+fn frame_inputs() -> (StateVector, Drive) {
+    let x0 = StateVector::from_fn(|i, _| 0.1 * (i as f64 + 1.0).sin());
+    let w = Drive::from_fn(|i, _| 0.05 * (i as f64 * 0.7).cos());
+    (x0, w)
+}
+
+fn print_accuracy() {
+    let design = Design::new(&Config::default()).unwrap();
+    let (f, g) = design.continuous();
+    let (x0, w) = frame_inputs();
+    let reference = rk4(&f, &g, &x0, &w, FRAME, 20_000);
+    let d = discretise(&f, &g, 3000).unwrap();
+    let exact = d.ad * x0 + d.gd * w;
+    let adaptive = dopri5(&f, &g, &x0, &w, FRAME, 1e-12, 1e-12);
+    let rel = |x: &StateVector| (x - reference).norm() / reference.norm();
+    eprintln!("accuracy over one 3 ms frame against RK4 with 20000 steps (relative 2-norm error):");
+    eprintln!("  exact ZOH step (matrix exponential): {:.2e}", rel(&exact));
+    eprintln!(
+        "  adaptive Dormand-Prince, rtol = atol = 1e-12: {:.2e} ({} steps, {} evaluations)",
+        rel(&adaptive.state),
+        adaptive.steps,
+        adaptive.evaluations
+    );
+}
+
+fn main() {
+    print_accuracy();
+    divan::main();
+}
+
+/// One frame by the exact discretisation (cached period): the product's per-frame observer cost.
+#[divan::bench(name = "observer_step_exact")]
+fn observer_step(bencher: Bencher) {
+    let design = Design::new(&Config::default()).unwrap();
+    let ue = hover_input(&design.params);
+    let mut obs = Observer::new(&design);
+    let (y, _) = frame_inputs();
+    let mut time = 0u64;
+    obs.step(time, &ue, &y).unwrap();
+    bencher.bench_local(|| {
+        time += 3000;
+        black_box(
+            obs.step(black_box(time), black_box(&ue), black_box(&y))
+                .unwrap(),
+        )
+    });
+}
+
+/// One frame by adaptive Dormand-Prince at 1e-12 tolerances: the report's method (baseline).
+#[divan::bench(name = "observer_step_dopri5_baseline")]
+fn observer_step_dopri5(bencher: Bencher) {
+    let design = Design::new(&Config::default()).unwrap();
+    let (f, g) = design.continuous();
+    let (x0, w) = frame_inputs();
+    bencher.bench_local(|| {
+        black_box(dopri5(
+            &f,
+            &g,
+            black_box(&x0),
+            black_box(&w),
+            FRAME,
+            1e-12,
+            1e-12,
+        ))
+    });
+}
+
+/// A new frame period: the matrix exponential of the 28 x 28 augmented system (a cache miss).
+#[divan::bench]
+fn discretise_new_period(bencher: Bencher) {
+    let design = Design::new(&Config::default()).unwrap();
+    let (f, g) = design.continuous();
+    bencher.bench_local(|| black_box(discretise(black_box(&f), black_box(&g), black_box(833))));
+}
+
+/// The report's design: H = place(A^T, I, -23 ... -12)^T (B of full rank: solved directly).
+#[divan::bench]
+fn place_report_case(bencher: Bencher) {
+    let config = Config::default();
+    bencher.bench_local(|| black_box(Design::new(black_box(&config)).unwrap()));
+}
+
+/// A generic n = 12, m = 3 placement with real and complex poles (Tits-Yang iteration).
+#[divan::bench]
+fn place_n12_m3(bencher: Bencher) {
+    let mut rng = StdRng::seed_from_u64(1);
+    let a = Mat::from_fn(12, 12, |_, _| rng.random_range(-1.0..1.0));
+    let b = Mat::from_fn(12, 3, |_, _| rng.random_range(-1.0..1.0));
+    let mut poles: Vec<c64> = (0..8)
+        .map(|i| c64::new(-1.0 - i as f64 * 0.5, 0.0))
+        .collect();
+    poles.extend([
+        c64::new(-2.0, 1.0),
+        c64::new(-2.0, -1.0),
+        c64::new(-3.0, 2.0),
+        c64::new(-3.0, -2.0),
+    ]);
+    bencher.bench_local(|| {
+        black_box(place(black_box(a.as_ref()), black_box(b.as_ref()), &poles).unwrap())
+    });
+}
