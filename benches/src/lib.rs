@@ -9,8 +9,9 @@ use observer::model::{StateMatrix, StateVector};
 /// The held input w = [du, dy] of one frame.
 pub type Drive = nalgebra::SVector<f64, DRIVE>;
 
-// Dormand-Prince 5(4) tableau (Dormand & Prince, J. Comput. Appl. Math. 6(1), 1980); the
-// right-hand side is autonomous over a frame, so the nodes c_i are not needed.
+// Dormand-Prince 5(4) tableau (Dormand & Prince, J. Comput. Appl. Math. 6(1), 1980). Its last row
+// holds the 5th-order weights (first same as last), so the 5th-order solution is the seventh stage's
+// point; the right-hand side is autonomous over a frame, so the nodes c_i are not needed.
 const A: [[f64; 6]; 7] = [
     [0.0; 6],
     [1.0 / 5.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -40,15 +41,6 @@ const A: [[f64; 6]; 7] = [
         -2187.0 / 6784.0,
         11.0 / 84.0,
     ],
-];
-const B5: [f64; 7] = [
-    35.0 / 384.0,
-    0.0,
-    500.0 / 1113.0,
-    125.0 / 192.0,
-    -2187.0 / 6784.0,
-    11.0 / 84.0,
-    0.0,
 ];
 const B4: [f64; 7] = [
     5179.0 / 57600.0,
@@ -90,6 +82,7 @@ pub fn dopri5(
     let (mut steps, mut evaluations) = (0, 1);
     while t < dt {
         h = h.min(dt - t);
+        let mut x5 = x;
         for s in 1..7 {
             let mut xs = x;
             for (j, kj) in k.iter().enumerate().take(s) {
@@ -97,12 +90,11 @@ pub fn dopri5(
             }
             k[s] = rhs(&xs);
             evaluations += 1;
+            x5 = xs;
         }
-        let mut x5 = x;
         let mut x4 = x;
-        for s in 0..7 {
-            x5 += k[s] * (B5[s] * h);
-            x4 += k[s] * (B4[s] * h);
+        for (s, ks) in k.iter().enumerate() {
+            x4 += ks * (B4[s] * h);
         }
         let err = (0..x.len())
             .map(|i| {

@@ -164,25 +164,16 @@ fn place_refuses_bad_input_with_one_line_naming_the_problem() {
             needle,
         );
     }
-    let path = dir.path().join("nan.json");
-    std::fs::write(
-        &path,
+    // not JSON numbers at all: NaN, and a literal out of f64's range
+    let path = dir.path().join("raw.json");
+    for raw in [
         r#"{"A": [[0, 1], [2, NaN]], "B": [[0], [1]], "poles": [-1, -2]}"#,
-    )
-    .unwrap();
-    assert_refused(
-        &sitl_observer(&["place", "--input", path.to_str().unwrap()]),
-        "not a valid placement problem",
-    );
-    std::fs::write(
-        &path,
         r#"{"A": [[0, 1], [2, 1e999]], "B": [[0], [1]], "poles": [-1, -2]}"#,
-    )
-    .unwrap();
-    assert_refused(
-        &sitl_observer(&["place", "--input", path.to_str().unwrap()]),
-        "not a valid placement problem",
-    );
+    ] {
+        std::fs::write(&path, raw).unwrap();
+        let out = sitl_observer(&["place", "--input", path.to_str().unwrap()]);
+        assert_refused(&out, "not a valid placement problem");
+    }
     assert_refused(
         &sitl_observer(&["place", "--input", "/nonexistent/p.json"]),
         "cannot read",
