@@ -4,7 +4,7 @@
 //! Before timing, it prints each method's error over one frame against a fine RK4 reference, so
 //! that the speed ratio is read at known accuracy.
 
-use benchmarks::{Drive, dopri5, rk4};
+use benchmarks::{Controller, Drive, ReportRhs, dopri5, fixed_size_rhs, rk4};
 use divan::{Bencher, black_box};
 use faer::{Mat, c64};
 use observer::config::Config;
@@ -18,6 +18,8 @@ use rand::{RngExt, SeedableRng};
 
 /// The report's frame period, s.
 const FRAME: f64 = 3e-3;
+/// The report's tolerances (relative, absolute).
+const TOLERANCES: (f64, f64) = (1e-12, 1e-12);
 
 fn frame_inputs() -> (StateVector, Drive) {
     let x0 = StateVector::from_fn(|i, _| 0.1 * (i as f64 + 1.0).sin());
@@ -31,8 +33,22 @@ fn print_accuracy() {
     let (x0, w) = frame_inputs();
     let reference = rk4(&f, &g, &x0, &w, FRAME, 20_000);
     let d = discretise(&f, &g, 3000).unwrap();
-    let exact = d.ad * x0 + d.gd * w;
-    let adaptive = dopri5(&f, &g, &x0, &w, FRAME, 1e-12, 1e-12);
+    let exact = d.advance(&x0, &w);
+    let adaptive = dopri5(
+        fixed_size_rhs(&f, &g, &w),
+        &x0,
+        FRAME,
+        TOLERANCES,
+        Controller::Hairer,
+    );
+    let report = ReportRhs::new(&design, &w);
+    let odeint = dopri5(
+        |x| report.eval(x),
+        &x0,
+        FRAME,
+        TOLERANCES,
+        Controller::Odeint,
+    );
     let rel = |x: &StateVector| (x - reference).norm() / reference.norm();
     eprintln!("accuracy over one 3 ms frame against RK4 with 20000 steps (relative 2-norm error):");
     eprintln!("  exact ZOH step (matrix exponential): {:.2e}", rel(&exact));
@@ -42,6 +58,12 @@ fn print_accuracy() {
         adaptive.steps,
         adaptive.evaluations
     );
+    eprintln!(
+        "  adaptive Dormand-Prince as the report ran it (Odeint control, dynamic matrices): {:.2e} ({} steps, {} evaluations)",
+        rel(&odeint.state),
+        odeint.steps,
+        odeint.evaluations
+    );
 }
 
 fn main() {
@@ -50,7 +72,7 @@ fn main() {
 }
 
 /// One frame by the exact discretisation (cached period): the product's per-frame observer cost.
-#[divan::bench(name = "observer_step_exact")]
+#[divan::bench(name = "observer_step_exact", sample_count = 200, sample_size = 1000)]
 fn observer_step(bencher: Bencher) {
     let design = Design::new(&Config::default()).unwrap();
     let ue = hover_input(&design.params);
@@ -67,21 +89,47 @@ fn observer_step(bencher: Bencher) {
     });
 }
 
-/// One frame by adaptive Dormand-Prince at 1e-12 tolerances: the report's method (baseline).
-#[divan::bench(name = "observer_step_dopri5_baseline")]
+/// One frame by adaptive Dormand-Prince at 1e-12 tolerances, at its best: fixed-size, the
+/// forcing computed once, Hairer's step control (baseline).
+#[divan::bench(
+    name = "observer_step_dopri5_fixed_size",
+    sample_count = 200,
+    sample_size = 100
+)]
 fn observer_step_dopri5(bencher: Bencher) {
     let design = Design::new(&Config::default()).unwrap();
     let (f, g) = design.continuous();
     let (x0, w) = frame_inputs();
+    let rhs = fixed_size_rhs(&f, &g, &w);
     bencher.bench_local(|| {
         black_box(dopri5(
-            &f,
-            &g,
+            &rhs,
             black_box(&x0),
-            black_box(&w),
             FRAME,
-            1e-12,
-            1e-12,
+            TOLERANCES,
+            Controller::Hairer,
+        ))
+    });
+}
+
+/// One frame as the report ran it: Odeint's step control, `A x + B du + H (dy - x)` on dynamic,
+/// allocating matrices (baseline).
+#[divan::bench(
+    name = "observer_step_dopri5_as_report",
+    sample_count = 200,
+    sample_size = 100
+)]
+fn observer_step_dopri5_report(bencher: Bencher) {
+    let design = Design::new(&Config::default()).unwrap();
+    let (x0, w) = frame_inputs();
+    let report = ReportRhs::new(&design, &w);
+    bencher.bench_local(|| {
+        black_box(dopri5(
+            |x| report.eval(x),
+            black_box(&x0),
+            FRAME,
+            TOLERANCES,
+            Controller::Odeint,
         ))
     });
 }

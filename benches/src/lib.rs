@@ -1,13 +1,17 @@
 //! Baselines for the benchmarks: the report's way of advancing the observer, an adaptive
 //! Dormand-Prince 5(4) integration of its ODE over each frame with 1e-12 tolerances (Boost.Odeint's
-//! `integrate_adaptive` with a controlled `runge_kutta_dopri5`), and a fine fixed-step RK4 used as
-//! the accuracy reference for both.
+//! `integrate_adaptive` with a controlled `runge_kutta_dopri5`), both as the report implemented it
+//! and at its best (fixed-size, forcing precomputed); and a fine fixed-step RK4 as the accuracy
+//! reference for all.
 
-use observer::discrete::{DRIVE, DriveMatrix};
+use nalgebra::{DMatrix, DVector};
+use observer::design::Design;
+use observer::discrete::DriveMatrix;
 use observer::model::{StateMatrix, StateVector};
+use observer::state::{N_INPUTS, N_STATES};
 
 /// The held input w = [du, dy] of one frame.
-pub type Drive = nalgebra::SVector<f64, DRIVE>;
+pub use observer::discrete::DriveVector as Drive;
 
 // Dormand-Prince 5(4) tableau (Dormand & Prince, J. Comput. Appl. Math. 6(1), 1980). Its last row
 // holds the 5th-order weights (first same as last), so the 5th-order solution is the seventh stage's
@@ -63,19 +67,27 @@ pub struct Adaptive {
     pub evaluations: usize,
 }
 
-/// Advances `d/dt x = F x + G w` over `dt` s by adaptive Dormand-Prince with the given tolerances,
+/// How an adaptive integration measures its error and adapts its step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Controller {
+    /// Hairer's: RMS norm of `err / (atol + rtol max(|x|, |x_new|))`, step factor
+    /// `0.9 err^(-1/5)` within [0.2, 5].
+    Hairer,
+    /// Boost.Odeint's `controlled_runge_kutta` defaults, as the report used them: max norm of
+    /// `err / (atol + rtol (|x| + dt |dx/dt|))`; on rejection the step shrinks by
+    /// `max(0.9 err^(-1/3), 0.2)`, and grows by `0.9 err^(-1/5)` (at most 5x) when `err < 0.5`.
+    Odeint,
+}
+
+/// Advances `dx/dt = rhs(x)` over `dt` s by adaptive Dormand-Prince with the given tolerances,
 /// starting from a step of `dt` as the report's `integrate_adaptive(..., 0, dt, dt)` call does.
 pub fn dopri5(
-    f: &StateMatrix,
-    g: &DriveMatrix,
+    rhs: impl Fn(&StateVector) -> StateVector,
     x0: &StateVector,
-    w: &Drive,
     dt: f64,
-    rtol: f64,
-    atol: f64,
+    (rtol, atol): (f64, f64),
+    controller: Controller,
 ) -> Adaptive {
-    let forcing = g * w;
-    let rhs = |x: &StateVector| f * x + forcing;
     let (mut t, mut h, mut x) = (0.0, dt, *x0);
     let mut k = [StateVector::zeros(); 7];
     k[0] = rhs(&x);
@@ -96,31 +108,79 @@ pub fn dopri5(
         for (s, ks) in k.iter().enumerate() {
             x4 += ks * (B4[s] * h);
         }
-        let err = (0..x.len())
-            .map(|i| {
-                let scale = atol + rtol * x[i].abs().max(x5[i].abs());
-                ((x5[i] - x4[i]) / scale).powi(2)
-            })
-            .sum::<f64>()
-            / x.len() as f64;
-        let err = err.sqrt();
-        if err <= 1.0 {
+        let ratio = |i: usize| {
+            let scale = match controller {
+                Controller::Hairer => atol + rtol * x[i].abs().max(x5[i].abs()),
+                Controller::Odeint => atol + rtol * (x[i].abs() + h * k[0][i].abs()),
+            };
+            (x5[i] - x4[i]) / scale
+        };
+        let err = match controller {
+            Controller::Hairer => {
+                ((0..x.len()).map(|i| ratio(i).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
+            }
+            Controller::Odeint => (0..x.len()).map(|i| ratio(i).abs()).fold(0.0, f64::max),
+        };
+        let accepted = err <= 1.0;
+        if accepted {
             t += h;
             x = x5;
             k[0] = k[6]; // first same as last
             steps += 1;
         }
-        let factor = if err == 0.0 {
-            5.0
-        } else {
-            (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+        h *= match controller {
+            Controller::Hairer if err == 0.0 => 5.0,
+            Controller::Hairer => (0.9 * err.powf(-0.2)).clamp(0.2, 5.0),
+            Controller::Odeint if !accepted => (0.9 * err.powf(-1.0 / 3.0)).max(0.2),
+            Controller::Odeint if err < 0.5 => 0.9 * err.max(5f64.powi(-5)).powf(-0.2),
+            Controller::Odeint => 1.0,
         };
-        h *= factor;
     }
     Adaptive {
         state: x,
         steps,
         evaluations,
+    }
+}
+
+/// The observer's right-hand side `F x + G w`, fixed-size, the forcing computed once: the best an
+/// adaptive integrator can be given.
+pub fn fixed_size_rhs<'a>(
+    f: &'a StateMatrix,
+    g: &DriveMatrix,
+    w: &Drive,
+) -> impl Fn(&StateVector) -> StateVector + 'a {
+    let forcing = g * w;
+    move |x| f * x + forcing
+}
+
+/// The observer's right-hand side as the report computed it: `A x + B du + H (dy - x)` with
+/// heap-allocated dynamic matrices and temporaries (Boost.uBLAS `prod` in the report).
+pub struct ReportRhs {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    h: DMatrix<f64>,
+    du: DVector<f64>,
+    dy: DVector<f64>,
+}
+
+impl ReportRhs {
+    /// From the design's A, B and H (full measurement) and the frame's held du and dy.
+    pub fn new(design: &Design, w: &Drive) -> Self {
+        let a = DMatrix::from_fn(N_STATES, N_STATES, |i, j| design.a[(i, j)]);
+        let b = DMatrix::from_fn(N_STATES, N_INPUTS, |i, j| design.b[(i, j)]);
+        let hp = design.h_padded();
+        let h = DMatrix::from_fn(N_STATES, N_STATES, |i, j| hp[(i, j)]);
+        let du = DVector::from_fn(N_INPUTS, |i, _| w[i]);
+        let dy = DVector::from_fn(N_STATES, |i, _| w[N_INPUTS + i]);
+        ReportRhs { a, b, h, du, dy }
+    }
+
+    /// Evaluates the right-hand side, allocating as uBLAS temporaries do.
+    pub fn eval(&self, x: &StateVector) -> StateVector {
+        let xd = DVector::from_column_slice(x.as_slice());
+        let d = &self.a * &xd + &self.b * &self.du + &self.h * (&self.dy - &xd);
+        StateVector::from_column_slice(d.as_slice())
     }
 }
 
@@ -161,11 +221,28 @@ mod tests {
         let x0 = StateVector::from_fn(|i, _| 0.1 * (i as f64 + 1.0).sin());
         let w = Drive::from_fn(|i, _| 0.05 * (i as f64 * 0.7).cos());
         let reference = rk4(&f, &g, &x0, &w, 3e-3, 4000);
-        let adaptive = dopri5(&f, &g, &x0, &w, 3e-3, 1e-12, 1e-12);
+        let adaptive = dopri5(
+            fixed_size_rhs(&f, &g, &w),
+            &x0,
+            3e-3,
+            (1e-12, 1e-12),
+            Controller::Hairer,
+        );
+        let report = ReportRhs::new(&design, &w);
+        let odeint = dopri5(
+            |x| report.eval(x),
+            &x0,
+            3e-3,
+            (1e-12, 1e-12),
+            Controller::Odeint,
+        );
         let d = discretise(&f, &g, 3000).unwrap();
-        let exact = d.ad * x0 + d.gd * w;
+        let exact = d.advance(&x0, &w);
         assert!(adaptive.steps > 1, "the tolerance forces several steps");
         assert!((adaptive.state - reference).norm() < 1e-11 * reference.norm());
+        assert!((odeint.state - reference).norm() < 1e-11 * reference.norm());
+        // the two right-hand sides are the same function
+        assert!((report.eval(&x0) - fixed_size_rhs(&f, &g, &w)(&x0)).norm() < 1e-12 * x0.norm());
         assert!((exact - reference).norm() < 1e-13 * reference.norm());
     }
 }

@@ -6,29 +6,64 @@
 //! Frame times are whole microseconds, so the periods a run sees are few (SITL at 1200 Hz
 //! alternates 833 and 834 us): each is computed once and kept in a small cache.
 
-use nalgebra::SMatrix;
+use nalgebra::{SMatrix, SVector};
 
 use crate::expm::expm;
-use crate::model::StateMatrix;
+use crate::model::{StateMatrix, StateVector};
 use crate::state::{N_INPUTS, N_STATES};
 
 /// Width of the held input w = [du (4), dy padded to the 12 states].
 pub const DRIVE: usize = N_INPUTS + N_STATES;
-const AUGMENTED: usize = N_STATES + DRIVE;
+/// Size of the augmented system `[[F, G], [0, 0]]`.
+pub const AUGMENTED: usize = N_STATES + DRIVE;
 
 /// The input matrix G = [B, H] of the continuous observer, H padded with zero columns for the
 /// channels that are not measured.
 pub type DriveMatrix = SMatrix<f64, N_STATES, DRIVE>;
+
+/// The held input w = [du, dy] of one frame.
+pub type DriveVector = SVector<f64, DRIVE>;
 
 /// The discrete update for one frame period.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Discretisation {
     /// Frame period, us.
     pub dt_us: u64,
-    /// State transition exp(F dt).
-    pub ad: StateMatrix,
-    /// Held-input gain: integral of exp(F s) G over the period.
-    pub gd: DriveMatrix,
+    /// `[Ad, Gd]`: the state transition exp(F dt) beside the held-input gain (the integral of
+    /// exp(F s) G over the period), so that a frame is one product with `[xhat; w]`.
+    pub update: SMatrix<f64, N_STATES, AUGMENTED>,
+}
+
+impl Discretisation {
+    /// The state transition Ad.
+    pub fn ad(&self) -> StateMatrix {
+        self.update
+            .fixed_view::<N_STATES, N_STATES>(0, 0)
+            .into_owned()
+    }
+
+    /// The held-input gain Gd.
+    pub fn gd(&self) -> DriveMatrix {
+        self.update
+            .fixed_view::<N_STATES, DRIVE>(0, N_STATES)
+            .into_owned()
+    }
+
+    /// `Ad xhat + Gd w`, as one product with `[xhat; w]`: column by column into a 12-wide
+    /// accumulator that stays in registers.
+    pub fn advance(&self, xhat: &StateVector, w: &DriveVector) -> StateVector {
+        let mut z = [0.0; AUGMENTED];
+        z[..N_STATES].copy_from_slice(xhat.as_slice());
+        z[N_STATES..].copy_from_slice(w.as_slice());
+        let columns: &[[f64; N_STATES]; AUGMENTED] = &self.update.data.0;
+        let mut acc = [0.0; N_STATES];
+        for (column, zj) in columns.iter().zip(z) {
+            for i in 0..N_STATES {
+                acc[i] += column[i] * zj;
+            }
+        }
+        StateVector::from(acc)
+    }
 }
 
 /// Discretises `(F, G)` over `dt_us` microseconds; None if the matrices are not finite.
@@ -42,8 +77,7 @@ pub fn discretise(f: &StateMatrix, g: &DriveMatrix, dt_us: u64) -> Option<Discre
     let e = expm(&m)?;
     Some(Discretisation {
         dt_us,
-        ad: e.fixed_view::<N_STATES, N_STATES>(0, 0).into_owned(),
-        gd: e.fixed_view::<N_STATES, DRIVE>(0, N_STATES).into_owned(),
+        update: e.fixed_view::<N_STATES, AUGMENTED>(0, 0).into_owned(),
     })
 }
 
@@ -56,7 +90,10 @@ pub const CACHE_SLOTS: usize = 4;
 pub struct DiscretisationCache {
     f: StateMatrix,
     g: DriveMatrix,
-    slots: [Option<(u64, Discretisation)>; CACHE_SLOTS],
+    /// The period each slot holds (kept apart from the matrices so a lookup reads one cache line).
+    periods: [Option<u64>; CACHE_SLOTS],
+    last_used: [u64; CACHE_SLOTS],
+    entries: [Discretisation; CACHE_SLOTS],
     clock: u64,
     computed: u64,
 }
@@ -64,10 +101,16 @@ pub struct DiscretisationCache {
 impl DiscretisationCache {
     /// An empty cache for the continuous observer `(F, G)`, which must be finite.
     pub fn new(f: StateMatrix, g: DriveMatrix) -> Self {
+        let empty = Discretisation {
+            dt_us: 0,
+            update: SMatrix::zeros(),
+        };
         DiscretisationCache {
             f,
             g,
-            slots: [None, None, None, None],
+            periods: [None; CACHE_SLOTS],
+            last_used: [0; CACHE_SLOTS],
+            entries: std::array::from_fn(|_| empty.clone()),
             clock: 0,
             computed: 0,
         }
@@ -76,27 +119,21 @@ impl DiscretisationCache {
     /// The discretisation over `dt_us`, computed now if not cached.
     pub fn get(&mut self, dt_us: u64) -> &Discretisation {
         self.clock += 1;
-        let clock = self.clock;
-        let index = match self
-            .slots
-            .iter()
-            .position(|s| matches!(s, Some((_, d)) if d.dt_us == dt_us))
-        {
+        let index = match self.periods.iter().position(|&p| p == Some(dt_us)) {
             Some(i) => i,
             None => {
                 let i = (0..CACHE_SLOTS)
-                    .min_by_key(|&i| self.slots[i].as_ref().map_or(0, |(used, _)| *used))
+                    .min_by_key(|&i| self.last_used[i])
                     .expect("the cache has slots");
-                let d =
+                self.entries[i] =
                     discretise(&self.f, &self.g, dt_us).expect("the continuous observer is finite");
+                self.periods[i] = Some(dt_us);
                 self.computed += 1;
-                self.slots[i] = Some((clock, d));
                 i
             }
         };
-        let slot = self.slots[index].as_mut().expect("slot just filled");
-        slot.0 = clock;
-        &slot.1
+        self.last_used[index] = self.clock;
+        &self.entries[index]
     }
 
     /// How many discretisations have been computed (cache misses) so far.

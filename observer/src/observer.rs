@@ -9,10 +9,9 @@
 //! +-pi is seen as the small step it is.
 
 use crate::design::{Design, measured_or};
-use crate::discrete::{DRIVE, DiscretisationCache};
+use crate::discrete::{DiscretisationCache, DriveVector};
 use crate::model::{InputVector, StateVector, hover_state};
 use crate::state::{Channel, N_INPUTS, N_STATES, wrap_angle};
-use nalgebra::SVector;
 
 const YAW: usize = Channel::Yaw.index();
 
@@ -142,7 +141,7 @@ impl Observer {
                 }
                 let dy = self.deviation(y);
                 let du = u - self.ue;
-                let w = SVector::<f64, DRIVE>::from_fn(|i, _| {
+                let w = DriveVector::from_fn(|i, _| {
                     if i < N_INPUTS {
                         du[i]
                     } else {
@@ -150,7 +149,7 @@ impl Observer {
                     }
                 });
                 let d = self.cache.get(time_us - previous_us);
-                self.xhat = d.ad * self.xhat + d.gd * w;
+                self.xhat = d.advance(&self.xhat, &w);
                 // yaw enters nothing but itself and its innovation: a whole turn changes nothing
                 self.xhat[YAW] = wrap_angle(self.xhat[YAW]);
                 dy

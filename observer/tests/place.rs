@@ -43,7 +43,8 @@ fn independent_relative_error(a: &Mat<f64>, b: &Mat<f64>, k: &Mat<f64>, poles: &
     let n = a.nrows();
     let to_na = |m: &Mat<f64>| DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)]);
     let closed = to_na(a) - to_na(b) * to_na(k);
-    let eig: Vec<c64> = closed
+    let eig: Vec<c64> = nalgebra::Schur::try_new(closed, f64::EPSILON, 100_000)
+        .expect("nalgebra's Schur iteration converges")
         .complex_eigenvalues()
         .iter()
         .map(|z| c64::new(z.re, z.im))
@@ -187,22 +188,30 @@ fn both_methods_reach_the_same_optimum_and_improve_on_the_start() {
 }
 
 #[test]
-fn repeated_poles_up_to_rank_b_are_placed() {
+fn repeated_poles_up_to_rank_b_are_placed_semisimple() {
     let mut rng = StdRng::seed_from_u64(3);
     let (n, m) = (6, 3);
     let poles: Vec<c64> = [-1.0, -1.0, -1.0, -2.0, -2.0, -3.0]
         .map(|p| c64::new(p, 0.0))
         .to_vec();
-    let (a, b) = random_system(
-        &mut rng,
-        n,
-        m,
-        &[-1.0, -1.5, -2.0, -2.5, -3.0, -3.5].map(|p| c64::new(p, 0.0)),
-    );
+    let distinct = [-1.0, -1.5, -2.0, -2.5, -3.0, -3.5].map(|p| c64::new(p, 0.0));
+    let (a, b) = random_system(&mut rng, n, m, &distinct);
     let placed = place(a.as_ref(), b.as_ref(), &poles).unwrap();
-    // a pole of multiplicity k is perturbed like eps^(1/k) only if defective; the robust choice keeps
-    // it semisimple, so the error stays small
-    assert!(independent_relative_error(&a, &b, &placed.gain, &poles) < 1e-9);
+    // independent check: a pole of multiplicity k leaves exactly k singular values of
+    // A - B K - lambda I at zero (a semisimple eigenvalue, not a Jordan block)
+    let to_na = |m: &Mat<f64>| DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)]);
+    let closed = to_na(&a) - to_na(&b) * to_na(&placed.gain);
+    for (pole, multiplicity) in [(-1.0, 3), (-2.0, 2), (-3.0, 1)] {
+        let shifted = &closed - DMatrix::identity(n, n) * pole;
+        let mut sv: Vec<f64> = shifted.singular_values().iter().copied().collect();
+        sv.sort_by(f64::total_cmp);
+        let scale = closed.norm();
+        assert!(sv[multiplicity - 1] < 1e-12 * scale, "pole {pole}: {sv:?}");
+        assert!(
+            sv[multiplicity] > 1e-3 * scale,
+            "pole {pole} has multiplicity {multiplicity}: {sv:?}"
+        );
+    }
 }
 
 #[test]

@@ -41,7 +41,9 @@ fn check_answer(problem: &Value, answer: &Value) -> f64 {
     let b = to_matrix(&problem["B"]);
     let k = to_matrix(&answer["K"]);
     assert_eq!((k.nrows(), k.ncols()), (b.ncols(), a.nrows()));
-    let eig = (a - b * k).complex_eigenvalues();
+    let eig = nalgebra::Schur::try_new(a - b * k, f64::EPSILON, 100_000)
+        .expect("nalgebra's Schur iteration converges")
+        .complex_eigenvalues();
     let mut taken = vec![false; eig.len()];
     let mut worst = 0.0f64;
     for p in problem["poles"].as_array().unwrap().iter().map(pole_of) {

@@ -6,20 +6,25 @@
 //! where A is defective (as the quadrotor's chains of integrators are), unlike a rank test at
 //! computed eigenvalues.
 
-use faer::{Mat, MatRef, c64};
+use faer::{MatRef, c64};
 
 use super::PlaceError;
 
-/// Eigenvalues of A that no gain can move (empty when (A, B) is controllable).
+/// Eigenvalues of A that no gain can move (empty when (A, B) is controllable), given the full left
+/// singular vectors `u_b` of B and its numerical rank: the first step of the staircase.
 pub(super) fn uncontrollable_modes(
     a: MatRef<'_, f64>,
-    b: MatRef<'_, f64>,
+    u_b: MatRef<'_, f64>,
+    rank: usize,
 ) -> Result<Vec<c64>, PlaceError> {
     let n = a.nrows();
-    let scale = a.norm_l2().max(b.norm_l2()).max(f64::MIN_POSITIVE);
-    let tol = 10.0 * n as f64 * f64::EPSILON * scale;
-    let mut a_rest: Mat<f64> = a.to_owned();
-    let mut b_rest: Mat<f64> = b.to_owned();
+    let tol = 10.0 * n as f64 * f64::EPSILON * a.norm_l2().max(f64::MIN_POSITIVE);
+    if rank == n {
+        return Ok(Vec::new());
+    }
+    let rotated = u_b.transpose() * a * u_b;
+    let mut b_rest = rotated.submatrix(rank, 0, n - rank, rank).to_owned();
+    let mut a_rest = rotated.submatrix(rank, rank, n - rank, n - rank).to_owned();
     loop {
         let k = a_rest.nrows();
         if k == 0 {
@@ -52,22 +57,26 @@ pub(super) fn uncontrollable_modes(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::Mat;
+
+    fn modes(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> Vec<c64> {
+        let svd = b.svd().unwrap();
+        let s = svd.S().column_vector();
+        let rank = (0..s.nrows()).filter(|&i| s[i] > 1e-12).count();
+        uncontrollable_modes(a, svd.U(), rank).unwrap()
+    }
 
     #[test]
     fn chain_of_integrators_is_controllable_from_its_end() {
         let n = 5;
         let a = Mat::from_fn(n, n, |i, j| if j == i + 1 { 1.0 } else { 0.0 });
         let b = Mat::from_fn(n, 1, |i, _| if i == n - 1 { 1.0 } else { 0.0 });
-        assert!(
-            uncontrollable_modes(a.as_ref(), b.as_ref())
-                .unwrap()
-                .is_empty()
-        );
+        assert!(modes(a.as_ref(), b.as_ref()).is_empty());
         // from the start of the chain nothing downstream is reached
         let b = Mat::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
-        let modes = uncontrollable_modes(a.as_ref(), b.as_ref()).unwrap();
-        assert_eq!(modes.len(), n - 1);
-        assert!(modes.iter().all(|m| m.norm() < 1e-12));
+        let found = modes(a.as_ref(), b.as_ref());
+        assert_eq!(found.len(), n - 1);
+        assert!(found.iter().all(|m| m.norm() < 1e-12));
     }
 
     #[test]
@@ -90,8 +99,8 @@ mod tests {
         });
         let a = &t * &a0 * t.transpose();
         let b = &t * &b0;
-        let modes = uncontrollable_modes(a.as_ref(), b.as_ref()).unwrap();
-        assert_eq!(modes.len(), 1);
-        assert!((modes[0] - c64::new(-3.0, 0.0)).norm() < 1e-12, "{modes:?}");
+        let found = modes(a.as_ref(), b.as_ref());
+        assert_eq!(found.len(), 1);
+        assert!((found[0] - c64::new(-3.0, 0.0)).norm() < 1e-12, "{found:?}");
     }
 }

@@ -6,10 +6,12 @@
 //! ever formed. Each update replaces one column (KNV method 0) or two (Tits-Yang) by the exact
 //! maximiser of |det X| with the others fixed, so |det X| never decreases. The directions
 //! orthogonal to the fixed columns are the matching rows of X^-1, which is kept current by
-//! Sherman-Morrison-Woodbury updates and refreshed by an LU factorisation every sweep. Convergence
-//! is judged on the change of ln|det X| over a sweep, whatever the size of |det X|.
+//! Sherman-Morrison-Woodbury updates (whose determinant factor also tracks ln|det X|) and
+//! refreshed from an LU factorisation every few sweeps. Convergence is judged on the change of
+//! ln|det X| over a sweep, whatever the size of |det X|. The updates work in flat arrays with
+//! preallocated scratch space: only the QR of each admissible subspace and the LU refreshes go
+//! through faer.
 
-use faer::linalg::solvers::DenseSolveCore;
 use faer::prelude::*;
 use faer::{Mat, MatRef, c64};
 
@@ -54,6 +56,9 @@ enum Kernel {
     Complex(Basis<c64>),
 }
 
+/// Sweeps between two LU refreshes of X^-1 (the rank-two updates drift slowly).
+const REFRESH_EVERY: usize = 4;
+
 /// Chooses X for `A - B K = X Lambda X^-1`, given U1 (orthonormal complement of range(B)).
 pub(super) fn choose(
     a: MatRef<'_, f64>,
@@ -76,8 +81,9 @@ pub(super) fn choose(
         })
         .collect();
 
-    let mut state = Ascent::new(initial_columns(&kernels, n)?);
-    let mut log_det = state.refresh()?;
+    let mut state = Ascent::new(n, rank);
+    state.start(&kernels);
+    state.refresh()?;
     let mut iterations = 0;
     if rank == 1 {
         // every admissible subspace is a line: X is already determined
@@ -91,6 +97,7 @@ pub(super) fn choose(
         .collect();
     while iterations < options.max_iterations {
         iterations += 1;
+        let before = state.log_det;
         match (options.method, real.len()) {
             (Method::TitsYang, len) if len >= 2 => {
                 for (k, &i) in real.iter().enumerate() {
@@ -115,10 +122,10 @@ pub(super) fn choose(
                 state.update_complex_pair(columns[s], basis);
             }
         }
-        let next = state.refresh()?;
-        let gain = next - log_det;
-        log_det = next;
-        if gain < options.tolerance {
+        if iterations % REFRESH_EVERY == 0 {
+            state.refresh()?;
+        }
+        if state.log_det - before < options.tolerance {
             break;
         }
     }
@@ -139,124 +146,60 @@ fn real_kernel(k: &Kernel) -> &Basis<f64> {
 fn kernel(a: MatRef<'_, f64>, u1: MatRef<'_, f64>, lambda: c64, rank: usize) -> Kernel {
     let n = a.nrows();
     if lambda.im == 0.0 {
-        let shifted = Mat::from_fn(n, n, |i, j| {
-            a[(i, j)] - if i == j { lambda.re } else { 0.0 }
-        });
-        let space = u1.transpose() * &shifted;
+        let space = u1.transpose() * a - u1.transpose() * faer::Scale(lambda.re);
         let q = space.transpose().qr().compute_Q();
         Kernel::Real(Basis::from_mat(q.subcols(n - rank, rank)))
     } else {
-        let shifted = Mat::from_fn(n, n, |i, j| {
-            c64::new(a[(i, j)], 0.0) - if i == j { lambda } else { c64::new(0.0, 0.0) }
+        let space = Mat::from_fn(u1.ncols(), n, |i, j| {
+            let ua: f64 = (0..n).map(|k| u1[(k, i)] * a[(k, j)]).sum();
+            c64::new(ua, 0.0) - lambda * u1[(j, i)]
         });
-        let u1c = Mat::from_fn(u1.nrows(), u1.ncols(), |i, j| c64::new(u1[(i, j)], 0.0));
-        let space = u1c.transpose() * &shifted;
         let q = space.adjoint().qr().compute_Q();
         Kernel::Complex(Basis::from_mat(q.subcols(n - rank, rank)))
     }
 }
 
-/// Greedy start: each eigenvector as far as its subspace allows from the span of those before it,
-/// so that repeated poles get independent vectors and X starts well away from singular.
-fn initial_columns(kernels: &[Kernel], n: usize) -> Result<Mat<f64>, PlaceError> {
-    let mut x = Mat::<f64>::zeros(n, n);
-    let mut chosen = Mat::<f64>::zeros(n, n); // orthonormal basis of the columns chosen so far
-    let mut filled = 0;
-    for k in kernels {
-        match k {
-            Kernel::Real(basis) => {
-                let s = basis.as_mat();
-                let coef = s.transpose() * chosen.subcols(0, filled);
-                let residual = s - chosen.subcols(0, filled) * coef.transpose();
-                let v = top_right_singular_vector_real(residual.as_ref())?;
-                let col = s * &v;
-                let norm = col.norm_l2();
-                for i in 0..n {
-                    x[(i, filled)] = col[i] / norm;
-                }
-                push_orthonormal(&mut chosen, filled, x.col(filled));
-                filled += 1;
-            }
-            Kernel::Complex(basis) => {
-                let s = basis.as_mat();
-                let bc = Mat::from_fn(n, filled, |i, j| c64::new(chosen[(i, j)], 0.0));
-                let residual = s - &bc * (bc.transpose() * s);
-                let v = top_right_singular_vector_complex(residual.as_ref())?;
-                let col = s * &v;
-                let norm = col.norm_l2();
-                for i in 0..n {
-                    x[(i, filled)] = col[i].re / norm;
-                    x[(i, filled + 1)] = col[i].im / norm;
-                }
-                push_orthonormal(&mut chosen, filled, x.col(filled));
-                push_orthonormal(&mut chosen, filled + 1, x.col(filled + 1));
-                filled += 2;
-            }
-        }
-    }
-    Ok(x)
-}
-
-fn top_right_singular_vector_real(m: MatRef<'_, f64>) -> Result<Col<f64>, PlaceError> {
-    let svd = m
-        .thin_svd()
-        .map_err(|_| PlaceError::Numerical("SVD in the initial eigenvectors"))?;
-    Ok(svd.V().col(0).to_owned())
-}
-
-fn top_right_singular_vector_complex(m: MatRef<'_, c64>) -> Result<Col<c64>, PlaceError> {
-    let svd = m
-        .thin_svd()
-        .map_err(|_| PlaceError::Numerical("SVD in the initial eigenvectors"))?;
-    Ok(svd.V().col(0).to_owned())
-}
-
-/// Gram-Schmidt (twice, for orthogonality to machine precision) of `v` against `basis[.., ..k]`.
-fn push_orthonormal(basis: &mut Mat<f64>, k: usize, v: ColRef<'_, f64>) {
-    let mut w = v.to_owned();
-    for _ in 0..2 {
-        for j in 0..k {
-            let dot: f64 = (0..w.nrows()).map(|i| basis[(i, j)] * w[i]).sum();
-            for i in 0..w.nrows() {
-                w[i] -= dot * basis[(i, j)];
-            }
-        }
-    }
-    let norm = w.norm_l2();
-    for i in 0..w.nrows() {
-        basis[(i, k)] = if norm > 0.0 { w[i] / norm } else { 0.0 };
-    }
-}
-
-/// X (by columns) and X^-1 (by rows) during the ascent, in flat arrays so that every update is a
-/// few contiguous dot products and axpys; the scratch vectors are reused, not reallocated.
+/// X (by columns) and X^-1 (by rows) during the ascent, with ln|det X| and scratch space.
 struct Ascent {
     n: usize,
     /// X, column-major: column j is `x[j n .. (j + 1) n]`.
     x: Vec<f64>,
     /// X^-1, row-major: row i is `inv[i n .. (i + 1) n]`.
     inv: Vec<f64>,
-    q1: Vec<f64>,
-    q2: Vec<f64>,
+    /// ln|det X|.
+    log_det: f64,
+    scratch: Scratch,
+}
+
+/// Work vectors of length n (state) and r (rank of B), reused by every update.
+struct Scratch {
+    q: [Vec<f64>; 2],
     new: [Vec<f64>; 2],
     rows: [Vec<f64>; 2],
     w: Vec<[f64; 2]>,
+    coef: [Vec<f64>; 4],
+    plane: [Vec<f64>; 4],
+    ccoef: [Vec<c64>; 4],
 }
 
 impl Ascent {
-    fn new(x: Mat<f64>) -> Self {
-        let n = x.nrows();
-        let flat = (0..n * n).map(|k| x[(k % n, k / n)]).collect();
-        let v = || vec![0.0; n];
+    fn new(n: usize, rank: usize) -> Self {
+        let v = |len: usize| vec![0.0; len];
+        let c = |len: usize| vec![c64::new(0.0, 0.0); len];
         Ascent {
             n,
-            x: flat,
-            inv: v().repeat(n),
-            q1: v(),
-            q2: v(),
-            new: [v(), v()],
-            rows: [v(), v()],
-            w: vec![[0.0; 2]; n],
+            x: v(n * n),
+            inv: v(n * n),
+            log_det: 0.0,
+            scratch: Scratch {
+                q: [v(n), v(n)],
+                new: [v(n), v(n)],
+                rows: [v(n), v(n)],
+                w: vec![[0.0; 2]; n],
+                coef: [v(rank), v(rank), v(rank), v(rank)],
+                plane: [v(rank), v(rank), v(rank), v(rank)],
+                ccoef: [c(rank), c(rank), c(rank), c(rank)],
+            },
         }
     }
 
@@ -266,64 +209,122 @@ impl Ascent {
         Mat::from_fn(n, n, |i, j| self.x[j * n + i])
     }
 
-    /// Recomputes X^-1 from an LU factorisation and returns ln|det X|.
-    fn refresh(&mut self) -> Result<f64, PlaceError> {
+    /// Greedy start: each eigenvector as far as its subspace allows from the span of those before
+    /// it (the dominant right singular vector of the subspace's part orthogonal to them, by a few
+    /// power steps from its largest column), so that repeated poles get independent vectors and X
+    /// starts well away from singular.
+    fn start(&mut self, kernels: &[Kernel]) {
         let n = self.n;
-        let lu = Mat::from_fn(n, n, |i, j| self.x[j * n + i]).partial_piv_lu();
+        let mut chosen = vec![0.0; n * n]; // orthonormal basis of the columns so far, by columns
+        let mut filled = 0;
+        for k in kernels {
+            match k {
+                Kernel::Real(s) => {
+                    let w = orthogonal_part(s, &chosen, filled);
+                    let v = dominant_right_vector(&w, n, s.cols);
+                    let column = &mut self.x[filled * n..(filled + 1) * n];
+                    s.combine_into(&v, column);
+                    normalise(column);
+                    push_orthonormal(
+                        &mut chosen,
+                        n,
+                        filled,
+                        &self.x[filled * n..(filled + 1) * n],
+                    );
+                    filled += 1;
+                }
+                Kernel::Complex(s) => {
+                    let w = orthogonal_part(s, &chosen, filled);
+                    let v = complex_start(&w, n, s.cols);
+                    let norm = (0..n)
+                        .map(|r| s.row_dot(r, &v).norm_sqr())
+                        .sum::<f64>()
+                        .sqrt();
+                    for r in 0..n {
+                        let z = s.row_dot(r, &v) / norm;
+                        self.x[filled * n + r] = z.re;
+                        self.x[(filled + 1) * n + r] = z.im;
+                    }
+                    for col in [filled, filled + 1] {
+                        push_orthonormal(&mut chosen, n, col, &self.x[col * n..(col + 1) * n]);
+                    }
+                    filled += 2;
+                }
+            }
+        }
+    }
+
+    /// Recomputes X^-1 and ln|det X| from an LU factorisation.
+    fn refresh(&mut self) -> Result<(), PlaceError> {
+        let n = self.n;
+        let lu = MatRef::from_column_major_slice(&self.x, n, n).partial_piv_lu();
         let u = lu.U();
         let log_det: f64 = (0..n).map(|i| u[(i, i)].abs().ln()).sum();
         if !log_det.is_finite() {
             return Err(PlaceError::DependentEigenvectors);
         }
-        let inv = lu.inverse();
-        for i in 0..n {
-            for j in 0..n {
-                self.inv[i * n + j] = inv[(i, j)];
-            }
+        // X^-T, column-major, is X^-1 row-major
+        let inv_t = lu.solve_transpose(Mat::<f64>::identity(n, n));
+        for j in 0..n {
+            self.inv[j * n..(j + 1) * n].copy_from_slice(
+                inv_t
+                    .col(j)
+                    .try_as_col_major()
+                    .expect("owned column")
+                    .as_slice(),
+            );
         }
-        Ok(log_det)
+        self.log_det = log_det;
+        Ok(())
     }
 
-    /// Sets q1, q2 to an orthonormal pair spanning the directions orthogonal to all columns of X
-    /// but `i` and `j`.
+    /// Sets `scratch.q` to an orthonormal pair spanning the directions orthogonal to all columns
+    /// of X but `i` and `j` (rows i and j of X^-1).
     fn complement_pair(&mut self, i: usize, j: usize) {
         let n = self.n;
-        self.q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
-        self.q2.copy_from_slice(&self.inv[j * n..(j + 1) * n]);
-        normalise(&mut self.q1);
+        let [q1, q2] = &mut self.scratch.q;
+        q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
+        q2.copy_from_slice(&self.inv[j * n..(j + 1) * n]);
+        normalise(q1);
         for _ in 0..2 {
-            let d = dot(&self.q1, &self.q2);
-            axpy(-d, &self.q1, &mut self.q2);
+            let d = dot(q1, q2);
+            axpy(-d, q1, q2);
         }
-        normalise(&mut self.q2);
+        normalise(q2);
     }
 
     /// KNV method 0: column `i` becomes the unit vector of S closest to the dual direction.
     fn update_real_column(&mut self, i: usize, s: &Basis<f64>) {
         let n = self.n;
-        self.q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
-        normalise(&mut self.q1);
-        let mut coef = s.project(&self.q1);
-        if norm(&coef) <= f64::EPSILON {
+        let sc = &mut self.scratch;
+        sc.q[0].copy_from_slice(&self.inv[i * n..(i + 1) * n]);
+        normalise(&mut sc.q[0]);
+        let coef = &mut sc.coef[0];
+        s.project_into(&sc.q[0], coef);
+        if norm(coef) <= f64::EPSILON {
             return;
         }
-        normalise(&mut coef);
-        s.combine_into(&coef, &mut self.new[0]);
+        normalise(coef);
+        s.combine_into(coef, &mut sc.new[0]);
         self.replace(&[i]);
     }
 
     /// Tits-Yang real pair: columns `i`, `j` maximise det([q1 q2]^T [x_i x_j]) = a^T M b over unit
-    /// a, b, with `M = S_i^T (q1 q2^T - q2 q1^T) S_j`, a rank-two matrix whose top singular pair is
-    /// found in the plane of its factors.
+    /// a, b, with `M = S_i^T (q1 q2^T - q2 q1^T) S_j = [a1, -a2] [b2, b1]^T` (`a = S_i^T q`,
+    /// `b = S_j^T q`), a rank-two matrix whose top singular pair is found in the plane of its factors.
     fn update_real_pair(&mut self, i: usize, si: &Basis<f64>, j: usize, sj: &Basis<f64>) {
         self.complement_pair(i, j);
-        let (a1, a2) = (si.project(&self.q1), si.project(&self.q2));
-        let (b1, b2) = (sj.project(&self.q1), sj.project(&self.q2));
-        // M = [a1, -a2] [b2, b1]^T
-        let neg_a2: Vec<f64> = a2.iter().map(|v| -v).collect();
-        let (pa, ra) = thin_qr2(&a1, &neg_a2);
-        let (pb, rb) = thin_qr2(&b2, &b1);
-        // core = ra rb^T (2 x 2); M = pa core pb^T
+        let sc = &mut self.scratch;
+        let [a1, a2, b1, b2] = &mut sc.coef;
+        si.project_into(&sc.q[0], a1);
+        si.project_into(&sc.q[1], a2);
+        sj.project_into(&sc.q[0], b1);
+        sj.project_into(&sc.q[1], b2);
+        a2.iter_mut().for_each(|v| *v = -*v);
+        let [pa0, pa1, pb0, pb1] = &mut sc.plane;
+        let ra = thin_qr2(a1, a2, pa0, pa1);
+        let rb = thin_qr2(b2, b1, pb0, pb1);
+        // core = ra rb^T (2 x 2); M = [pa0 pa1] core [pb0 pb1]^T
         let core = [
             [
                 ra[0][0] * rb[0][0] + ra[0][1] * rb[0][1],
@@ -337,20 +338,19 @@ impl Ascent {
         let Some((u, v)) = top_singular_pair_2x2(core) else {
             return;
         };
-        let mut coef_i: Vec<f64> = (0..si.cols)
-            .map(|r| pa[0][r] * u[0] + pa[1][r] * u[1])
-            .collect();
-        let mut coef_j: Vec<f64> = (0..sj.cols)
-            .map(|r| pb[0][r] * v[0] + pb[1][r] * v[1])
-            .collect();
-        if norm(&coef_i) <= f64::EPSILON || norm(&coef_j) <= f64::EPSILON {
+        // the coefficients overwrite a1 and b1, no longer needed
+        for r in 0..a1.len() {
+            a1[r] = pa0[r] * u[0] + pa1[r] * u[1];
+            b1[r] = pb0[r] * v[0] + pb1[r] * v[1];
+        }
+        if norm(a1) <= f64::EPSILON || norm(b1) <= f64::EPSILON {
             return;
         }
-        normalise(&mut coef_i);
-        normalise(&mut coef_j);
-        let [new_i, new_j] = &mut self.new;
-        si.combine_into(&coef_i, new_i);
-        sj.combine_into(&coef_j, new_j);
+        normalise(a1);
+        normalise(b1);
+        let [new_i, new_j] = &mut sc.new;
+        si.combine_into(a1, new_i);
+        sj.combine_into(b1, new_j);
         self.replace(&[i, j]);
     }
 
@@ -363,83 +363,87 @@ impl Ascent {
             return;
         }
         self.complement_pair(c, c + 1);
-        let p1 = s.project(&self.q1);
-        let p2 = s.project(&self.q2);
-        let w1: Vec<c64> = p1.iter().map(|v| v.conj()).collect();
-        let w2: Vec<c64> = p2.iter().map(|v| v.conj()).collect();
-        let basis = orthonormal_pair_complex(&w1, &w2);
-        // K2[a][b] = w_a^H K w_b, with w^H conj(p1) = conj(p1^T w) and p2^T w
+        let sc = &mut self.scratch;
+        let [p1, p2, w0, w1] = &mut sc.ccoef;
+        s.project_real_into(&sc.q[0], p1);
+        s.project_real_into(&sc.q[1], p2);
+        let planar = orthonormal_conjugate_pair(p1, p2, w0, w1);
+        // K2[a][b] = w_a^H K w_b, with w^H conj(p1) = conj(p1^T w)
         let k_entry = |wa: &[c64], wb: &[c64]| {
-            let t1 = cdot_t(&p1, wa).conj() * cdot_t(&p2, wb);
-            let t2 = cdot_t(&p2, wa).conj() * cdot_t(&p1, wb);
+            let t1 = cdot_t(p1, wa).conj() * cdot_t(p2, wb);
+            let t2 = cdot_t(p2, wa).conj() * cdot_t(p1, wb);
             (t1 - t2) / c64::new(0.0, 2.0)
         };
-        let e: Vec<c64> = match &basis {
-            [Some(b0), Some(b1)] => {
-                let k00 = k_entry(b0, b0).re;
-                let k11 = k_entry(b1, b1).re;
-                let k01 = k_entry(b0, b1);
-                let e = dominant_eigenvector_hermitian_2x2(k00, k01, k11);
-                b0.iter()
-                    .zip(b1)
-                    .map(|(x0, x1)| *x0 * e[0] + *x1 * e[1])
-                    .collect()
+        match planar {
+            2 => {
+                let e = dominant_eigenvector_hermitian_2x2(
+                    k_entry(w0, w0).re,
+                    k_entry(w0, w1),
+                    k_entry(w1, w1).re,
+                );
+                w0.iter_mut()
+                    .zip(w1.iter())
+                    .for_each(|(x0, x1)| *x0 = *x0 * e[0] + *x1 * e[1]);
             }
-            [Some(b0), None] => b0.clone(),
+            1 => {}
             _ => return,
-        };
-        let [new_re, new_im] = &mut self.new;
-        for (r, (re, im)) in new_re.iter_mut().zip(new_im.iter_mut()).enumerate() {
-            let v: c64 = (0..s.cols).map(|k| s.data[k * s.rows + r] * e[k]).sum();
-            (*re, *im) = (v.re, v.im);
+        }
+        let [new_re, new_im] = &mut sc.new;
+        for r in 0..self.n {
+            let v = s.row_dot(r, w0);
+            new_re[r] = v.re;
+            new_im[r] = v.im;
         }
         self.replace(&[c, c + 1]);
     }
 
-    /// Replaces columns `cols` of X by `self.new[..]` and updates X^-1 by Sherman-Morrison-Woodbury:
-    /// `(X + D E^T)^-1 = X^-1 - W (I + E^T W)^-1 E^T X^-1` with `W = X^-1 D`.
+    /// Replaces columns `cols` of X by `scratch.new[..]`, updates X^-1 by Sherman-Morrison-Woodbury,
+    /// `(X + D E^T)^-1 = X^-1 - W (I + E^T W)^-1 E^T X^-1` with `W = X^-1 D`, and ln|det X| by
+    /// `ln|det(I + E^T W)|`.
     fn replace(&mut self, cols: &[usize]) {
         let n = self.n;
         let k = cols.len();
-        // D's columns, in place of the new ones (restored below)
-        for (c, &col) in cols.iter().enumerate() {
-            axpy(-1.0, &self.x[col * n..(col + 1) * n], &mut self.new[c]);
+        let sc = &mut self.scratch;
+        // D's columns, in place of the new ones (added back to X below)
+        for (new, &col) in sc.new.iter_mut().zip(cols) {
+            axpy(-1.0, &self.x[col * n..(col + 1) * n], new);
         }
-        for (r, w) in self.w.iter_mut().enumerate() {
+        for (r, w) in sc.w.iter_mut().enumerate() {
             let row = &self.inv[r * n..(r + 1) * n];
-            for (wc, d) in w.iter_mut().zip(&self.new[..k]) {
+            for (wc, d) in w.iter_mut().zip(&sc.new[..k]) {
                 *wc = dot(row, d);
             }
         }
-        // T = I + E^T W (k x k); rows of T^-1 E^T X^-1 into self.rows
-        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + self.w[cols[a]][b];
-        let t_inv = if k == 1 {
-            [[1.0 / t(0, 0), 0.0], [0.0, 0.0]]
+        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + sc.w[cols[a]][b];
+        let (det, t_inv) = if k == 1 {
+            (t(0, 0), [[1.0 / t(0, 0), 0.0], [0.0, 0.0]])
         } else {
             let det = t(0, 0) * t(1, 1) - t(0, 1) * t(1, 0);
-            [
-                [t(1, 1) / det, -t(0, 1) / det],
-                [-t(1, 0) / det, t(0, 0) / det],
-            ]
+            (
+                det,
+                [
+                    [t(1, 1) / det, -t(0, 1) / det],
+                    [-t(1, 0) / det, t(0, 0) / det],
+                ],
+            )
         };
-        for (target, t_row) in self.rows[..k].iter_mut().zip(&t_inv) {
+        // rows of T^-1 E^T X^-1
+        for (target, t_row) in sc.rows[..k].iter_mut().zip(&t_inv) {
             target.fill(0.0);
             for (&coef, &col) in t_row.iter().zip(cols) {
                 axpy(coef, &self.inv[col * n..(col + 1) * n], target);
             }
         }
-        for (r, w) in self.w.iter().enumerate() {
+        for (r, w) in sc.w.iter().enumerate() {
             let row = &mut self.inv[r * n..(r + 1) * n];
-            for (wc, r) in w.iter().zip(&self.rows[..k]) {
-                axpy(-wc, r, row);
+            for (wc, rr) in w.iter().zip(&sc.rows[..k]) {
+                axpy(-wc, rr, row);
             }
         }
-        for (c, &col) in cols.iter().enumerate() {
-            let column = &mut self.x[col * n..(col + 1) * n];
-            for (x, d) in column.iter_mut().zip(&self.new[c]) {
-                *x += d;
-            }
+        for (d, &col) in sc.new.iter().zip(cols) {
+            axpy(1.0, d, &mut self.x[col * n..(col + 1) * n]);
         }
+        self.log_det += det.abs().ln();
     }
 }
 
@@ -460,19 +464,17 @@ impl<T: Copy + faer::traits::ComplexField> Basis<T> {
         }
     }
 
-    fn as_mat(&self) -> MatRef<'_, T> {
-        MatRef::from_column_major_slice(&self.data, self.rows, self.cols)
-    }
-
     fn col(&self, c: usize) -> &[T] {
         &self.data[c * self.rows..(c + 1) * self.rows]
     }
 }
 
 impl Basis<f64> {
-    /// `S^T q`.
-    fn project(&self, q: &[f64]) -> Vec<f64> {
-        (0..self.cols).map(|c| dot(self.col(c), q)).collect()
+    /// `out = S^T q`.
+    fn project_into(&self, q: &[f64], out: &mut [f64]) {
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = dot(self.col(c), q);
+        }
     }
 
     /// `out = S a`.
@@ -485,20 +487,175 @@ impl Basis<f64> {
 }
 
 impl Basis<c64> {
-    /// `S^T q` (no conjugation) for a real q.
-    fn project(&self, q: &[f64]) -> Vec<c64> {
-        (0..self.cols)
-            .map(|c| self.col(c).iter().zip(q).map(|(s, q)| s * q).sum())
-            .collect()
+    /// `out = S^T q` (no conjugation) for a real q.
+    fn project_real_into(&self, q: &[f64], out: &mut [c64]) {
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = self.col(c).iter().zip(q).map(|(s, q)| s * q).sum();
+        }
     }
+
+    /// Entry `r` of `S a`.
+    fn row_dot(&self, r: usize, a: &[c64]) -> c64 {
+        (0..self.cols)
+            .map(|c| self.data[c * self.rows + r] * a[c])
+            .sum()
+    }
+}
+
+/// A real or complex matrix entry, for the routines shared by both kinds of subspace.
+trait Entry:
+    Copy + std::ops::Mul<Output = Self> + std::ops::Sub<Output = Self> + std::iter::Sum
+{
+    const ZERO: Self;
+    const ONE: Self;
+    fn conj(self) -> Self;
+    fn abs2(self) -> f64;
+    fn scale(self, s: f64) -> Self;
+}
+
+impl Entry for f64 {
+    const ZERO: f64 = 0.0;
+    const ONE: f64 = 1.0;
+    fn conj(self) -> f64 {
+        self
+    }
+    fn abs2(self) -> f64 {
+        self * self
+    }
+    fn scale(self, s: f64) -> f64 {
+        self * s
+    }
+}
+
+impl Entry for c64 {
+    const ZERO: c64 = c64::new(0.0, 0.0);
+    const ONE: c64 = c64::new(1.0, 0.0);
+    fn conj(self) -> c64 {
+        c64::conj(&self)
+    }
+    fn abs2(self) -> f64 {
+        self.norm_sqr()
+    }
+    fn scale(self, s: f64) -> c64 {
+        self * s
+    }
+}
+
+/// The n x r column-major basis `s` with each column made orthogonal to the first `filled`
+/// columns of the real orthonormal `chosen`.
+fn orthogonal_part<T: Entry>(s: &Basis<T>, chosen: &[f64], filled: usize) -> Vec<T> {
+    let n = s.rows;
+    let mut w = s.data.clone();
+    for col in w.chunks_exact_mut(n) {
+        for basis in chosen[..filled * n].chunks_exact(n) {
+            let d: T = col.iter().zip(basis).map(|(x, b)| x.scale(*b)).sum();
+            col.iter_mut()
+                .zip(basis)
+                .for_each(|(x, b)| *x = *x - d.scale(*b));
+        }
+    }
+    w
+}
+
+/// Approximate dominant right singular vector of the n x r column-major `w`: a few power steps on
+/// `w^H w` from the unit vector of its largest column (which alone gives `|w v| >= |w|_F / sqrt(r)`).
+fn dominant_right_vector<T: Entry>(w: &[T], n: usize, r: usize) -> Vec<T> {
+    let col_norm = |c: usize| w[c * n..(c + 1) * n].iter().map(|x| x.abs2()).sum::<f64>();
+    let best = (0..r)
+        .max_by(|&a, &b| col_norm(a).total_cmp(&col_norm(b)))
+        .expect("a subspace has a column");
+    let mut v = vec![T::ZERO; r];
+    v[best] = T::ONE;
+    let mut wv = vec![T::ZERO; n];
+    for _ in 0..3 {
+        for (row, out) in wv.iter_mut().enumerate() {
+            *out = (0..r).map(|c| w[c * n + row] * v[c]).sum();
+        }
+        for (c, out) in v.iter_mut().enumerate() {
+            *out = w[c * n..(c + 1) * n]
+                .iter()
+                .zip(&wv)
+                .map(|(x, y)| x.conj() * *y)
+                .sum();
+        }
+        let norm = v.iter().map(|x| x.abs2()).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            break;
+        }
+        v.iter_mut().for_each(|x| *x = x.scale(1.0 / norm));
+    }
+    v
+}
+
+/// Start of a complex pair: its two columns are Re x and Im x, so what counts is the area that
+/// the real and imaginary parts of `y = W a` span, not |y| (a real vector times a phase has the
+/// largest |y| a real subspace offers and no area at all). The best of the dominant vector and a
+/// few coefficient vectors with generic phases, by that area.
+fn complex_start(w: &[c64], n: usize, r: usize) -> Vec<c64> {
+    let area = |a: &[c64]| {
+        let y: Vec<c64> = (0..n)
+            .map(|row| (0..r).map(|c| w[c * n + row] * a[c]).sum())
+            .collect();
+        let s: f64 = y.iter().map(|z| z.norm_sqr()).sum();
+        let t: c64 = y.iter().map(|z| z * z).sum();
+        s * s - t.norm_sqr()
+    };
+    let phased = |phi: f64| -> Vec<c64> {
+        (0..r)
+            .map(|c| c64::from_polar(1.0 / (r as f64).sqrt(), phi * c as f64))
+            .collect()
+    };
+    let candidates = [
+        dominant_right_vector(w, n, r),
+        phased(0.7),
+        phased(1.9),
+        phased(2.6),
+    ];
+    candidates
+        .into_iter()
+        .max_by(|a, b| area(a).total_cmp(&area(b)))
+        .expect("candidates")
+}
+
+/// Gram-Schmidt (twice, for orthogonality to machine precision) of `v` against the first `k`
+/// columns of the column-major n x n `basis`, stored as its column `k`.
+fn push_orthonormal(basis: &mut [f64], n: usize, k: usize, v: &[f64]) {
+    let (done, rest) = basis.split_at_mut(k * n);
+    let target = &mut rest[..n];
+    target.copy_from_slice(v);
+    for _ in 0..2 {
+        for j in 0..k {
+            let b = &done[j * n..(j + 1) * n];
+            let d = dot(b, target);
+            axpy(-d, b, target);
+        }
+    }
+    let norm = norm(target);
+    target
+        .iter_mut()
+        .for_each(|x| *x = if norm > 0.0 { *x / norm } else { 0.0 });
+}
+
+/// `a . b` with four partial sums, so short products are not one long dependency chain.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ac.zip(bc) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
     y.iter_mut().zip(x).for_each(|(y, x)| *y += alpha * x);
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 fn norm(a: &[f64]) -> f64 {
@@ -517,35 +674,28 @@ fn cdot_t(p: &[c64], w: &[c64]) -> c64 {
     p.iter().zip(w).map(|(a, b)| a * b).sum()
 }
 
-/// Thin QR of the two columns `[c0, c1]`: returns the orthonormal factor (as two rows, a zero row
-/// where the columns span only a line) and the 2 x 2 upper-triangular R.
-fn thin_qr2(c0: &[f64], c1: &[f64]) -> ([Vec<f64>; 2], [[f64; 2]; 2]) {
+/// Thin QR of the two columns `[c0, c1]` into the orthonormal `q0`, `q1` (zero where the columns
+/// span only a line); returns the 2 x 2 upper-triangular R.
+fn thin_qr2(c0: &[f64], c1: &[f64], q0: &mut [f64], q1: &mut [f64]) -> [[f64; 2]; 2] {
     let r00 = norm(c0);
-    let q0: Vec<f64> = if r00 > 0.0 {
-        c0.iter().map(|v| v / r00).collect()
-    } else {
-        vec![0.0; c0.len()]
-    };
-    let mut rest = c1.to_vec();
+    for (q, c) in q0.iter_mut().zip(c0) {
+        *q = if r00 > 0.0 { c / r00 } else { 0.0 };
+    }
+    q1.copy_from_slice(c1);
     let mut r01 = 0.0;
     for _ in 0..2 {
-        let d = dot(&q0, &rest);
+        let d = dot(q0, q1);
         r01 += d;
-        rest.iter_mut().zip(&q0).for_each(|(b, a)| *b -= d * a);
+        axpy(-d, q0, q1);
     }
-    let r11 = norm(&rest);
-    let scale = r00.max(norm(c1)).max(f64::MIN_POSITIVE);
-    let q1: Vec<f64> = if r11 > 64.0 * f64::EPSILON * scale {
-        rest.iter().map(|v| v / r11).collect()
+    let mut r11 = norm(q1);
+    if r11 > 64.0 * f64::EPSILON * r00.max(norm(c1)).max(f64::MIN_POSITIVE) {
+        q1.iter_mut().for_each(|v| *v /= r11);
     } else {
-        vec![0.0; c1.len()]
-    };
-    let r11 = if q1.iter().any(|v| *v != 0.0) {
-        r11
-    } else {
-        0.0
-    };
-    ([q0, q1], [[r00, r01], [0.0, r11]])
+        q1.fill(0.0);
+        r11 = 0.0;
+    }
+    [[r00, r01], [0.0, r11]]
 }
 
 /// Leading left and right singular vectors of a 2 x 2 matrix, or None when it is zero.
@@ -595,29 +745,31 @@ fn dominant_eigenvector_hermitian_2x2(a: f64, b: c64, d: f64) -> [c64; 2] {
     [e[0] / n, e[1] / n]
 }
 
-/// Orthonormal basis of span{w1, w2} (complex), each vector None where the span is smaller.
-fn orthonormal_pair_complex(w1: &[c64], w2: &[c64]) -> [Option<Vec<c64>>; 2] {
+/// Orthonormal basis `w0`, `w1` of span{conj(p1), conj(p2)}; returns its dimension (0, 1 or 2).
+fn orthonormal_conjugate_pair(p1: &[c64], p2: &[c64], w0: &mut [c64], w1: &mut [c64]) -> usize {
     let cnorm = |v: &[c64]| v.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
-    let scale = cnorm(w1).max(cnorm(w2));
+    let scale = cnorm(p1).max(cnorm(p2));
     if scale <= f64::MIN_POSITIVE {
-        return [None, None];
+        return 0;
     }
-    let (first, second) = if cnorm(w1) >= cnorm(w2) {
-        (w1, w2)
+    let (first, second) = if cnorm(p1) >= cnorm(p2) {
+        (p1, p2)
     } else {
-        (w2, w1)
+        (p2, p1)
     };
     let n0 = cnorm(first);
-    let b0: Vec<c64> = first.iter().map(|z| z / n0).collect();
-    let mut rest = second.to_vec();
+    w0.iter_mut()
+        .zip(first)
+        .for_each(|(w, p)| *w = p.conj() / n0);
+    w1.iter_mut().zip(second).for_each(|(w, p)| *w = p.conj());
     for _ in 0..2 {
-        let d: c64 = b0.iter().zip(&rest).map(|(a, b)| a.conj() * b).sum();
-        rest.iter_mut().zip(&b0).for_each(|(r, a)| *r -= d * a);
+        let d: c64 = w0.iter().zip(w1.iter()).map(|(a, b)| a.conj() * b).sum();
+        w1.iter_mut().zip(w0.iter()).for_each(|(r, a)| *r -= d * a);
     }
-    let n1 = cnorm(&rest);
+    let n1 = cnorm(w1);
     if n1 <= 64.0 * f64::EPSILON * scale {
-        return [Some(b0), None];
+        return 1;
     }
-    let b1 = rest.iter().map(|z| z / n1).collect();
-    [Some(b0), Some(b1)]
+    w1.iter_mut().for_each(|z| *z /= n1);
+    2
 }

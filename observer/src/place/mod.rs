@@ -223,7 +223,7 @@ pub fn place_with(
         return Err(PlaceError::ZeroInput);
     }
     check_multiplicity(&slots, rank)?;
-    let modes = controllability::uncontrollable_modes(a, b)?;
+    let modes = controllability::uncontrollable_modes(a, svd.U(), rank)?;
     if !modes.is_empty() {
         return Err(PlaceError::Uncontrollable { modes });
     }
@@ -406,30 +406,30 @@ fn block_diagonal(slots: &[Slot], n: usize) -> Mat<f64> {
 }
 
 /// Condition number of the complex eigenvector matrix, each column scaled to unit norm.
+///
+/// A pair's columns `[v, conj v]`, `v = (xr + i xi) / nu`, equal `[xr, xi] (sqrt 2 / nu) U` with the
+/// unitary `U = [[1, 1], [i, -i]] / sqrt 2`, so the complex matrix has the singular values of the real
+/// X with each pair's columns scaled by `sqrt 2 / nu`: a real SVD suffices.
 fn eigenvector_condition(x: &Mat<f64>, slots: &[Slot]) -> Result<f64, PlaceError> {
     let n = x.nrows();
-    let mut xc = Mat::<c64>::zeros(n, n);
+    let mut scaled = x.clone();
     let mut col = 0;
     for slot in slots {
-        match slot {
-            Slot::Real(_) => {
-                let norm = x.col(col).norm_l2();
-                for i in 0..n {
-                    xc[(i, col)] = c64::new(x[(i, col)] / norm, 0.0);
-                }
-            }
-            Slot::Complex(_) => {
-                let norm = x.subcols(col, 2).norm_l2();
-                for i in 0..n {
-                    let v = c64::new(x[(i, col)], x[(i, col + 1)]) / norm;
-                    xc[(i, col)] = v;
-                    xc[(i, col + 1)] = v.conj();
-                }
+        let width = slot.width();
+        let nu = x.subcols(col, width).norm_l2();
+        let factor = if width == 1 {
+            1.0 / nu
+        } else {
+            std::f64::consts::SQRT_2 / nu
+        };
+        for c in col..col + width {
+            for i in 0..n {
+                scaled[(i, c)] *= factor;
             }
         }
-        col += slot.width();
+        col += width;
     }
-    let sv = xc
+    let sv = scaled
         .singular_values()
         .map_err(|_| PlaceError::Numerical("SVD of the eigenvector matrix"))?;
     Ok(sv[0] / sv[n - 1])
