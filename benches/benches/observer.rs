@@ -168,3 +168,42 @@ fn place_n12_m3(bencher: Bencher) {
         black_box(place(black_box(a.as_ref()), black_box(b.as_ref()), &poles).unwrap())
     });
 }
+
+/// The dense faer calls one n = 12 placement makes, alone: the floor under `place_n12_m3`.
+#[divan::bench_group]
+mod faer_at_n12 {
+    use super::*;
+
+    fn matrix(rows: usize, cols: usize) -> Mat<f64> {
+        let mut rng = StdRng::seed_from_u64(2);
+        Mat::from_fn(rows, cols, |_, _| rng.random_range(-1.0..1.0))
+    }
+
+    /// Eigenvalues of a 12 x 12 (the check of the achieved poles).
+    #[divan::bench]
+    fn eigenvalues_12x12(bencher: Bencher) {
+        let m = matrix(12, 12);
+        bencher.bench_local(|| black_box(m.eigenvalues().unwrap()));
+    }
+
+    /// Singular values of a 12 x 12 (the eigenvector condition number).
+    #[divan::bench]
+    fn singular_values_12x12(bencher: Bencher) {
+        let m = matrix(12, 12);
+        bencher.bench_local(|| black_box(m.singular_values().unwrap()));
+    }
+
+    /// QR of a 12 x 9 with its full Q (one admissible subspace, once per pole).
+    #[divan::bench]
+    fn qr_with_q_12x9(bencher: Bencher) {
+        let m = matrix(12, 9);
+        bencher.bench_local(|| black_box(m.qr().compute_Q()));
+    }
+
+    /// LU of a 12 x 12 (a refresh of X^-1, and the gain).
+    #[divan::bench]
+    fn lu_12x12(bencher: Bencher) {
+        let m = matrix(12, 12);
+        bencher.bench_local(|| black_box(m.partial_piv_lu()));
+    }
+}

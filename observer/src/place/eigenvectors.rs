@@ -176,7 +176,6 @@ struct Scratch {
     q: [Vec<f64>; 2],
     new: [Vec<f64>; 2],
     rows: [Vec<f64>; 2],
-    w: Vec<[f64; 2]>,
     coef: [Vec<f64>; 4],
     plane: [Vec<f64>; 4],
     ccoef: [Vec<c64>; 4],
@@ -195,7 +194,6 @@ impl Ascent {
                 q: [v(n), v(n)],
                 new: [v(n), v(n)],
                 rows: [v(n), v(n)],
-                w: vec![[0.0; 2]; n],
                 coef: [v(rank), v(rank), v(rank), v(rank)],
                 plane: [v(rank), v(rank), v(rank), v(rank)],
                 ccoef: [c(rank), c(rank), c(rank), c(rank)],
@@ -408,39 +406,35 @@ impl Ascent {
         for (new, &col) in sc.new.iter_mut().zip(cols) {
             axpy(-1.0, &self.x[col * n..(col + 1) * n], new);
         }
-        for (r, w) in sc.w.iter_mut().enumerate() {
-            let row = &self.inv[r * n..(r + 1) * n];
-            for (wc, d) in w.iter_mut().zip(&sc.new[..k]) {
-                *wc = dot(row, d);
-            }
-        }
-        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + sc.w[cols[a]][b];
+        // T = I + E^T W needs W's rows at the replaced columns only
+        let w_at = |row: usize, c: usize| dot(&self.inv[row * n..(row + 1) * n], &sc.new[c]);
+        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + w_at(cols[a], b);
         let (det, t_inv) = if k == 1 {
             (t(0, 0), [[1.0 / t(0, 0), 0.0], [0.0, 0.0]])
         } else {
-            let det = t(0, 0) * t(1, 1) - t(0, 1) * t(1, 0);
-            (
-                det,
-                [
-                    [t(1, 1) / det, -t(0, 1) / det],
-                    [-t(1, 0) / det, t(0, 0) / det],
-                ],
-            )
+            let (t00, t01, t10, t11) = (t(0, 0), t(0, 1), t(1, 0), t(1, 1));
+            let det = t00 * t11 - t01 * t10;
+            (det, [[t11 / det, -t01 / det], [-t10 / det, t00 / det]])
         };
-        // rows of T^-1 E^T X^-1
+        // rows of T^-1 E^T X^-1, from X^-1 before the update
         for (target, t_row) in sc.rows[..k].iter_mut().zip(&t_inv) {
             target.fill(0.0);
             for (&coef, &col) in t_row.iter().zip(cols) {
                 axpy(coef, &self.inv[col * n..(col + 1) * n], target);
             }
         }
-        for (r, w) in sc.w.iter().enumerate() {
-            let row = &mut self.inv[r * n..(r + 1) * n];
-            for (wc, rr) in w.iter().zip(&sc.rows[..k]) {
-                axpy(-wc, rr, row);
+        // one pass over X^-1: each row's W entries, then its update
+        let (new, rows) = (&sc.new, &sc.rows);
+        for row in self.inv.chunks_exact_mut(n) {
+            let mut w = [0.0; 2];
+            for (wc, d) in w.iter_mut().zip(&new[..k]) {
+                *wc = dot(row, d);
+            }
+            for (wc, r) in w.iter().zip(&rows[..k]) {
+                axpy(-wc, r, row);
             }
         }
-        for (d, &col) in sc.new.iter().zip(cols) {
+        for (d, &col) in new.iter().zip(cols) {
             axpy(1.0, d, &mut self.x[col * n..(col + 1) * n]);
         }
         self.log_det += det.abs().ln();
