@@ -367,14 +367,46 @@ fn bad_input_is_refused_with_a_named_reason() {
     }
 }
 
+/// The chain of integrators driven at its end, placed at -1, ..., -n: the closed loop is the
+/// companion matrix of (s + 1) ... (s + n), Wilkinson's polynomial at n = 20, whose roots no
+/// floating-point gain can place. The placement succeeds and says so.
+fn wilkinson(n: usize) -> (Mat<f64>, Mat<f64>, Vec<c64>) {
+    let a = Mat::from_fn(n, n, |i, j| if j == i + 1 { 1.0 } else { 0.0 });
+    let b = Mat::from_fn(n, 1, |i, _| if i == n - 1 { 1.0 } else { 0.0 });
+    (a, b, (1..=n).map(|i| c64::new(-(i as f64), 0.0)).collect())
+}
+
 #[test]
-fn missed_poles_are_reported() {
-    // a nearly uncontrollable single-input pair: the gain is huge and the poles are sensitive
-    let eps = 1e-7;
-    let a = Mat::from_fn(3, 3, |i, j| if j == i + 1 { 1.0 } else { 0.0 });
-    let b = Mat::from_fn(3, 1, |i, _| if i == 2 { eps } else { 0.0 });
-    let poles = reals(&[-1e4, -2e4, -3e4]);
+fn missed_poles_are_reported_and_well_placed_ones_are_not() {
+    let (a, b, poles) = wilkinson(16);
     let placed = place(a.as_ref(), b.as_ref(), &poles).unwrap();
+    assert!(placed.max_relative_error > 0.1);
     let missed = placed.missed_poles(&poles);
-    assert_eq!(missed.is_empty(), placed.max_relative_error <= 0.1);
+    assert!(!missed.is_empty());
+    for i in missed {
+        assert!((placed.computed_poles[i] - poles[i]).norm() > 0.1 * poles[i].norm());
+    }
+    let (a, b, poles) = wilkinson(6);
+    let placed = place(a.as_ref(), b.as_ref(), &poles).unwrap();
+    assert!(placed.missed_poles(&poles).is_empty());
+    assert!(independent_relative_error(&a, &b, &placed.gain, &poles) < 1e-9);
+}
+
+#[test]
+fn rank_deficient_b_is_placed_through_its_range() {
+    // three columns spanning one direction: the placement is the single-input one, with the
+    // minimum-norm split of the gain over the columns
+    let mut rng = StdRng::seed_from_u64(13);
+    let poles = random_poles(&mut rng, 5, true);
+    let (a, b1) = random_system(&mut rng, 5, 1, &poles);
+    let b = Mat::from_fn(5, 3, |i, j| b1[(i, 0)] * [1.0, 2.0, -1.0][j]);
+    let placed = place(a.as_ref(), b.as_ref(), &poles).unwrap();
+    assert_eq!((placed.gain.nrows(), placed.gain.ncols()), (3, 5));
+    assert!(independent_relative_error(&a, &b, &placed.gain, &poles) < 1e-9);
+    // minimum norm: each column of K is proportional to the combination [1, 2, -1]
+    for j in 0..5 {
+        let k0 = placed.gain[(0, j)];
+        assert!((placed.gain[(1, j)] - 2.0 * k0).abs() < 1e-9 * k0.abs().max(1.0));
+        assert!((placed.gain[(2, j)] + k0).abs() < 1e-9 * k0.abs().max(1.0));
+    }
 }

@@ -113,6 +113,34 @@ fn place_answers_random_systems_with_k_poles_cond_and_iterations() {
     }
 }
 
+#[test]
+fn place_warns_when_a_pole_is_missed_by_more_than_10_percent() {
+    // Wilkinson's polynomial: the companion-form closed loop of an integrator chain at -1 ... -20
+    let n = 20;
+    let a: Vec<Vec<f64>> = (0..n)
+        .map(|i| (0..n).map(|j| f64::from(u8::from(j == i + 1))).collect())
+        .collect();
+    let b: Vec<Vec<f64>> = (0..n)
+        .map(|i| vec![f64::from(u8::from(i == n - 1))])
+        .collect();
+    let poles: Vec<f64> = (1..=n).map(|i| -(i as f64)).collect();
+    let dir = tempfile::tempdir().unwrap();
+    let out = place_file(
+        dir.path(),
+        "w.json",
+        &json!({"A": a, "B": b, "poles": poles}),
+    );
+    assert!(out.status.success());
+    let answer: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let warnings = answer["warnings"].as_array().unwrap();
+    assert!(!warnings.is_empty());
+    assert!(warnings[0].as_str().unwrap().contains("more than 10 %"));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("missed a pole"),
+        "the warning is logged too"
+    );
+}
+
 fn assert_refused(out: &Output, needle: &str) {
     assert!(!out.status.success());
     assert!(out.stdout.is_empty());
