@@ -5,6 +5,19 @@ use observer::model::{
 };
 use observer::params::Params;
 
+/// Central difference of `f` along coordinate `j` of a vector `v0`.
+fn central_difference<const N: usize>(
+    f: impl Fn(&nalgebra::SVector<f64, N>) -> StateVector,
+    v0: &nalgebra::SVector<f64, N>,
+    j: usize,
+) -> StateVector {
+    let h = 1e-6;
+    let (mut plus, mut minus) = (*v0, *v0);
+    plus[j] += h;
+    minus[j] -= h;
+    (f(&plus) - f(&minus)) / (2.0 * h)
+}
+
 #[test]
 fn jacobians_match_central_differences_at_any_yaw_and_with_drag() {
     let with_drag = Params {
@@ -17,38 +30,15 @@ fn jacobians_match_central_differences_at_any_yaw_and_with_drag() {
             let (a, b) = linearise_at_hover(&params, psi0);
             let x0 = hover_state([10.0, -5.0, -100.0], psi0);
             let u0 = hover_input(&params);
-            let h = 1e-6;
             for j in 0..12 {
-                let mut xp = x0;
-                let mut xm = x0;
-                xp[j] += h;
-                xm[j] -= h;
-                let col: StateVector =
-                    (dynamics(&params, &xp, &u0) - dynamics(&params, &xm, &u0)) / (2.0 * h);
-                for i in 0..12 {
-                    assert!(
-                        (col[i] - a[(i, j)]).abs() < 1e-7,
-                        "A[{i}][{j}] psi0={psi0}: fd {} vs {}",
-                        col[i],
-                        a[(i, j)]
-                    );
-                }
+                let col = central_difference(|x| dynamics(&params, x, &u0), &x0, j);
+                let err = (col - a.column(j)).amax();
+                assert!(err < 1e-7, "A column {j}, psi0 = {psi0}: {err:e}");
             }
             for j in 0..4 {
-                let mut up = u0;
-                let mut um = u0;
-                up[j] += h;
-                um[j] -= h;
-                let col: StateVector =
-                    (dynamics(&params, &x0, &up) - dynamics(&params, &x0, &um)) / (2.0 * h);
-                for i in 0..12 {
-                    assert!(
-                        (col[i] - b[(i, j)]).abs() < 1e-6,
-                        "B[{i}][{j}]: fd {} vs {}",
-                        col[i],
-                        b[(i, j)]
-                    );
-                }
+                let col = central_difference(|u: &InputVector| dynamics(&params, &x0, u), &u0, j);
+                let err = (col - b.column(j)).amax();
+                assert!(err < 1e-6, "B column {j}, psi0 = {psi0}: {err:e}");
             }
         }
     }
