@@ -1,0 +1,135 @@
+//! One physics frame as SIM_JSON has it after `recv_fdm`: the true state and the PWM that
+//! produced it, and room for the sensor values the autopilot sees.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Most servo channels SITL sends (`SERVO_32_ENABLE=1`).
+pub const MAX_CHANNELS: usize = 32;
+
+/// Validity bit: `position_ned` holds a value.
+pub const VALID_POSITION: u32 = 1 << 0;
+/// Validity bit: `velocity_ned` holds a value.
+pub const VALID_VELOCITY: u32 = 1 << 1;
+/// Validity bit: `gyro` holds a value.
+pub const VALID_GYRO: u32 = 1 << 2;
+/// Validity bit: `accel_body` holds a value.
+pub const VALID_ACCEL: u32 = 1 << 3;
+/// Validity bit: `attitude` holds a value.
+pub const VALID_ATTITUDE: u32 = 1 << 4;
+/// Validity bit: `gps_position_ned` and `gps_velocity_ned` hold a fix.
+pub const VALID_GPS: u32 = 1 << 5;
+/// Validity bit: `baro_altitude` holds a reading.
+pub const VALID_BARO: u32 = 1 << 6;
+/// The groups the true state fills: what the shim sets for every frame SITL applied.
+pub const VALID_TRUE_STATE: u32 =
+    VALID_POSITION | VALID_VELOCITY | VALID_GYRO | VALID_ACCEL | VALID_ATTITUDE;
+
+/// One physics frame. Fields are ordered so that `repr(C)` inserts no padding.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("sitl_observer::Frame@1")]
+pub struct Frame {
+    /// SITL instance (`-I N`).
+    pub instance: u32,
+    /// SIM_JSON's `frame_count` of the servo packet that produced this state (wraps at 2^32).
+    pub frame_count: u32,
+    /// Physics time of the state, us (`Aircraft::time_now_us`).
+    pub time_us: u64,
+    /// Servo outputs, us (`input.servos`); 0 where ArduPilot does not drive a channel.
+    pub pwm: [u16; MAX_CHANNELS],
+    /// How many entries of `pwm` SITL sent (16 or 32).
+    pub pwm_count: u32,
+    /// Which groups below hold values (`VALID_*` bits).
+    pub valid: u32,
+    /// Position, NED, m from the origin (`Aircraft::position`).
+    pub position_ned: [f64; 3],
+    /// Velocity, NED, m/s (`Aircraft::velocity_ef`).
+    pub velocity_ned: [f64; 3],
+    /// Angular rate, body FRD, rad/s (`Aircraft::gyro`).
+    pub gyro: [f64; 3],
+    /// Specific force, body FRD, m/s^2 (`Aircraft::accel_body`; about [0, 0, -9.81] at rest).
+    pub accel_body: [f64; 3],
+    /// Roll, pitch, yaw (ZYX Euler angles of the body-to-earth rotation), rad.
+    pub attitude: [f64; 3],
+    /// Position the GPS reports, NED, m from the origin.
+    pub gps_position_ned: [f64; 3],
+    /// Velocity the GPS reports, NED, m/s.
+    pub gps_velocity_ned: [f64; 3],
+    /// Barometric altitude, m above the origin (up positive).
+    pub baro_altitude: f64,
+}
+
+impl Frame {
+    /// A frame with nothing valid: zero values, no PWM.
+    pub const EMPTY: Frame = Frame {
+        instance: 0,
+        frame_count: 0,
+        time_us: 0,
+        pwm: [0; MAX_CHANNELS],
+        pwm_count: 0,
+        valid: 0,
+        position_ned: [0.0; 3],
+        velocity_ned: [0.0; 3],
+        gyro: [0.0; 3],
+        accel_body: [0.0; 3],
+        attitude: [0.0; 3],
+        gps_position_ned: [0.0; 3],
+        gps_velocity_ned: [0.0; 3],
+        baro_altitude: 0.0,
+    };
+
+    /// The PWM channels SITL sent.
+    pub fn channels(&self) -> &[u16] {
+        &self.pwm[..(self.pwm_count as usize).min(MAX_CHANNELS)]
+    }
+}
+
+impl Default for Frame {
+    fn default() -> Self {
+        Frame::EMPTY
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, offset_of, size_of};
+
+    /// The layout the C header promises; a change here is a new type version.
+    #[test]
+    fn layout_is_pinned() {
+        assert_eq!(size_of::<Frame>(), 264);
+        assert_eq!(align_of::<Frame>(), 8);
+        assert_eq!(offset_of!(Frame, instance), 0);
+        assert_eq!(offset_of!(Frame, frame_count), 4);
+        assert_eq!(offset_of!(Frame, time_us), 8);
+        assert_eq!(offset_of!(Frame, pwm), 16);
+        assert_eq!(offset_of!(Frame, pwm_count), 80);
+        assert_eq!(offset_of!(Frame, valid), 84);
+        assert_eq!(offset_of!(Frame, position_ned), 88);
+        assert_eq!(offset_of!(Frame, velocity_ned), 112);
+        assert_eq!(offset_of!(Frame, gyro), 136);
+        assert_eq!(offset_of!(Frame, accel_body), 160);
+        assert_eq!(offset_of!(Frame, attitude), 184);
+        assert_eq!(offset_of!(Frame, gps_position_ned), 208);
+        assert_eq!(offset_of!(Frame, gps_velocity_ned), 232);
+        assert_eq!(offset_of!(Frame, baro_altitude), 256);
+        assert_eq!(
+            unsafe { <Frame as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "sitl_observer::Frame@1"
+        );
+    }
+
+    #[test]
+    fn channels_are_bounded_by_the_count() {
+        let mut f = Frame {
+            pwm_count: 16,
+            ..Frame::EMPTY
+        };
+        f.pwm[3] = 1500;
+        assert_eq!(f.channels().len(), 16);
+        assert_eq!(f.channels()[3], 1500);
+        f.pwm_count = 1000;
+        assert_eq!(f.channels().len(), MAX_CHANNELS);
+    }
+}

@@ -1,0 +1,170 @@
+//! The observer's answer to one frame: its state estimate, the measurement it used, the residual,
+//! and whether the frame was taken.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Number of observer states: `[n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw]`.
+pub const STATES: usize = 12;
+
+/// What the service did with a frame.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Status {
+    /// The first frame of a run: the observer started at the measurement.
+    Initialising = 0,
+    /// The frame was taken; the residual is meaningful.
+    Ok = 1,
+    /// The frame was refused (see the reason); the observer is unchanged.
+    Rejected = 2,
+    /// The frame broke continuity (a restart, a reset, a gap): the observer started again from it.
+    Reinitialised = 3,
+}
+
+/// Why a frame was refused or forced a re-initialisation.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RejectReason {
+    /// Nothing to report.
+    None = 0,
+    /// A state value is NaN or infinite.
+    NonFinite = 1,
+    /// A motor PWM is outside the configured range.
+    PwmOutOfRange = 2,
+    /// A motor channel is not driven (PWM 0).
+    UndrivenMotor = 3,
+    /// Physics time went backwards (a SITL physics reset).
+    TimeBackwards = 4,
+    /// `frame_count` went down (a SITL restart).
+    FrameCountDecreased = 5,
+    /// Frames were missed, or the period exceeded the limit.
+    FrameGap = 6,
+}
+
+impl Status {
+    /// The status a raw wire value stands for, if any.
+    pub fn from_raw(raw: u32) -> Option<Status> {
+        [
+            Status::Initialising,
+            Status::Ok,
+            Status::Rejected,
+            Status::Reinitialised,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == raw)
+    }
+}
+
+impl RejectReason {
+    /// The reason a raw wire value stands for, if any.
+    pub fn from_raw(raw: u32) -> Option<RejectReason> {
+        [
+            RejectReason::None,
+            RejectReason::NonFinite,
+            RejectReason::PwmOutOfRange,
+            RejectReason::UndrivenMotor,
+            RejectReason::TimeBackwards,
+            RejectReason::FrameCountDecreased,
+            RejectReason::FrameGap,
+        ]
+        .into_iter()
+        .find(|r| *r as u32 == raw)
+    }
+}
+
+/// The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("sitl_observer::Residual@1")]
+pub struct Residual {
+    /// SITL instance the frame came from.
+    pub instance: u32,
+    /// The `frame_count` of the frame this answers.
+    pub frame_count: u32,
+    /// That frame's physics time, us.
+    pub time_us: u64,
+    /// A [`Status`] as its `u32` value.
+    pub status: u32,
+    /// A [`RejectReason`] as its `u32` value.
+    pub reason: u32,
+    /// Fault alarms, one bit per detector (0: none).
+    pub alarms: u64,
+    /// The service's compute time for this frame, ns.
+    pub compute_ns: u64,
+    /// Observer state estimate `xe + xhat`, state order, yaw wrapped to [-pi, pi).
+    pub xhat: [f64; STATES],
+    /// Measurement y in state order (NaN where a state is not measured).
+    pub y: [f64; STATES],
+    /// Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
+    pub r: [f64; STATES],
+}
+
+impl Residual {
+    /// The answer to a frame before any computation: status initialising, values NaN.
+    pub const fn pending(instance: u32, frame_count: u32, time_us: u64) -> Residual {
+        Residual {
+            instance,
+            frame_count,
+            time_us,
+            status: Status::Initialising as u32,
+            reason: RejectReason::None as u32,
+            alarms: 0,
+            compute_ns: 0,
+            xhat: [f64::NAN; STATES],
+            y: [f64::NAN; STATES],
+            r: [f64::NAN; STATES],
+        }
+    }
+
+    /// The status, if the raw value is a known one.
+    pub fn status(&self) -> Option<Status> {
+        Status::from_raw(self.status)
+    }
+
+    /// The reason, if the raw value is a known one.
+    pub fn reason(&self) -> Option<RejectReason> {
+        RejectReason::from_raw(self.reason)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn layout_is_pinned() {
+        assert_eq!(size_of::<Residual>(), 328);
+        assert_eq!(align_of::<Residual>(), 8);
+        assert_eq!(offset_of!(Residual, instance), 0);
+        assert_eq!(offset_of!(Residual, frame_count), 4);
+        assert_eq!(offset_of!(Residual, time_us), 8);
+        assert_eq!(offset_of!(Residual, status), 16);
+        assert_eq!(offset_of!(Residual, reason), 20);
+        assert_eq!(offset_of!(Residual, alarms), 24);
+        assert_eq!(offset_of!(Residual, compute_ns), 32);
+        assert_eq!(offset_of!(Residual, xhat), 40);
+        assert_eq!(offset_of!(Residual, y), 136);
+        assert_eq!(offset_of!(Residual, r), 232);
+        assert_eq!(
+            unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "sitl_observer::Residual@1"
+        );
+    }
+
+    #[test]
+    fn raw_codes_round_trip() {
+        for s in [
+            Status::Initialising,
+            Status::Ok,
+            Status::Rejected,
+            Status::Reinitialised,
+        ] {
+            assert_eq!(Status::from_raw(s as u32), Some(s));
+        }
+        for raw in 0..7 {
+            assert_eq!(RejectReason::from_raw(raw).map(|r| r as u32), Some(raw));
+        }
+        assert_eq!(Status::from_raw(99), None);
+        assert_eq!(RejectReason::from_raw(7), None);
+    }
+}

@@ -1,0 +1,286 @@
+//! The iceoryx2 services of one SITL instance, their sizes, and how both sides open them.
+//!
+//! Per instance N: `sitl/N/frames` (publish-subscribe of [`Frame`], SITL publishes),
+//! `sitl/N/residuals` (publish-subscribe of [`Residual`], the service publishes), and the event
+//! services `sitl/N/frames/ready` and `sitl/N/residuals/ready` that wake a waiting peer. Both
+//! sides open every service with the same sizes from here, so whichever starts first creates it.
+//! Overflow is safe: a slow subscriber loses its oldest samples, a publisher never blocks.
+
+use std::fmt::Debug;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+
+use crate::{Frame, Residual};
+
+/// Subscribers a frame service admits: the observer service and a few recorders.
+pub const FRAME_SUBSCRIBERS: usize = 8;
+/// Subscribers a residual service admits: dashboards, recorders, the shim.
+pub const RESIDUAL_SUBSCRIBERS: usize = 32;
+/// Publishers a service admits: one live peer, and room for a restarted one while its dead
+/// predecessor is being cleaned up.
+pub const PUBLISHERS: usize = 4;
+/// Samples a subscriber can hold before the oldest is overwritten.
+pub const SUBSCRIBER_BUFFER: usize = 64;
+/// Samples a late subscriber receives at once (the latest).
+pub const HISTORY: usize = 1;
+/// Nodes (processes) that may use one service.
+pub const NODES: usize = 64;
+
+/// Why the transport could not be set up.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum TransportError {
+    /// The iceoryx2 node could not be created.
+    #[error("cannot create the iceoryx2 node: {0}")]
+    Node(String),
+    /// A prefix or service name is not acceptable to iceoryx2.
+    #[error("invalid iceoryx2 name {name:?}: {reason}")]
+    Name {
+        /// The offending name.
+        name: String,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+    /// The peer uses another version of the wire type (its type name, size or alignment differ).
+    #[error(
+        "service {service} carries another payload type than {expected}: the peer was built from another version"
+    )]
+    IncompatibleType {
+        /// The service name.
+        service: String,
+        /// Our type name.
+        expected: &'static str,
+    },
+    /// A service could not be opened or created.
+    #[error("cannot open service {service}: {reason}")]
+    Service {
+        /// The service name.
+        service: String,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+    /// A port (publisher, subscriber, notifier, listener) could not be created.
+    #[error("cannot create a {port} on {service}: {reason}")]
+    Port {
+        /// Which kind of port.
+        port: &'static str,
+        /// The service name.
+        service: String,
+        /// What iceoryx2 said.
+        reason: String,
+    },
+}
+
+/// The service names of one SITL instance.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    /// Frames from SITL.
+    pub frames: String,
+    /// Residuals from the service.
+    pub residuals: String,
+    /// Wake-up after a frame is published.
+    pub frames_ready: String,
+    /// Wake-up after a residual is published.
+    pub residuals_ready: String,
+}
+
+impl ServiceNames {
+    /// The names for SITL instance `instance` (`-I N`).
+    pub fn for_instance(instance: u32) -> Self {
+        let base = format!("sitl/{instance}");
+        ServiceNames {
+            frames: format!("{base}/frames"),
+            residuals: format!("{base}/residuals"),
+            frames_ready: format!("{base}/frames/ready"),
+            residuals_ready: format!("{base}/residuals/ready"),
+        }
+    }
+}
+
+/// One process's access to the services: an iceoryx2 node, optionally under its own prefix.
+#[derive(Debug)]
+pub struct Transport {
+    node: Node<ipc::Service>,
+}
+
+impl Transport {
+    /// A node under the default iceoryx2 configuration, or under `prefix` (so that separate
+    /// setups, such as parallel tests, never meet). Installs no signal handler: the host process
+    /// (ArduPilot, the service) owns its signals.
+    pub fn new(prefix: Option<&str>) -> Result<Self, TransportError> {
+        let mut config = Config::global_config().clone();
+        if let Some(prefix) = prefix {
+            config.global.prefix =
+                FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Name {
+                    name: prefix.to_owned(),
+                    reason: format!("{e:?}"),
+                })?;
+        }
+        let node = NodeBuilder::new()
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| TransportError::Node(format!("{e:?}")))?;
+        Ok(Transport { node })
+    }
+
+    /// Removes what crashed processes left in shared memory; returns how many dead nodes were
+    /// cleaned.
+    pub fn clean_up_dead_peers(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
+    }
+
+    /// A publisher of frames for `instance`.
+    pub fn frame_publisher(
+        &self,
+        instance: u32,
+    ) -> Result<Publisher<ipc::Service, Frame, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).frames;
+        let service = self.publish_subscribe::<Frame>(&name, FRAME_SUBSCRIBERS)?;
+        service
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_error("publisher", &name, e))
+    }
+
+    /// A subscriber of frames for `instance`.
+    pub fn frame_subscriber(
+        &self,
+        instance: u32,
+    ) -> Result<Subscriber<ipc::Service, Frame, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).frames;
+        let service = self.publish_subscribe::<Frame>(&name, FRAME_SUBSCRIBERS)?;
+        service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_error("subscriber", &name, e))
+    }
+
+    /// A publisher of residuals for `instance`.
+    pub fn residual_publisher(
+        &self,
+        instance: u32,
+    ) -> Result<Publisher<ipc::Service, Residual, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).residuals;
+        let service = self.publish_subscribe::<Residual>(&name, RESIDUAL_SUBSCRIBERS)?;
+        service
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_error("publisher", &name, e))
+    }
+
+    /// A subscriber of residuals for `instance`.
+    pub fn residual_subscriber(
+        &self,
+        instance: u32,
+    ) -> Result<Subscriber<ipc::Service, Residual, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).residuals;
+        let service = self.publish_subscribe::<Residual>(&name, RESIDUAL_SUBSCRIBERS)?;
+        service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_error("subscriber", &name, e))
+    }
+
+    /// A notifier on the event service `name` (one of [`ServiceNames`]' `*_ready`).
+    pub fn notifier(&self, name: &str) -> Result<Notifier<ipc::Service>, TransportError> {
+        let service = self.event(name)?;
+        service
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_error("notifier", name, e))
+    }
+
+    /// A listener on the event service `name` (one of [`ServiceNames`]' `*_ready`).
+    pub fn listener(&self, name: &str) -> Result<Listener<ipc::Service>, TransportError> {
+        let service = self.event(name)?;
+        service
+            .listener_builder()
+            .create()
+            .map_err(|e| port_error("listener", name, e))
+    }
+
+    fn publish_subscribe<T: Debug + ZeroCopySend>(
+        &self,
+        name: &str,
+        subscribers: usize,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        TransportError,
+    > {
+        self.node
+            .service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(PUBLISHERS)
+            .max_subscribers(subscribers)
+            .max_nodes(NODES)
+            .history_size(HISTORY)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| match e {
+                PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+                    PublishSubscribeOpenError::IncompatibleTypes,
+                ) => TransportError::IncompatibleType {
+                    service: name.to_owned(),
+                    expected: unsafe { <T as ZeroCopySend>::type_name() },
+                },
+                other => TransportError::Service {
+                    service: name.to_owned(),
+                    reason: format!("{other:?}"),
+                },
+            })
+    }
+
+    fn event(
+        &self,
+        name: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, TransportError>
+    {
+        self.node
+            .service_builder(&service_name(name)?)
+            .event()
+            .max_nodes(NODES)
+            .max_notifiers(RESIDUAL_SUBSCRIBERS)
+            .max_listeners(RESIDUAL_SUBSCRIBERS)
+            .open_or_create()
+            .map_err(|e| TransportError::Service {
+                service: name.to_owned(),
+                reason: format!("{e:?}"),
+            })
+    }
+}
+
+fn service_name(name: &str) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|e| TransportError::Name {
+        name: name.to_owned(),
+        reason: format!("{e:?}"),
+    })
+}
+
+fn port_error(port: &'static str, service: &str, e: impl Debug) -> TransportError {
+    TransportError::Port {
+        port,
+        service: service.to_owned(),
+        reason: format!("{e:?}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_are_per_instance() {
+        let n = ServiceNames::for_instance(3);
+        assert_eq!(n.frames, "sitl/3/frames");
+        assert_eq!(n.residuals, "sitl/3/residuals");
+        assert_ne!(ServiceNames::for_instance(0).frames, n.frames);
+    }
+}
