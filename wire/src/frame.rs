@@ -5,21 +5,42 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Most servo channels SITL sends (`SERVO_32_ENABLE=1`).
 pub const MAX_CHANNELS: usize = 32;
+const _: () = assert!(std::mem::size_of::<[u16; 32]>() == MAX_CHANNELS * 2);
 
-/// Validity bit: `position_ned` holds a value.
-pub const VALID_POSITION: u32 = 1 << 0;
-/// Validity bit: `velocity_ned` holds a value.
-pub const VALID_VELOCITY: u32 = 1 << 1;
-/// Validity bit: `gyro` holds a value.
-pub const VALID_GYRO: u32 = 1 << 2;
-/// Validity bit: `accel_body` holds a value.
-pub const VALID_ACCEL: u32 = 1 << 3;
-/// Validity bit: `attitude` holds a value.
-pub const VALID_ATTITUDE: u32 = 1 << 4;
-/// Validity bit: `gps_position_ned` and `gps_velocity_ned` hold a fix.
-pub const VALID_GPS: u32 = 1 << 5;
-/// Validity bit: `baro_altitude` holds a reading.
-pub const VALID_BARO: u32 = 1 << 6;
+/// The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Validity {
+    /// `position_ned` holds a value.
+    Position = 1 << 0,
+    /// `velocity_ned` holds a value.
+    Velocity = 1 << 1,
+    /// `gyro` holds a value.
+    Gyro = 1 << 2,
+    /// `accel_body` holds a value.
+    Accel = 1 << 3,
+    /// `attitude` holds a value.
+    Attitude = 1 << 4,
+    /// `gps_position_ned` and `gps_velocity_ned` hold a fix.
+    Gps = 1 << 5,
+    /// `baro_altitude` holds a reading.
+    Baro = 1 << 6,
+}
+
+/// Bit of [`Validity::Position`].
+pub const VALID_POSITION: u32 = Validity::Position as u32;
+/// Bit of [`Validity::Velocity`].
+pub const VALID_VELOCITY: u32 = Validity::Velocity as u32;
+/// Bit of [`Validity::Gyro`].
+pub const VALID_GYRO: u32 = Validity::Gyro as u32;
+/// Bit of [`Validity::Accel`].
+pub const VALID_ACCEL: u32 = Validity::Accel as u32;
+/// Bit of [`Validity::Attitude`].
+pub const VALID_ATTITUDE: u32 = Validity::Attitude as u32;
+/// Bit of [`Validity::Gps`].
+pub const VALID_GPS: u32 = Validity::Gps as u32;
+/// Bit of [`Validity::Baro`].
+pub const VALID_BARO: u32 = Validity::Baro as u32;
 /// The groups the true state fills: what the shim sets for every frame SITL applied.
 pub const VALID_TRUE_STATE: u32 =
     VALID_POSITION | VALID_VELOCITY | VALID_GYRO | VALID_ACCEL | VALID_ATTITUDE;
@@ -36,7 +57,8 @@ pub struct Frame {
     /// Physics time of the state, us (`Aircraft::time_now_us`).
     pub time_us: u64,
     /// Servo outputs, us (`input.servos`); 0 where ArduPilot does not drive a channel.
-    pub pwm: [u16; MAX_CHANNELS],
+    /// (32 = [`MAX_CHANNELS`], written out so that the C header carries the number.)
+    pub pwm: [u16; 32],
     /// How many entries of `pwm` SITL sent (16 or 32).
     pub pwm_count: u32,
     /// Which groups below hold values (`VALID_*` bits).

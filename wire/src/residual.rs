@@ -5,6 +5,10 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Number of observer states: `[n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw]`.
 pub const STATES: usize = 12;
+const _: () = assert!(
+    STATES == 12,
+    "the arrays below are written out as 12 for the C header"
+);
 
 /// What the service did with a frame.
 #[repr(u32)]
@@ -91,11 +95,11 @@ pub struct Residual {
     /// The service's compute time for this frame, ns.
     pub compute_ns: u64,
     /// Observer state estimate `xe + xhat`, state order, yaw wrapped to [-pi, pi).
-    pub xhat: [f64; STATES],
+    pub xhat: [f64; 12],
     /// Measurement y in state order (NaN where a state is not measured).
-    pub y: [f64; STATES],
+    pub y: [f64; 12],
     /// Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
-    pub r: [f64; STATES],
+    pub r: [f64; 12],
 }
 
 impl Residual {

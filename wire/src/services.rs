@@ -114,7 +114,17 @@ impl Transport {
     /// setups, such as parallel tests, never meet). Installs no signal handler: the host process
     /// (ArduPilot, the service) owns its signals.
     pub fn new(prefix: Option<&str>) -> Result<Self, TransportError> {
+        Self::with_creation_timeout(prefix, Config::global_config().global.creation_timeout)
+    }
+
+    /// As [`new`](Self::new), waiting at most `timeout` for a service that another process is
+    /// creating at the same moment.
+    pub fn with_creation_timeout(
+        prefix: Option<&str>,
+        timeout: std::time::Duration,
+    ) -> Result<Self, TransportError> {
         let mut config = Config::global_config().clone();
+        config.global.creation_timeout = timeout;
         if let Some(prefix) = prefix {
             config.global.prefix =
                 FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Name {

@@ -1,0 +1,363 @@
+//! The C ABI that ArduPilot's SIM_JSON backend calls once per physics frame.
+//!
+//! `sitl_shim_open` connects to the services of one SITL instance; `sitl_shim_publish` sends a
+//! frame zero-copy; `sitl_shim_poll_residual` and `sitl_shim_wait_residual` read the observer's
+//! answer back. Every call checks its pointers, returns a `SITL_SHIM_*` code, never unwinds into
+//! C or C++, and never blocks longer than its timeout. The observer service may be absent, die or
+//! restart at any time: iceoryx2 connects publishers and subscribers as they come and go, frames
+//! published while no service listens are counted, and nothing is queued without bound (each
+//! subscriber keeps a fixed buffer that overwrites its oldest sample).
+//!
+//! The error text of the last failed call on a thread is kept by `sitl_shim_last_error`, as
+//! `dlerror` does.
+
+use std::cell::RefCell;
+use std::ffi::{CStr, CString, c_char};
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
+use wire::services::ServiceNames;
+use wire::{Frame, Residual, Transport, TransportError};
+
+/// The call succeeded.
+pub const SITL_SHIM_OK: i32 = 0;
+/// No residual is available yet (not an error).
+pub const SITL_SHIM_NO_DATA: i32 = 1;
+/// The residual did not arrive within the timeout (not an error).
+pub const SITL_SHIM_TIMEOUT: i32 = 2;
+/// A required pointer was null.
+pub const SITL_SHIM_ERR_NULL: i32 = -1;
+/// An argument is out of range (a prefix iceoryx2 cannot use, a channel count above 32).
+pub const SITL_SHIM_ERR_INVALID: i32 = -2;
+/// The shared-memory transport failed; see `sitl_shim_last_error`.
+pub const SITL_SHIM_ERR_TRANSPORT: i32 = -3;
+/// The peer was built from another version of the wire types.
+pub const SITL_SHIM_ERR_INCOMPATIBLE: i32 = -4;
+/// An internal error was caught before it could cross into C.
+pub const SITL_SHIM_ERR_INTERNAL: i32 = -5;
+
+/// Options of `sitl_shim_open`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy)]
+pub struct SitlShimOptions {
+    /// SITL instance (`-I N`): selects the services `sitl/N/...`.
+    pub instance: u32,
+    /// Non-zero: `sitl_shim_publish` is expected to be followed by `sitl_shim_wait_residual`
+    /// (lockstep with the observer); zero: the caller only polls.
+    pub wait_for_residuals: u32,
+    /// Upper bound for any blocking inside `sitl_shim_open` (opening a service another process is
+    /// creating), and the default of `sitl_shim_wait_residual`, us.
+    pub timeout_us: u64,
+    /// iceoryx2 prefix of the setup to join, NUL-terminated; null for the default setup.
+    pub prefix: *const c_char,
+}
+
+/// Counters of a shim, for the host's diagnostics.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SitlShimStats {
+    /// Frames published.
+    pub published: u64,
+    /// Frames published while no subscriber (no observer service) was connected.
+    pub unobserved: u64,
+    /// Residuals received.
+    pub residuals: u64,
+    /// `sitl_shim_wait_residual` calls that timed out.
+    pub timeouts: u64,
+}
+
+/// An open shim: the ports of one SITL instance. Opaque to C.
+pub struct SitlShim {
+    _transport: Transport,
+    frames: Publisher<ipc::Service, Frame, ()>,
+    frames_ready: Notifier<ipc::Service>,
+    residuals: Subscriber<ipc::Service, Residual, ()>,
+    residuals_ready: Listener<ipc::Service>,
+    latest: Option<Residual>,
+    timeout: Duration,
+    stats: SitlShimStats,
+}
+
+thread_local! {
+    static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
+}
+
+fn set_last_error(message: &str) {
+    let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
+    LAST_ERROR.with(|e| *e.borrow_mut() = text);
+}
+
+/// Runs `body` so that no panic crosses the C boundary; failures set the thread's last error.
+fn guarded(body: impl FnOnce() -> Result<i32, (i32, String)>) -> i32 {
+    match catch_unwind(AssertUnwindSafe(body)) {
+        Ok(Ok(code)) => code,
+        Ok(Err((code, message))) => {
+            set_last_error(&message);
+            code
+        }
+        Err(_) => {
+            set_last_error("internal error in the SITL shim (caught, nothing crossed into C)");
+            SITL_SHIM_ERR_INTERNAL
+        }
+    }
+}
+
+fn transport_error(e: TransportError) -> (i32, String) {
+    let code = match e {
+        TransportError::IncompatibleType { .. } => SITL_SHIM_ERR_INCOMPATIBLE,
+        TransportError::Name { .. } => SITL_SHIM_ERR_INVALID,
+        _ => SITL_SHIM_ERR_TRANSPORT,
+    };
+    (code, e.to_string())
+}
+
+impl SitlShim {
+    fn open(options: &SitlShimOptions) -> Result<SitlShim, (i32, String)> {
+        let prefix = if options.prefix.is_null() {
+            None
+        } else {
+            let text = unsafe { CStr::from_ptr(options.prefix) };
+            Some(
+                text.to_str()
+                    .map_err(|_| (SITL_SHIM_ERR_INVALID, "prefix is not UTF-8".to_owned()))?
+                    .to_owned(),
+            )
+        };
+        let timeout = Duration::from_micros(options.timeout_us);
+        let transport = Transport::with_creation_timeout(prefix.as_deref(), timeout)
+            .map_err(transport_error)?;
+        transport.clean_up_dead_peers();
+        let names = ServiceNames::for_instance(options.instance);
+        Ok(SitlShim {
+            frames: transport
+                .frame_publisher(options.instance)
+                .map_err(transport_error)?,
+            frames_ready: transport
+                .notifier(&names.frames_ready)
+                .map_err(transport_error)?,
+            residuals: transport
+                .residual_subscriber(options.instance)
+                .map_err(transport_error)?,
+            residuals_ready: transport
+                .listener(&names.residuals_ready)
+                .map_err(transport_error)?,
+            _transport: transport,
+            latest: None,
+            timeout,
+            stats: SitlShimStats::default(),
+        })
+    }
+
+    fn publish(&mut self, frame: &Frame) -> Result<i32, (i32, String)> {
+        if frame.pwm_count as usize > wire::frame::MAX_CHANNELS {
+            return Err((
+                SITL_SHIM_ERR_INVALID,
+                format!("pwm_count {} is above 32", frame.pwm_count),
+            ));
+        }
+        let sample = self.frames.loan_uninit().map_err(|e| {
+            (
+                SITL_SHIM_ERR_TRANSPORT,
+                format!("cannot loan a frame sample: {e:?}"),
+            )
+        })?;
+        let delivered = sample.write_payload(*frame).send().map_err(|e| {
+            (
+                SITL_SHIM_ERR_TRANSPORT,
+                format!("cannot send the frame: {e:?}"),
+            )
+        })?;
+        self.stats.published += 1;
+        if delivered == 0 {
+            self.stats.unobserved += 1;
+        } else {
+            // a wake-up nobody hears is harmless; a failed one only costs the waiter its poll period
+            let _ = self.frames_ready.notify();
+        }
+        Ok(SITL_SHIM_OK)
+    }
+
+    /// Takes every residual that arrived; keeps the newest.
+    fn drain(&mut self) -> Result<(), (i32, String)> {
+        while let Some(sample) = self.residuals.receive().map_err(|e| {
+            (
+                SITL_SHIM_ERR_TRANSPORT,
+                format!("cannot receive residuals: {e:?}"),
+            )
+        })? {
+            self.latest = Some(*sample);
+            self.stats.residuals += 1;
+        }
+        Ok(())
+    }
+
+    fn poll(&mut self, out: &mut Residual) -> Result<i32, (i32, String)> {
+        self.drain()?;
+        match self.latest {
+            Some(r) => {
+                *out = r;
+                Ok(SITL_SHIM_OK)
+            }
+            None => Ok(SITL_SHIM_NO_DATA),
+        }
+    }
+
+    fn wait(
+        &mut self,
+        frame_count: u32,
+        timeout: Duration,
+        out: &mut Residual,
+    ) -> Result<i32, (i32, String)> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.drain()?;
+            if let Some(r) = self.latest.filter(|r| r.frame_count == frame_count) {
+                *out = r;
+                return Ok(SITL_SHIM_OK);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                self.stats.timeouts += 1;
+                return Ok(SITL_SHIM_TIMEOUT);
+            }
+            self.residuals_ready
+                .timed_wait(|_| {}, deadline - now)
+                .map_err(|e| {
+                    (
+                        SITL_SHIM_ERR_TRANSPORT,
+                        format!("cannot wait for a residual: {e:?}"),
+                    )
+                })?;
+        }
+    }
+}
+
+/// Opens the shim for one SITL instance and stores it in `*out`. Returns `SITL_SHIM_OK` or an
+/// error code (`*out` is then null).
+///
+/// # Safety
+/// `options` and `out` must be null or valid; `options->prefix` must be null or NUL-terminated.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_open(
+    options: *const SitlShimOptions,
+    out: *mut *mut SitlShim,
+) -> i32 {
+    guarded(|| {
+        if out.is_null() || options.is_null() {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_open: options and out must not be null".to_owned(),
+            ));
+        }
+        unsafe { *out = std::ptr::null_mut() };
+        set_log_level(LogLevel::Error);
+        let shim = SitlShim::open(unsafe { &*options })?;
+        unsafe { *out = Box::into_raw(Box::new(shim)) };
+        Ok(SITL_SHIM_OK)
+    })
+}
+
+/// Publishes one frame. Returns at once whether or not an observer service is running.
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`; `frame` must be null or valid.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_publish(shim: *mut SitlShim, frame: *const Frame) -> i32 {
+    guarded(|| {
+        let (Some(shim), Some(frame)) = (unsafe { shim.as_mut() }, unsafe { frame.as_ref() })
+        else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_publish: shim and frame must not be null".to_owned(),
+            ));
+        };
+        shim.publish(frame)
+    })
+}
+
+/// Copies the newest residual received so far into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA`
+/// when none has arrived yet. Never blocks.
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_poll_residual(shim: *mut SitlShim, out: *mut Residual) -> i32 {
+    guarded(|| {
+        let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_poll_residual: shim and out must not be null".to_owned(),
+            ));
+        };
+        shim.poll(out)
+    })
+}
+
+/// Waits at most `timeout_us` (0: the open timeout) for the residual of `frame_count` and copies it
+/// into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`.
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_wait_residual(
+    shim: *mut SitlShim,
+    frame_count: u32,
+    timeout_us: u64,
+    out: *mut Residual,
+) -> i32 {
+    guarded(|| {
+        let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_wait_residual: shim and out must not be null".to_owned(),
+            ));
+        };
+        let timeout = if timeout_us == 0 {
+            shim.timeout
+        } else {
+            Duration::from_micros(timeout_us)
+        };
+        shim.wait(frame_count, timeout, out)
+    })
+}
+
+/// Copies the shim's counters into `*out`.
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlShimStats) -> i32 {
+    guarded(|| {
+        let (Some(shim), Some(out)) = (unsafe { shim.as_ref() }, unsafe { out.as_mut() }) else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_stats: shim and out must not be null".to_owned(),
+            ));
+        };
+        *out = shim.stats;
+        Ok(SITL_SHIM_OK)
+    })
+}
+
+/// The text of the last error on this thread (empty if none); valid until the next failing call
+/// on this thread. Never null.
+#[unsafe(no_mangle)]
+pub extern "C" fn sitl_shim_last_error() -> *const c_char {
+    LAST_ERROR.with(|e| e.borrow().as_ptr())
+}
+
+/// Closes the shim and releases its ports. Null is accepted and ignored.
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`, and not used afterwards.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_close(shim: *mut SitlShim) {
+    if !shim.is_null() {
+        let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(shim) })));
+    }
+}
