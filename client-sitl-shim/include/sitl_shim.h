@@ -186,8 +186,9 @@ typedef struct SitlShimOptions {
    */
   uint32_t instance;
   /**
-   * Non-zero: `sitl_shim_publish` is expected to be followed by `sitl_shim_wait_residual`
-   * (lockstep with the observer); zero: the caller only polls.
+   * Non-zero: the shim also subscribes to the residuals, for `sitl_shim_poll_residual` and
+   * `sitl_shim_wait_residual`; zero: it only publishes frames (those two calls then return
+   * `SITL_SHIM_ERR_INVALID`).
    */
   uint32_t wait_for_residuals;
   /**

@@ -47,8 +47,9 @@ pub const SITL_SHIM_ERR_INTERNAL: i32 = -5;
 pub struct SitlShimOptions {
     /// SITL instance (`-I N`): selects the services `sitl/N/...`.
     pub instance: u32,
-    /// Non-zero: `sitl_shim_publish` is expected to be followed by `sitl_shim_wait_residual`
-    /// (lockstep with the observer); zero: the caller only polls.
+    /// Non-zero: the shim also subscribes to the residuals, for `sitl_shim_poll_residual` and
+    /// `sitl_shim_wait_residual`; zero: it only publishes frames (those two calls then return
+    /// `SITL_SHIM_ERR_INVALID`).
     pub wait_for_residuals: u32,
     /// Upper bound for any blocking inside `sitl_shim_open` (opening a service another process is
     /// creating), and the default of `sitl_shim_wait_residual`, us.
@@ -76,11 +77,17 @@ pub struct SitlShim {
     _transport: Transport,
     frames: Publisher<ipc::Service, Frame, ()>,
     frames_ready: Notifier<ipc::Service>,
-    residuals: Subscriber<ipc::Service, Residual, ()>,
-    residuals_ready: Listener<ipc::Service>,
+    /// The residual subscriber and its wake-up, when opened with `wait_for_residuals`.
+    answers: Option<Answers>,
     latest: Option<Residual>,
     timeout: Duration,
     stats: SitlShimStats,
+}
+
+/// The ports that read residuals back.
+struct Answers {
+    residuals: Subscriber<ipc::Service, Residual, ()>,
+    ready: Listener<ipc::Service>,
 }
 
 thread_local! {
@@ -133,6 +140,18 @@ impl SitlShim {
             .map_err(transport_error)?;
         transport.clean_up_dead_peers();
         let names = ServiceNames::for_instance(options.instance);
+        let answers = if options.wait_for_residuals != 0 {
+            Some(Answers {
+                residuals: transport
+                    .residual_subscriber(options.instance)
+                    .map_err(transport_error)?,
+                ready: transport
+                    .listener(&names.residuals_ready)
+                    .map_err(transport_error)?,
+            })
+        } else {
+            None
+        };
         Ok(SitlShim {
             frames: transport
                 .frame_publisher(options.instance)
@@ -140,12 +159,7 @@ impl SitlShim {
             frames_ready: transport
                 .notifier(&names.frames_ready)
                 .map_err(transport_error)?,
-            residuals: transport
-                .residual_subscriber(options.instance)
-                .map_err(transport_error)?,
-            residuals_ready: transport
-                .listener(&names.residuals_ready)
-                .map_err(transport_error)?,
+            answers,
             _transport: transport,
             latest: None,
             timeout,
@@ -182,9 +196,19 @@ impl SitlShim {
         Ok(SITL_SHIM_OK)
     }
 
+    fn answers(answers: &Option<Answers>) -> Result<&Answers, (i32, String)> {
+        answers.as_ref().ok_or_else(|| {
+            (
+                SITL_SHIM_ERR_INVALID,
+                "the shim was opened without wait_for_residuals: it reads no residuals".to_owned(),
+            )
+        })
+    }
+
     /// Takes every residual that arrived; keeps the newest.
     fn drain(&mut self) -> Result<(), (i32, String)> {
-        while let Some(sample) = self.residuals.receive().map_err(|e| {
+        let residuals = &Self::answers(&self.answers)?.residuals;
+        while let Some(sample) = residuals.receive().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,
                 format!("cannot receive residuals: {e:?}"),
@@ -225,7 +249,8 @@ impl SitlShim {
                 self.stats.timeouts += 1;
                 return Ok(SITL_SHIM_TIMEOUT);
             }
-            self.residuals_ready
+            Self::answers(&self.answers)?
+                .ready
                 .timed_wait(|_| {}, deadline - now)
                 .map_err(|e| {
                     (

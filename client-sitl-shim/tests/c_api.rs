@@ -80,6 +80,9 @@ fn library_dir() -> PathBuf {
         .to_path_buf()
 }
 
+/// ArduPilot's C++ flags for SITL code.
+const ARDUPILOT_CXX: [&str; 4] = ["-std=gnu++11", "-fno-exceptions", "-Wall", "-Werror"];
+
 /// Compiles and links one client program against the static library; returns its path.
 fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
     let crate_dir = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -91,6 +94,7 @@ fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
     let status = Command::new(compiler)
         .args(flags)
         .arg(format!("-I{}", crate_dir.join("include").display()))
+        .arg(format!("-I{}", crate_dir.join("ardupilot").display()))
         .arg(crate_dir.join(source))
         .arg("-o")
         .arg(&out)
@@ -175,8 +179,7 @@ fn c_client_round_trips_through_a_service() {
 
 fn cpp_sim_json_loop_at_1200_hz() {
     let p = prefix("cpp");
-    let flags = ["-std=gnu++11", "-fno-exceptions", "-Wall", "-Werror"];
-    let program = build_client("tests/c/sim_json_loop.cpp", "c++", &flags);
+    let program = build_client("tests/c/sim_json_loop.cpp", "c++", &ARDUPILOT_CXX);
     let mut service = spawn_echo(&p, u64::MAX);
     let out = run(&program, &[&p, "2400", "1200"]);
     service.kill().unwrap();
@@ -189,6 +192,20 @@ fn cpp_sim_json_loop_at_1200_hz() {
     );
     // every 50th step is a resend: 2400 steps publish 2352 frames
     assert!(stdout.contains("2400 steps, 2352 published"), "{stdout}");
+}
+
+fn ardupilot_adapter_fills_frames_and_publishes() {
+    let program = build_client("tests/c/adapter.cpp", "c++", &ARDUPILOT_CXX);
+    let out = Command::new(&program)
+        .env("SITL_SHIM_PREFIX", prefix("adapter"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "adapter ok");
 }
 
 fn publishing_without_a_service_returns_at_once_and_counts() {
@@ -270,6 +287,22 @@ fn bad_arguments_are_refused_with_a_reason() {
         SITL_SHIM_ERR_INVALID
     );
     assert!(last_error().contains("pwm_count 33"), "{}", last_error());
+    unsafe { sitl_shim_close(shim) };
+    let publish_only = SitlShimOptions {
+        wait_for_residuals: 0,
+        ..options(&p, 20_000)
+    };
+    let shim = open(&publish_only).unwrap();
+    assert_eq!(unsafe { sitl_shim_publish(shim, &frame(1)) }, SITL_SHIM_OK);
+    assert_eq!(
+        unsafe { sitl_shim_poll_residual(shim, &mut r) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(
+        last_error().contains("without wait_for_residuals"),
+        "{}",
+        last_error()
+    );
     unsafe { sitl_shim_close(shim) };
     let not_a_name = CString::new("no/slashes/allowed").unwrap();
     let (rc, message) = open(&options(&not_a_name, 20_000)).unwrap_err();
@@ -386,12 +419,16 @@ fn main() -> ExitCode {
             }
         };
     }
-    let tests: [(&str, fn()); 6] = [
+    let tests: [(&str, fn()); 7] = [
         (
             "c_client_round_trips_through_a_service",
             c_client_round_trips_through_a_service,
         ),
         ("cpp_sim_json_loop_at_1200_hz", cpp_sim_json_loop_at_1200_hz),
+        (
+            "ardupilot_adapter_fills_frames_and_publishes",
+            ardupilot_adapter_fills_frames_and_publishes,
+        ),
         (
             "publishing_without_a_service_returns_at_once_and_counts",
             publishing_without_a_service_returns_at_once_and_counts,
