@@ -382,31 +382,6 @@ fn either_side_killed_and_restarted_needs_no_cleanup() {
     unsafe { sitl_shim_close(shim) };
 }
 
-/// Removes what this run's prefixes left in iceoryx2's directories (its global management
-/// segments outlive the nodes by design), so that repeated runs do not pile up.
-fn remove_leftovers(run_prefix: &str) {
-    for dir in [
-        "/dev/shm",
-        "/tmp/iceoryx2",
-        "/tmp/iceoryx2/nodes",
-        "/tmp/iceoryx2/services",
-    ] {
-        let Ok(entries) = std::fs::read_dir(dir) else {
-            continue;
-        };
-        for entry in entries.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(run_prefix) {
-                let path = entry.path();
-                let _ = if path.is_dir() {
-                    std::fs::remove_dir_all(&path)
-                } else {
-                    std::fs::remove_file(&path)
-                };
-            }
-        }
-    }
-}
-
 fn main() -> ExitCode {
     set_log_level(LogLevel::Error);
     let args: Vec<String> = std::env::args().collect();
@@ -452,7 +427,7 @@ fn main() -> ExitCode {
         println!("test {name} ... {}", if ok { "ok" } else { "FAILED" });
         failed += usize::from(!ok);
     }
-    remove_leftovers(&format!("shim{}", std::process::id()));
+    wire::services::remove_setup_files(&format!("shim{}", std::process::id()));
     println!("{} passed, {failed} failed", tests.len() - failed);
     if failed == 0 {
         ExitCode::SUCCESS

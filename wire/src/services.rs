@@ -267,6 +267,32 @@ impl Transport {
     }
 }
 
+/// Removes the files a throwaway setup under `prefix` left in iceoryx2's directories (its global
+/// management segments outlive the nodes by design). For tools and tests that create such setups;
+/// call it only when no process uses the prefix any more.
+pub fn remove_setup_files(prefix: &str) {
+    for dir in [
+        "/dev/shm",
+        "/tmp/iceoryx2",
+        "/tmp/iceoryx2/nodes",
+        "/tmp/iceoryx2/services",
+    ] {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            if entry.file_name().to_string_lossy().starts_with(prefix) {
+                let path = entry.path();
+                let _ = if path.is_dir() {
+                    std::fs::remove_dir_all(&path)
+                } else {
+                    std::fs::remove_file(&path)
+                };
+            }
+        }
+    }
+}
+
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {
     ServiceName::new(name).map_err(|e| TransportError::Name {
         name: name.to_owned(),

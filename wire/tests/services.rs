@@ -23,26 +23,7 @@ impl Prefix {
 
 impl Drop for Prefix {
     fn drop(&mut self) {
-        for dir in [
-            "/dev/shm",
-            "/tmp/iceoryx2",
-            "/tmp/iceoryx2/nodes",
-            "/tmp/iceoryx2/services",
-        ] {
-            let Ok(entries) = std::fs::read_dir(dir) else {
-                continue;
-            };
-            for entry in entries.flatten() {
-                if entry.file_name().to_string_lossy().starts_with(&self.0) {
-                    let path = entry.path();
-                    let _ = if path.is_dir() {
-                        std::fs::remove_dir_all(&path)
-                    } else {
-                        std::fs::remove_file(&path)
-                    };
-                }
-            }
-        }
+        wire::services::remove_setup_files(&self.0);
     }
 }
 
