@@ -8,6 +8,7 @@ use std::ffi::{CStr, CString};
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, Stdio};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
@@ -69,15 +70,27 @@ fn spawn_echo(prefix: &str, count: u64) -> Child {
     child
 }
 
-/// The directory holding `libsitl_shim.a` (the target directory of this test build).
-fn library_dir() -> PathBuf {
-    std::env::current_exe()
-        .unwrap()
-        .parent()
-        .unwrap()
-        .parent()
-        .unwrap()
-        .to_path_buf()
+/// `libsitl_shim.a`, as SITL links it. `cargo test` builds this crate as an rlib only, so the
+/// static library is built here, once, by the same cargo into the same target directory.
+fn static_library() -> &'static Path {
+    static LIBRARY: OnceLock<PathBuf> = OnceLock::new();
+    LIBRARY.get_or_init(|| {
+        let exe = std::env::current_exe().unwrap();
+        let profile_dir = exe.parent().unwrap().parent().unwrap().to_path_buf();
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let mut build = Command::new(cargo);
+        build
+            .args(["build", "--lib", "-p", "client-sitl-shim"])
+            .current_dir(env!("CARGO_MANIFEST_DIR"));
+        if profile_dir.file_name().is_some_and(|p| p == "release") {
+            build.arg("--release");
+        }
+        let status = build.status().expect("cargo runs");
+        assert!(status.success(), "building the static library failed");
+        let library = profile_dir.join("libsitl_shim.a");
+        assert!(library.exists(), "{} was not built", library.display());
+        library
+    })
 }
 
 /// ArduPilot's C++ flags for SITL code.
@@ -98,7 +111,7 @@ fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
         .arg(crate_dir.join(source))
         .arg("-o")
         .arg(&out)
-        .arg(library_dir().join("libsitl_shim.a"))
+        .arg(static_library())
         .args(["-lpthread", "-ldl", "-lrt", "-lm"])
         .status()
         .expect("the system compiler runs");
