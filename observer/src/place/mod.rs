@@ -36,6 +36,15 @@ pub enum Method {
     Knv0,
 }
 
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Method::TitsYang => "tits-yang",
+            Method::Knv0 => "knv0",
+        })
+    }
+}
+
 /// Tuning of the eigenvector iteration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlaceOptions {

@@ -80,7 +80,7 @@ fn report(design: &Design, config: &Config, eig: &[faer::c64]) -> String {
     let p = design.measured.len();
     let _ = writeln!(
         s,
-        "Observer gain H ({} states x {p} measured channels), hover at psi0 = {} rad, {:?} placement",
+        "Observer gain H ({} states x {p} measured channels), hover at psi0 = {} rad, {} placement",
         design.h.nrows(),
         design.psi0,
         config.observer.method
