@@ -35,20 +35,6 @@ pub struct Discretisation {
 }
 
 impl Discretisation {
-    /// The state transition Ad.
-    pub fn ad(&self) -> StateMatrix {
-        self.update
-            .fixed_view::<N_STATES, N_STATES>(0, 0)
-            .into_owned()
-    }
-
-    /// The held-input gain Gd.
-    pub fn gd(&self) -> DriveMatrix {
-        self.update
-            .fixed_view::<N_STATES, DRIVE>(0, N_STATES)
-            .into_owned()
-    }
-
     /// `Ad xhat + Gd w`, as one product with `[xhat; w]`: column by column into a 12-wide
     /// accumulator that stays in registers.
     pub fn advance(&self, xhat: &StateVector, w: &DriveVector) -> StateVector {

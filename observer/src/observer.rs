@@ -87,16 +87,6 @@ impl Observer {
         self.last_time_us = None;
     }
 
-    /// Whether a first frame has been taken since creation or [`reset`](Self::reset).
-    pub fn is_initialised(&self) -> bool {
-        self.last_time_us.is_some()
-    }
-
-    /// The equilibrium xe fixed by the first frame.
-    pub fn equilibrium(&self) -> &StateVector {
-        &self.xe
-    }
-
     /// Discretisations computed so far (one per distinct frame period).
     pub fn discretisations_computed(&self) -> u64 {
         self.cache.computed()

@@ -223,6 +223,26 @@ fn yaw_residual_stays_small_and_wrapped_across_pi() {
 }
 
 #[test]
+fn reset_starts_again_from_the_next_frame_whatever_its_time() {
+    let design = Design::new(&Config::default()).unwrap();
+    let ue = hover_input(&design.params);
+    let mut obs = Observer::new(&design);
+    obs.step(10_000, &ue, &measurement(0.0)).unwrap();
+    let moved = obs.step(13_000, &ue, &measurement(1.0)).unwrap();
+    assert!(moved.residual.iter().any(|r| r.abs() > 1e-6));
+    obs.reset();
+    // a physics reset: time goes back, and the observer starts at the new measurement
+    let fresh = obs.step(5_000, &ue, &measurement(2.0)).unwrap();
+    assert!(
+        fresh.residual.iter().all(|r| *r == 0.0),
+        "{:?}",
+        fresh.residual
+    );
+    let mut clean = Observer::new(&design);
+    assert_eq!(fresh, clean.step(5_000, &ue, &measurement(2.0)).unwrap());
+}
+
+#[test]
 fn bad_frames_are_refused_and_change_nothing() {
     let design = Design::new(&Config::default()).unwrap();
     let ue = hover_input(&design.params);
