@@ -4,7 +4,7 @@ use faer::Mat;
 
 use crate::config::{Config, ConfigError};
 use crate::discrete::DriveMatrix;
-use crate::model::{InputMatrix, StateMatrix, StateVector, hover_input, linearise_at_hover};
+use crate::model::{InputMatrix, StateMatrix, hover_input, linearise_at_hover};
 use crate::params::Params;
 use crate::place::{PlaceError, PlaceOptions, Placement, place_with};
 use crate::state::{Channel, N_INPUTS, N_STATES};
@@ -94,15 +94,9 @@ impl Design {
 
     /// The continuous observer `d/dt xhat = F xhat + G [du; dy]`: F = A - H C, G = [B, H padded].
     pub fn continuous(&self) -> (StateMatrix, DriveMatrix) {
+        // C selects the measured states, so H C in state order is H padded with zero columns
         let h = self.h_padded();
-        let mask = self.measured_mask();
-        let mut hc = h;
-        for (col, measured) in mask.iter().enumerate() {
-            if !measured {
-                hc.column_mut(col).fill(0.0);
-            }
-        }
-        let f = self.a - hc;
+        let f = self.a - h;
         let mut g = DriveMatrix::zeros();
         g.fixed_view_mut::<N_STATES, N_INPUTS>(0, 0)
             .copy_from(&self.b);
@@ -123,13 +117,4 @@ impl Design {
         fm.eigenvalues()
             .map_err(|_| PlaceError::Numerical("eigenvalues of A - H C"))
     }
-}
-
-/// The state with the measured channels of `y` and the equilibrium elsewhere.
-pub(crate) fn measured_or(
-    mask: &[bool; N_STATES],
-    y: &StateVector,
-    fallback: &StateVector,
-) -> StateVector {
-    StateVector::from_fn(|i, _| if mask[i] { y[i] } else { fallback[i] })
 }

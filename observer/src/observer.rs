@@ -8,7 +8,7 @@
 //! [-pi, pi); the yaw measurement is taken on the branch nearest the estimate, so a turn through
 //! +-pi is seen as the small step it is.
 
-use crate::design::{Design, measured_or};
+use crate::design::Design;
 use crate::discrete::{DiscretisationCache, DriveVector};
 use crate::model::{InputVector, StateVector, hover_state};
 use crate::state::{Channel, N_INPUTS, N_STATES, wrap_angle};
@@ -174,4 +174,9 @@ impl Observer {
         }
         dy
     }
+}
+
+/// The measured channels of `y`, and `fallback` elsewhere.
+fn measured_or(mask: &[bool; N_STATES], y: &StateVector, fallback: &StateVector) -> StateVector {
+    StateVector::from_fn(|i, _| if mask[i] { y[i] } else { fallback[i] })
 }
