@@ -22,7 +22,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
 use wire::services::ServiceNames;
-use wire::{Frame, Residual, Transport, TransportError};
+use wire::{Frame, FrameStamp, Residual, Transport, TransportError};
 
 /// The call succeeded.
 pub const SITL_SHIM_OK: i32 = 0;
@@ -75,7 +75,7 @@ pub struct SitlShimStats {
 /// An open shim: the ports of one SITL instance. Opaque to C.
 pub struct SitlShim {
     _transport: Transport,
-    frames: Publisher<ipc::Service, Frame, ()>,
+    frames: Publisher<ipc::Service, Frame, FrameStamp>,
     frames_ready: Notifier<ipc::Service>,
     /// The residual subscriber and its wake-up, when opened with `wait_for_residuals`.
     answers: Option<Answers>,
@@ -174,12 +174,15 @@ impl SitlShim {
                 format!("pwm_count {} is above 32", frame.pwm_count),
             ));
         }
-        let sample = self.frames.loan_uninit().map_err(|e| {
+        let mut sample = self.frames.loan_uninit().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,
                 format!("cannot loan a frame sample: {e:?}"),
             )
         })?;
+        *sample.user_header_mut() = FrameStamp {
+            published_ns: wire::clock::monotonic_ns(),
+        };
         let delivered = sample.write_payload(*frame).send().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,

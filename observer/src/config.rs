@@ -42,6 +42,9 @@ pub struct ObserverSettings {
     pub psi0: f64,
     /// Eigenvector choice of the pole placement.
     pub method: Method,
+    /// Re-linearise at the current yaw when the estimate's yaw is more than this far from the
+    /// linearisation point, degrees (0: never).
+    pub relinearise_yaw_deg: f64,
 }
 
 impl Default for ObserverSettings {
@@ -51,6 +54,7 @@ impl Default for ObserverSettings {
             measured: Channel::ALL.to_vec(),
             psi0: 0.0,
             method: Method::TitsYang,
+            relinearise_yaw_deg: 10.0,
         }
     }
 }
@@ -83,13 +87,15 @@ pub enum ConfigError {
     /// psi0 is not finite.
     #[error("observer.psi0 = {0} is not finite")]
     NonFinitePsi0(f64),
+    /// The re-linearisation angle is negative, not finite, or 180 degrees or more.
+    #[error("observer.relinearise_yaw_deg = {0} must be in [0, 180) degrees (0: never)")]
+    RelineariseAngle(f64),
 }
 
 impl Config {
     /// Parses and validates a TOML configuration.
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
-        let config: Config =
-            toml::from_str(text).map_err(|e| ConfigError::Syntax(one_line(text, &e)))?;
+        let config: Config = parse_toml(text)?;
         config.validate()?;
         Ok(config)
     }
@@ -110,6 +116,10 @@ impl Config {
         if !self.observer.psi0.is_finite() {
             return Err(ConfigError::NonFinitePsi0(self.observer.psi0));
         }
+        let angle = self.observer.relinearise_yaw_deg;
+        if !(0.0..180.0).contains(&angle) {
+            return Err(ConfigError::RelineariseAngle(angle));
+        }
         Ok(())
     }
 
@@ -117,6 +127,12 @@ impl Config {
     pub fn poles(&self) -> Vec<c64> {
         self.observer.poles.iter().map(|p| p.value()).collect()
     }
+}
+
+/// Parses TOML text into any schema, with errors as one line that quotes the offending line
+/// (for files that hold this configuration's tables beside tables of their own).
+pub fn parse_toml<T: serde::de::DeserializeOwned>(text: &str) -> Result<T, ConfigError> {
+    toml::from_str(text).map_err(|e| ConfigError::Syntax(one_line(text, &e)))
 }
 
 /// A TOML error as one line: where, the offending line itself, and what is wrong.

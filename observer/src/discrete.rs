@@ -122,6 +122,20 @@ impl DiscretisationCache {
         &self.entries[index]
     }
 
+    /// Switches to another continuous observer `(F, G)` (finite), recomputing at once the periods
+    /// the cache holds so that the next frames find them.
+    pub fn switch_to(&mut self, f: StateMatrix, g: DriveMatrix) {
+        self.f = f;
+        self.g = g;
+        for (slot, period) in self.entries.iter_mut().zip(&self.periods) {
+            if let Some(dt_us) = *period {
+                *slot =
+                    discretise(&self.f, &self.g, dt_us).expect("the continuous observer is finite");
+                self.computed += 1;
+            }
+        }
+    }
+
     /// How many discretisations have been computed (cache misses) so far.
     pub fn computed(&self) -> u64 {
         self.computed

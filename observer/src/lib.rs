@@ -5,6 +5,7 @@
 //! - [`place`]: robust pole placement (KNV method 0, Tits-Yang) on faer;
 //! - [`discrete`]: the exact zero-order-hold discretisation of the observer;
 //! - [`observer`]: the per-frame Luenberger observer and its residual;
+//! - [`schedule`]: re-linearisation at the current yaw as the vehicle turns;
 //! - [`config`]: the vehicle and observer configuration, loadable from TOML.
 
 pub mod config;
@@ -16,4 +17,5 @@ pub mod model;
 pub mod observer;
 pub mod params;
 pub mod place;
+pub mod schedule;
 pub mod state;

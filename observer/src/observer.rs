@@ -87,7 +87,30 @@ impl Observer {
         self.last_time_us = None;
     }
 
-    /// Discretisations computed so far (one per distinct frame period).
+    /// Yaw of the linearisation point in use, rad.
+    pub fn psi0(&self) -> f64 {
+        self.psi0
+    }
+
+    /// Switches to `design` (the same measured channels, linearised at another yaw) without
+    /// losing the estimate: the state `xe + xhat` is kept, `xe` takes the new yaw, and the
+    /// discretisations of the periods in use are recomputed now. Allocates nothing, but costs one
+    /// matrix exponential per cached period.
+    pub fn relinearise(&mut self, design: &Design) {
+        assert_eq!(
+            design.measured_mask(),
+            self.mask,
+            "a re-linearised design measures the same channels"
+        );
+        let (f, g) = design.continuous();
+        self.cache.switch_to(f, g);
+        let state_yaw = self.xe[YAW] + self.xhat[YAW];
+        self.psi0 = design.psi0;
+        self.xe[YAW] = design.psi0;
+        self.xhat[YAW] = wrap_angle(state_yaw - design.psi0);
+    }
+
+    /// Discretisations computed so far (one per distinct frame period and design).
     pub fn discretisations_computed(&self) -> u64 {
         self.cache.computed()
     }

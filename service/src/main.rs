@@ -2,6 +2,7 @@
 
 mod commands;
 
+use std::io::IsTerminal;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,12 @@ enum Command {
     Place(commands::place::Args),
     /// Design the quadrotor's observer gain H and print it with its placed eigenvalues.
     Gain(commands::gain::Args),
+    /// Answer every frame of a SITL instance with its residual, until SIGINT or SIGTERM.
+    Serve(commands::serve::Args),
+    /// Run the service's pipeline offline over a recorded frames.csv.
+    Replay(commands::replay::Args),
+    /// Print a SITL instance's residuals at a readable rate.
+    Watch(commands::watch::Args),
 }
 
 fn main() -> ExitCode {
@@ -28,13 +35,17 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_target(false)
+        .with_ansi(std::io::stderr().is_terminal())
         .init();
     let result = match cli.command {
         Command::Place(args) => commands::place::run(&args),
         Command::Gain(args) => commands::gain::run(&args),
+        Command::Serve(args) => commands::serve::run(&args),
+        Command::Replay(args) => commands::replay::run(&args),
+        Command::Watch(args) => commands::watch::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -81,6 +81,16 @@ pub struct Frame {
     pub baro_altitude: f64,
 }
 
+/// The iceoryx2 user header of every frame sample: when it was published. The shim stamps it, so
+/// C callers never fill it; the service measures its end-to-end latency from it.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
+#[type_name("sitl_observer::FrameStamp@1")]
+pub struct FrameStamp {
+    /// [`crate::clock::monotonic_ns`] at publish.
+    pub published_ns: u64,
+}
+
 impl Frame {
     /// A frame with nothing valid: zero values, no PWM.
     pub const EMPTY: Frame = Frame {

@@ -24,7 +24,9 @@ pub enum Status {
     Reinitialised = 3,
 }
 
-/// Why a frame was refused or forced a re-initialisation.
+/// Why a frame was refused or forced a re-initialisation; with status [`Status::Ok`], what was
+/// unusual about a frame that was taken (only [`RejectReason::FrameGap`]: frames were missed and the
+/// observer stepped across the longer interval).
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RejectReason {
@@ -36,12 +38,15 @@ pub enum RejectReason {
     PwmOutOfRange = 2,
     /// A motor channel is not driven (PWM 0).
     UndrivenMotor = 3,
-    /// Physics time went backwards (a SITL physics reset).
+    /// Physics time went backwards (a SITL physics reset: re-initialised) or stood still (refused).
     TimeBackwards = 4,
     /// `frame_count` went down (a SITL restart).
     FrameCountDecreased = 5,
-    /// Frames were missed, or the period exceeded the limit.
+    /// Frames were missed (taken, stepped across), or the period exceeded the limit
+    /// (re-initialised).
     FrameGap = 6,
+    /// The frame repeats the previous frame's `frame_count` (published twice).
+    Repeated = 7,
 }
 
 impl Status {
@@ -69,6 +74,7 @@ impl RejectReason {
             RejectReason::TimeBackwards,
             RejectReason::FrameCountDecreased,
             RejectReason::FrameGap,
+            RejectReason::Repeated,
         ]
         .into_iter()
         .find(|r| *r as u32 == raw)
@@ -165,10 +171,10 @@ mod tests {
         ] {
             assert_eq!(Status::from_raw(s as u32), Some(s));
         }
-        for raw in 0..7 {
+        for raw in 0..8 {
             assert_eq!(RejectReason::from_raw(raw).map(|r| r as u32), Some(raw));
         }
         assert_eq!(Status::from_raw(99), None);
-        assert_eq!(RejectReason::from_raw(7), None);
+        assert_eq!(RejectReason::from_raw(8), None);
     }
 }

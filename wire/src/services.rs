@@ -17,7 +17,7 @@ use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 
-use crate::{Frame, Residual};
+use crate::{Frame, FrameStamp, Residual};
 
 /// Subscribers a frame service admits: the observer service and a few recorders.
 pub const FRAME_SUBSCRIBERS: usize = 8;
@@ -150,9 +150,9 @@ impl Transport {
     pub fn frame_publisher(
         &self,
         instance: u32,
-    ) -> Result<Publisher<ipc::Service, Frame, ()>, TransportError> {
+    ) -> Result<Publisher<ipc::Service, Frame, FrameStamp>, TransportError> {
         let name = ServiceNames::for_instance(instance).frames;
-        let service = self.publish_subscribe::<Frame>(&name, FRAME_SUBSCRIBERS)?;
+        let service = self.publish_subscribe::<Frame, FrameStamp>(&name, FRAME_SUBSCRIBERS)?;
         service
             .publisher_builder()
             .create()
@@ -163,9 +163,9 @@ impl Transport {
     pub fn frame_subscriber(
         &self,
         instance: u32,
-    ) -> Result<Subscriber<ipc::Service, Frame, ()>, TransportError> {
+    ) -> Result<Subscriber<ipc::Service, Frame, FrameStamp>, TransportError> {
         let name = ServiceNames::for_instance(instance).frames;
-        let service = self.publish_subscribe::<Frame>(&name, FRAME_SUBSCRIBERS)?;
+        let service = self.publish_subscribe::<Frame, FrameStamp>(&name, FRAME_SUBSCRIBERS)?;
         service
             .subscriber_builder()
             .create()
@@ -178,7 +178,7 @@ impl Transport {
         instance: u32,
     ) -> Result<Publisher<ipc::Service, Residual, ()>, TransportError> {
         let name = ServiceNames::for_instance(instance).residuals;
-        let service = self.publish_subscribe::<Residual>(&name, RESIDUAL_SUBSCRIBERS)?;
+        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
         service
             .publisher_builder()
             .create()
@@ -191,7 +191,7 @@ impl Transport {
         instance: u32,
     ) -> Result<Subscriber<ipc::Service, Residual, ()>, TransportError> {
         let name = ServiceNames::for_instance(instance).residuals;
-        let service = self.publish_subscribe::<Residual>(&name, RESIDUAL_SUBSCRIBERS)?;
+        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
         service
             .subscriber_builder()
             .create()
@@ -216,17 +216,18 @@ impl Transport {
             .map_err(|e| port_error("listener", name, e))
     }
 
-    fn publish_subscribe<T: Debug + ZeroCopySend>(
+    fn publish_subscribe<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
         &self,
         name: &str,
         subscribers: usize,
     ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, H>,
         TransportError,
     > {
         self.node
             .service_builder(&service_name(name)?)
             .publish_subscribe::<T>()
+            .user_header::<H>()
             .max_publishers(PUBLISHERS)
             .max_subscribers(subscribers)
             .max_nodes(NODES)

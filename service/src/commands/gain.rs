@@ -8,11 +8,13 @@ use observer::config::Config;
 use observer::design::Design;
 use observer::state::Channel;
 use serde::Serialize;
+use service::settings::Settings;
 
 /// Arguments of `gain`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Configuration file (TOML); without it, the report's drone, poles -23 ... -12, C = I, psi0 = 0.
+    /// Configuration file (TOML, as for `serve`); without it, the report's drone, poles -23 ... -12,
+    /// C = I, psi0 = 0.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
     /// Print one JSON object instead of tables.
@@ -33,20 +35,9 @@ struct GainJson {
     max_relative_error: f64,
 }
 
-/// Loads a configuration file, or the defaults without one.
-pub fn load_config(path: Option<&PathBuf>) -> Result<Config> {
-    let Some(path) = path else {
-        return Ok(Config::default());
-    };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read configuration {}", path.display()))?;
-    Config::from_toml_str(&text)
-        .with_context(|| format!("invalid configuration {}", path.display()))
-}
-
 /// Runs `gain`.
 pub fn run(args: &Args) -> Result<()> {
-    let config = load_config(args.config.as_ref())?;
+    let config = Settings::load(args.config.as_deref())?.observer_config();
     let design = Design::new(&config).context("cannot design the observer")?;
     let eig = design.observer_eigenvalues()?;
     if args.json {

@@ -1,0 +1,217 @@
+//! `sitl-observer serve`: answers every frame of one SITL instance with its residual.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::ipc;
+use service::pipeline::Pipeline;
+use service::recording::Recorder;
+use service::settings::Settings;
+use service::timing::Timing;
+use service::wait::{WaitStrategy, Waiter};
+use wire::services::ServiceNames;
+use wire::{Residual, Transport};
+
+use super::Shm;
+
+/// Arguments of `serve`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Configuration file (TOML); see `service/observer.example.toml`. Flags override it.
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// SITL instance to observe (`-I N`) [config: service.instance, default 0].
+    #[arg(long)]
+    instance: Option<u32>,
+    /// How to wait for frames [config: service.wait, default hybrid].
+    #[arg(long, value_enum)]
+    wait: Option<WaitStrategy>,
+    /// Re-linearise when the yaw leaves the linearisation point by more than this, degrees
+    /// (0: never) [config: observer.relinearise_yaw_deg, default 10].
+    #[arg(long, value_name = "DEG")]
+    relinearise_yaw: Option<f64>,
+    /// Seconds between summary lines (0: none) [config: service.summary_interval_s, default 5].
+    #[arg(long, value_name = "SECONDS")]
+    summary_every: Option<f64>,
+    /// Record frames.csv, residuals.csv, the report's three logs and the settings used into DIR.
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
+    /// Stop after this many frames (default: run until SIGINT or SIGTERM).
+    #[arg(long, value_name = "N")]
+    frames: Option<u64>,
+    #[command(flatten)]
+    shm: Shm,
+}
+
+impl Args {
+    /// The settings file with this command's flags applied.
+    fn settings(&self) -> Result<Settings> {
+        let mut settings = Settings::load(self.config.as_deref())?;
+        if let Some(instance) = self.instance {
+            settings.service.instance = instance;
+        }
+        if let Some(wait) = self.wait {
+            settings.service.wait = wait;
+        }
+        if let Some(angle) = self.relinearise_yaw {
+            settings.observer.relinearise_yaw_deg = angle;
+        }
+        if let Some(seconds) = self.summary_every {
+            settings.service.summary_interval_s = seconds;
+        }
+        settings.validate().context("invalid flag")?;
+        Ok(settings)
+    }
+}
+
+/// The ports of the service.
+struct Ports {
+    frames: iceoryx2::port::subscriber::Subscriber<ipc::Service, wire::Frame, wire::FrameStamp>,
+    frames_ready: iceoryx2::port::listener::Listener<ipc::Service>,
+    residuals: Publisher<ipc::Service, Residual, ()>,
+    residuals_ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
+}
+
+impl Ports {
+    fn open(transport: &Transport, instance: u32) -> Result<Ports> {
+        let names = ServiceNames::for_instance(instance);
+        Ok(Ports {
+            frames: transport.frame_subscriber(instance)?,
+            frames_ready: transport.listener(&names.frames_ready)?,
+            residuals: transport.residual_publisher(instance)?,
+            residuals_ready: transport.notifier(&names.residuals_ready)?,
+        })
+    }
+
+    /// Publishes a residual and wakes its waiters; false if it could not be sent.
+    fn publish(&self, residual: &Residual) -> bool {
+        let Ok(sample) = self.residuals.loan_uninit() else {
+            return false;
+        };
+        let sent = sample.write_payload(*residual).send().is_ok();
+        // a failed wake-up costs a waiter only its own timeout
+        let _ = self.residuals_ready.notify();
+        sent
+    }
+}
+
+/// Runs `serve`.
+pub fn run(args: &Args) -> Result<()> {
+    let settings = args.settings()?;
+    let instance = settings.service.instance;
+    let mut pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
+    let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
+    let cleaned = transport.clean_up_dead_peers();
+    if cleaned > 0 {
+        tracing::info!("removed what {cleaned} crashed process(es) left in shared memory");
+    }
+    let ports = Ports::open(&transport, instance)?;
+    let mut recorder = match &args.record {
+        Some(dir) => {
+            let recorder = Recorder::create(dir)
+                .with_context(|| format!("cannot record into {}", dir.display()))?;
+            std::fs::write(dir.join("settings.toml"), settings.to_toml())
+                .with_context(|| format!("cannot write {}", dir.join("settings.toml").display()))?;
+            Some(recorder)
+        }
+        None => None,
+    };
+    let stop = super::stop_flag()?;
+    let mut waiter = Waiter::new(settings.service.wait);
+    let mut timing = Timing::default();
+    let summary_every = Duration::from_secs_f64(settings.service.summary_interval_s);
+    let mut next_summary = Instant::now() + summary_every;
+    let mut previous: Option<(u32, u64)> = None;
+    tracing::info!(
+        "serving SITL instance {instance} ({} wait, psi0 {:.4} rad): waiting for frames",
+        settings.service.wait.name(),
+        pipeline.psi0()
+    );
+
+    while !stop.load(Ordering::Relaxed) && args.frames.is_none_or(|n| timing.frames < n) {
+        waiter
+            .wait(&ports.frames_ready, &ports.frames)
+            .map_err(|e| anyhow!(e))?;
+        // consume the wake-ups of the frames about to be read
+        let _ = ports.frames_ready.try_wait(|_| {});
+        while let Some(sample) = ports
+            .frames
+            .receive()
+            .map_err(|e| anyhow!("cannot receive frames: {e:?}"))?
+        {
+            let arrived = Instant::now();
+            let frame = *sample.payload();
+            let published_ns = sample.user_header().published_ns;
+            drop(sample);
+            let mut processed = pipeline.process(&frame);
+            processed.residual.compute_ns = arrived.elapsed().as_nanos() as u64;
+            if !ports.publish(&processed.residual) {
+                timing.publish_failures += 1;
+            }
+            let now_ns = wire::clock::monotonic_ns();
+            let deadline_ns = match (settings.service.deadline_us, previous) {
+                (0, Some((_, t))) => frame.time_us.saturating_sub(t) * 1000,
+                (0, None) => 0,
+                (us, _) => us * 1000,
+            };
+            let latency =
+                (published_ns > 0).then(|| (now_ns.saturating_sub(published_ns), deadline_ns));
+            timing.record_frame(
+                &processed.residual,
+                processed.lost,
+                processed.residual.compute_ns,
+                latency,
+            );
+            let consecutive =
+                previous.is_some_and(|(count, _)| frame.frame_count == count.wrapping_add(1));
+            waiter.arrived(arrived, consecutive);
+            previous = Some((frame.frame_count, frame.time_us));
+            if let Some(recorder) = recorder.as_mut() {
+                recorder.push(&frame, &processed.residual);
+            }
+            let started = Instant::now();
+            if let Some(done) = pipeline.relinearise_if_due() {
+                let succeeded = matches!(done, observer::schedule::Relinearisation::Done(_));
+                timing.record_relinearisation(started.elapsed().as_nanos() as u64, succeeded);
+                if let observer::schedule::Relinearisation::Failed { yaw, error } = done {
+                    tracing::warn!("cannot re-linearise at yaw {yaw:.4} rad: {error}");
+                }
+            }
+            if args.frames.is_some_and(|n| timing.frames >= n) {
+                break;
+            }
+        }
+        if !summary_every.is_zero() && Instant::now() >= next_summary {
+            next_summary += summary_every;
+            tracing::info!("{}", timing.summary());
+            transport.clean_up_dead_peers();
+        }
+    }
+
+    println!("sitl-observer serve: instance {instance}");
+    print!("{}", timing.report());
+    println!(
+        "linearised at psi0 {:.4} rad, {} discretisation(s) computed, frame period {}",
+        pipeline.psi0(),
+        pipeline.discretisations_computed(),
+        waiter.period().map_or("unknown".to_owned(), |p| format!(
+            "{:.1} us",
+            p.as_secs_f64() * 1e6
+        ))
+    );
+    if let (Some(recorder), Some(dir)) = (recorder, &args.record) {
+        let summary = recorder
+            .finish()
+            .with_context(|| format!("recording into {} failed", dir.display()))?;
+        println!(
+            "recorded {} frame(s) into {} ({} dropped)",
+            summary.written,
+            dir.display(),
+            summary.dropped
+        );
+    }
+    Ok(())
+}

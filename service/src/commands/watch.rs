@@ -1,0 +1,106 @@
+//! `sitl-observer watch`: prints the residuals of one SITL instance at a readable rate.
+
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use observer::state::Channel;
+use service::recording::status_text;
+use service::wait::sleep_on;
+use wire::services::ServiceNames;
+use wire::{Residual, Status, Transport};
+
+use super::Shm;
+
+/// Arguments of `watch`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// SITL instance whose residuals to print (`-I N`).
+    #[arg(long, default_value_t = 0)]
+    instance: u32,
+    /// Seconds between two printed lines.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
+    every: f64,
+    /// Stop after printing this many lines (default: run until SIGINT or SIGTERM).
+    #[arg(long, value_name = "N")]
+    lines: Option<u64>,
+    #[command(flatten)]
+    shm: Shm,
+}
+
+/// What arrived since the last printed line.
+#[derive(Default)]
+struct Window {
+    latest: Option<Residual>,
+    received: u64,
+    rejected: u64,
+    reinitialised: u64,
+}
+
+/// Runs `watch`.
+pub fn run(args: &Args) -> Result<()> {
+    if !(args.every.is_finite() && args.every > 0.0) {
+        return Err(anyhow!(
+            "--every {} must be a positive number of seconds",
+            args.every
+        ));
+    }
+    let every = Duration::from_secs_f64(args.every);
+    let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
+    transport.clean_up_dead_peers();
+    let residuals = transport.residual_subscriber(args.instance)?;
+    let ready = transport.listener(&ServiceNames::for_instance(args.instance).residuals_ready)?;
+    let stop = super::stop_flag()?;
+    println!("{}", header());
+    let (mut printed, mut window) = (0u64, Window::default());
+    let mut next = Instant::now() + every;
+    while !stop.load(Ordering::Relaxed) && args.lines.is_none_or(|n| printed < n) {
+        sleep_on(&ready, next.saturating_duration_since(Instant::now()))
+            .context("cannot wait for residuals")?;
+        while let Some(sample) = residuals
+            .receive()
+            .map_err(|e| anyhow!("cannot receive residuals: {e:?}"))?
+        {
+            window.received += 1;
+            match sample.status() {
+                Some(Status::Rejected) => window.rejected += 1,
+                Some(Status::Reinitialised) => window.reinitialised += 1,
+                _ => {}
+            }
+            window.latest = Some(*sample);
+        }
+        if Instant::now() >= next {
+            next += every;
+            if let Some(latest) = window.latest {
+                println!("{}", line(&latest, &window));
+                printed += 1;
+            }
+            window = Window::default();
+        }
+    }
+    Ok(())
+}
+
+fn header() -> String {
+    let mut s = format!("{:>10} {:>11} {:<18}", "frame", "time_s", "status");
+    for c in Channel::ALL {
+        s += &format!(" {:>9}", format!("r_{}", c.name()));
+    }
+    s + "  (frames/rejected/reinit since last line)"
+}
+
+fn line(r: &Residual, window: &Window) -> String {
+    let mut s = format!(
+        "{:>10} {:>11.3} {:<18}",
+        r.frame_count,
+        r.time_us as f64 * 1e-6,
+        status_text(r)
+    );
+    for v in r.r {
+        s += &format!(" {v:>9.2e}");
+    }
+    s + &format!(
+        "  ({}/{}/{})",
+        window.received, window.rejected, window.reinitialised
+    )
+}

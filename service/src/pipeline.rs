@@ -1,0 +1,168 @@
+//! One frame in, its residual out: validation, PWM to virtual inputs, the yaw-scheduled observer.
+//! The same code runs live (`serve`) and offline (`replay`), which is why their residuals agree
+//! bit for bit.
+
+use observer::design::DesignError;
+use observer::mixer::Mixer;
+use observer::model::StateVector;
+use observer::observer::StepError;
+use observer::schedule::{Relinearisation, YawScheduled};
+use observer::state::N_STATES;
+use wire::frame::{VALID_ATTITUDE, VALID_GYRO, VALID_POSITION, VALID_VELOCITY};
+use wire::{Frame, RejectReason, Residual, Status};
+
+use crate::settings::Settings;
+use crate::validate::{Validator, Verdict};
+
+/// What the pipeline made of one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Processed {
+    /// The answer to publish (`compute_ns` left at 0 for the caller to fill).
+    pub residual: Residual,
+    /// Frames that never arrived between the previous frame received and this one.
+    pub lost: u32,
+}
+
+/// The per-frame pipeline of one vehicle.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    mixer: Mixer,
+    validator: Validator,
+    observer: YawScheduled,
+    mask: [bool; N_STATES],
+    /// The last estimate, reported with refused frames (NaN before the first).
+    last_state: StateVector,
+    /// `frame_count` of the last frame received, whatever became of it.
+    last_received: Option<u32>,
+}
+
+impl Pipeline {
+    /// The pipeline the settings describe; designs the observer (places H) now.
+    pub fn new(settings: &Settings) -> Result<Pipeline, DesignError> {
+        let config = settings.observer_config();
+        let observer = YawScheduled::new(&config)?;
+        let mut mask = [false; N_STATES];
+        config
+            .observer
+            .measured
+            .iter()
+            .for_each(|c| mask[c.index()] = true);
+        Ok(Pipeline {
+            mixer: Mixer::new(&config.vehicle),
+            validator: Validator::new(&config.vehicle, &settings.frames),
+            observer,
+            mask,
+            last_state: StateVector::repeat(f64::NAN),
+            last_received: None,
+        })
+    }
+
+    /// Yaw of the linearisation point in use, rad.
+    pub fn psi0(&self) -> f64 {
+        self.observer.psi0()
+    }
+
+    /// Discretisations computed so far.
+    pub fn discretisations_computed(&self) -> u64 {
+        self.observer.observer().discretisations_computed()
+    }
+
+    /// Processes one frame. Never allocates, never panics on any frame content.
+    pub fn process(&mut self, frame: &Frame) -> Processed {
+        let y = measurement(frame);
+        let mut residual = Residual::pending(frame.instance, frame.frame_count, frame.time_us);
+        residual.y = masked(&y, &self.mask);
+        let initialising = !self.validator.started();
+        let (status, reason) = match self.validator.judge(frame, &y, &self.mask) {
+            Verdict::Refuse(reason) => (Status::Rejected, reason),
+            Verdict::Restart(reason) => {
+                self.observer.reset();
+                (Status::Reinitialised, reason)
+            }
+            Verdict::Take { missed } if initialising => (Status::Initialising, gap(missed)),
+            Verdict::Take { missed } => (Status::Ok, gap(missed)),
+        };
+        let (status, reason) = if status == Status::Rejected {
+            (status, reason)
+        } else {
+            match self.step(frame, &y, &mut residual) {
+                Ok(()) => (status, reason),
+                Err(refused) => (Status::Rejected, refused),
+            }
+        };
+        if status == Status::Rejected {
+            residual.xhat = self.last_state.into();
+        }
+        residual.status = status as u32;
+        residual.reason = reason as u32;
+        // only a forward jump loses frames; a restart or a repeat loses none
+        let lost = self.last_received.map_or(0, |previous| {
+            let advance = frame.frame_count.wrapping_sub(previous) as i32;
+            (advance - 1).max(0) as u32
+        });
+        self.last_received = Some(frame.frame_count);
+        Processed { residual, lost }
+    }
+
+    /// Re-linearises at the current yaw if the last frame asked for it (allocates: call it after
+    /// the residual is published).
+    pub fn relinearise_if_due(&mut self) -> Option<Relinearisation> {
+        self.observer.relinearise_if_due()
+    }
+
+    fn step(
+        &mut self,
+        frame: &Frame,
+        y: &StateVector,
+        residual: &mut Residual,
+    ) -> Result<(), RejectReason> {
+        // the validator has checked the motors, so only a wholly unexpected input fails here
+        let u = self
+            .mixer
+            .virtual_input(frame.channels())
+            .map_err(|_| RejectReason::UndrivenMotor)?;
+        let estimate = self
+            .observer
+            .step(frame.time_us, &u, y)
+            .map_err(|e| match e {
+                StepError::TimeNotIncreasing { .. } => RejectReason::TimeBackwards,
+                StepError::NonFiniteInput { .. } | StepError::NonFiniteMeasurement { .. } => {
+                    RejectReason::NonFinite
+                }
+            })?;
+        self.last_state = estimate.state;
+        residual.xhat = estimate.state.into();
+        residual.y = estimate.measurement.into();
+        residual.r = estimate.residual.into();
+        Ok(())
+    }
+}
+
+/// A taken frame's reason: none, or the gap it stepped across.
+fn gap(missed: u32) -> RejectReason {
+    if missed > 0 {
+        RejectReason::FrameGap
+    } else {
+        RejectReason::None
+    }
+}
+
+/// The frame's state in state order; NaN for a group the frame does not mark valid.
+pub fn measurement(frame: &Frame) -> StateVector {
+    let group = |bit: u32, v: [f64; 3]| {
+        if frame.valid & bit != 0 {
+            v
+        } else {
+            [f64::NAN; 3]
+        }
+    };
+    let [n, e, d] = group(VALID_POSITION, frame.position_ned);
+    let [vn, ve, vd] = group(VALID_VELOCITY, frame.velocity_ned);
+    let [p, q, r] = group(VALID_GYRO, frame.gyro);
+    let [roll, pitch, yaw] = group(VALID_ATTITUDE, frame.attitude);
+    StateVector::from([n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw])
+}
+
+fn masked(y: &StateVector, mask: &[bool; N_STATES]) -> [f64; N_STATES] {
+    std::array::from_fn(|i| if mask[i] { y[i] } else { f64::NAN })
+}

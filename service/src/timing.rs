@@ -1,0 +1,245 @@
+//! What the service measures: per-frame compute time, end-to-end latency (frame published to
+//! residual published), re-linearisation time, deadline misses, and the frames refused or lost.
+//! Recording a frame touches only preallocated histograms and counters.
+
+use std::fmt::Write as _;
+
+use hdrhistogram::Histogram;
+use wire::{RejectReason, Residual, Status};
+
+/// Longest duration a histogram holds, ns (longer values are recorded as this).
+const HIGHEST_NS: u64 = 60_000_000_000;
+const REASONS: usize = RejectReason::Repeated as usize + 1;
+
+/// Histograms and counters of one run.
+#[derive(Debug, Clone)]
+pub struct Timing {
+    compute: Histogram<u64>,
+    latency: Histogram<u64>,
+    relinearise: Histogram<u64>,
+    /// Frames processed, whatever their status.
+    pub frames: u64,
+    /// Frames refused.
+    pub rejected: u64,
+    /// Frames that re-initialised the observer.
+    pub reinitialised: u64,
+    /// Frames refused or re-initialising, by reason.
+    pub by_reason: [u64; REASONS],
+    /// Frames that never arrived (gaps in `frame_count`).
+    pub lost: u64,
+    /// Residuals published later than their frame's deadline.
+    pub deadline_misses: u64,
+    /// Residuals that could not be published.
+    pub publish_failures: u64,
+    /// Re-linearisations done.
+    pub relinearisations: u64,
+    /// Re-linearisations whose placement failed.
+    pub relinearisation_failures: u64,
+}
+
+fn histogram() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("static histogram bounds are valid")
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Timing {
+            compute: histogram(),
+            latency: histogram(),
+            relinearise: histogram(),
+            frames: 0,
+            rejected: 0,
+            reinitialised: 0,
+            by_reason: [0; REASONS],
+            lost: 0,
+            deadline_misses: 0,
+            publish_failures: 0,
+            relinearisations: 0,
+            relinearisation_failures: 0,
+        }
+    }
+}
+
+impl Timing {
+    /// Records one processed frame: its residual, the frames lost before it, its compute
+    /// time, and, when the frame carried a publish stamp, its latency and deadline (ns).
+    pub fn record_frame(
+        &mut self,
+        residual: &Residual,
+        lost: u32,
+        compute_ns: u64,
+        latency: Option<(u64, u64)>,
+    ) {
+        self.frames += 1;
+        self.lost += u64::from(lost);
+        match residual.status() {
+            Some(Status::Rejected) => self.rejected += 1,
+            Some(Status::Reinitialised) => self.reinitialised += 1,
+            _ => {}
+        }
+        if matches!(
+            residual.status(),
+            Some(Status::Rejected | Status::Reinitialised)
+        ) && let Some(count) = self.by_reason.get_mut(residual.reason as usize)
+        {
+            *count += 1;
+        }
+        self.compute.saturating_record(compute_ns.max(1));
+        if let Some((latency_ns, deadline_ns)) = latency {
+            self.latency.saturating_record(latency_ns.max(1));
+            if deadline_ns > 0 && latency_ns > deadline_ns {
+                self.deadline_misses += 1;
+            }
+        }
+    }
+
+    /// Records a re-linearisation that took `ns`.
+    pub fn record_relinearisation(&mut self, ns: u64, succeeded: bool) {
+        self.relinearise.saturating_record(ns.max(1));
+        if succeeded {
+            self.relinearisations += 1;
+        } else {
+            self.relinearisation_failures += 1;
+        }
+    }
+
+    /// The quantiles of the compute-time histogram.
+    pub fn compute(&self) -> Quantiles {
+        Quantiles::of(&self.compute)
+    }
+
+    /// The quantiles of the latency histogram.
+    pub fn latency(&self) -> Quantiles {
+        Quantiles::of(&self.latency)
+    }
+
+    /// The quantiles of the re-linearisation-time histogram.
+    pub fn relinearise(&self) -> Quantiles {
+        Quantiles::of(&self.relinearise)
+    }
+
+    /// One line for the periodic log.
+    pub fn summary(&self) -> String {
+        format!(
+            "frames {} rejected {} reinitialised {} lost {} deadline misses {} | compute {} | latency {}",
+            self.frames,
+            self.rejected,
+            self.reinitialised,
+            self.lost,
+            self.deadline_misses,
+            self.compute().short(),
+            self.latency().short(),
+        )
+    }
+
+    /// The report printed at exit, one `key: value` line each.
+    pub fn report(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "frames: {}", self.frames);
+        let _ = writeln!(s, "rejected: {}", self.rejected);
+        let _ = writeln!(s, "reinitialised: {}", self.reinitialised);
+        for (raw, &count) in self.by_reason.iter().enumerate().skip(1) {
+            if count > 0
+                && let Some(reason) = RejectReason::from_raw(raw as u32)
+            {
+                let _ = writeln!(s, "  {}: {count}", crate::recording::reason_name(reason));
+            }
+        }
+        let _ = writeln!(s, "lost: {}", self.lost);
+        let _ = writeln!(s, "deadline misses: {}", self.deadline_misses);
+        let _ = writeln!(s, "publish failures: {}", self.publish_failures);
+        let _ = writeln!(s, "compute: {}", self.compute().long());
+        let _ = writeln!(s, "latency: {}", self.latency().long());
+        let _ = writeln!(
+            s,
+            "relinearisations: {} (failed {}), each {}",
+            self.relinearisations,
+            self.relinearisation_failures,
+            self.relinearise().long()
+        );
+        s
+    }
+}
+
+/// Quantiles of one histogram, ns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Quantiles {
+    /// Values recorded.
+    pub count: u64,
+    /// Median.
+    pub p50: u64,
+    /// 99th percentile.
+    pub p99: u64,
+    /// 99.9th percentile.
+    pub p999: u64,
+    /// Largest value.
+    pub max: u64,
+}
+
+impl Quantiles {
+    fn of(h: &Histogram<u64>) -> Quantiles {
+        Quantiles {
+            count: h.len(),
+            p50: h.value_at_quantile(0.5),
+            p99: h.value_at_quantile(0.99),
+            p999: h.value_at_quantile(0.999),
+            max: h.max(),
+        }
+    }
+
+    fn short(&self) -> String {
+        if self.count == 0 {
+            return "none".to_owned();
+        }
+        format!(
+            "p50 {} p99 {} max {}",
+            us(self.p50),
+            us(self.p99),
+            us(self.max)
+        )
+    }
+
+    fn long(&self) -> String {
+        if self.count == 0 {
+            return "none".to_owned();
+        }
+        format!(
+            "p50 {} p99 {} p99.9 {} max {}",
+            us(self.p50),
+            us(self.p99),
+            us(self.p999),
+            us(self.max)
+        )
+    }
+}
+
+/// A duration in ns, shown in us.
+fn us(ns: u64) -> String {
+    format!("{:.1} us", ns as f64 / 1000.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counts_and_quantiles_follow_the_records() {
+        let mut t = Timing::default();
+        let mut r = Residual::pending(0, 1, 10);
+        r.status = Status::Ok as u32;
+        for i in 1..=1000u64 {
+            t.record_frame(&r, 0, i * 1000, Some((i * 2000, 1_500_000)));
+        }
+        r.status = Status::Rejected as u32;
+        r.reason = RejectReason::PwmOutOfRange as u32;
+        t.record_frame(&r, 3, 1000, None);
+        assert_eq!((t.frames, t.rejected, t.lost), (1001, 1, 3));
+        assert_eq!(t.by_reason[RejectReason::PwmOutOfRange as usize], 1);
+        // latencies 2 us .. 2000 us against a 1500 us deadline: 250 misses
+        assert_eq!(t.deadline_misses, 250);
+        let c = t.compute();
+        assert!((499_000..=501_000).contains(&c.p50), "{c:?}");
+        assert!(t.latency().max >= 1_999_000);
+        assert!(t.report().contains("pwm-out-of-range: 1"), "{}", t.report());
+    }
+}

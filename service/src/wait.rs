@@ -1,0 +1,139 @@
+//! How the service waits for the next frame.
+//!
+//! - `spin`: polls the subscriber without pause; the lowest latency, a whole core.
+//! - `block`: sleeps on the `frames/ready` event until the shim's wake-up; no CPU while idle, the
+//!   kernel's wake-up latency on every frame.
+//! - `hybrid` (the default): learns the frame period from the arrivals, sleeps on the event until
+//!   shortly before the next frame is due, spins through a short window around that moment, and
+//!   sleeps again if the frame is late. It spins at most a quarter of each period, so on a 2-core
+//!   machine SITL keeps a core.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::ipc;
+use serde::{Deserialize, Serialize};
+use wire::{Frame, FrameStamp};
+
+/// The longest single wait, so that the caller sees stop requests and writes its summaries.
+pub const MAX_WAIT: Duration = Duration::from_millis(50);
+/// Shortest and longest spin lead (half the spin window) around an expected frame.
+const LEAD_MIN: Duration = Duration::from_micros(20);
+const LEAD_MAX: Duration = Duration::from_micros(200);
+
+/// Sleeps on an event until a notification or the timeout; a signal ends the sleep early, as a
+/// notification would (the caller then sees its stop flag).
+pub fn sleep_on(listener: &Listener<ipc::Service>, timeout: Duration) -> Result<(), WaitError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(WaitError(format!("{e:?}"))),
+    }
+}
+
+/// A way of waiting for frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitStrategy {
+    /// Poll without pause (a whole core).
+    Spin,
+    /// Sleep on the frame event.
+    Block,
+    /// Sleep, then spin around the expected arrival of the next frame.
+    #[default]
+    Hybrid,
+}
+
+impl WaitStrategy {
+    /// The name used in configuration files and flags.
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitStrategy::Spin => "spin",
+            WaitStrategy::Block => "block",
+            WaitStrategy::Hybrid => "hybrid",
+        }
+    }
+}
+
+/// The waiting side of the service's loop.
+pub struct Waiter {
+    strategy: WaitStrategy,
+    /// Smoothed wall-clock period between consecutive frames.
+    period: Option<Duration>,
+    last_arrival: Option<Instant>,
+}
+
+/// Why waiting failed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("cannot wait on an iceoryx2 event: {0}")]
+pub struct WaitError(String);
+
+impl Waiter {
+    /// A waiter with no period learnt yet.
+    pub fn new(strategy: WaitStrategy) -> Self {
+        Waiter {
+            strategy,
+            period: None,
+            last_arrival: None,
+        }
+    }
+
+    /// The period learnt so far.
+    pub fn period(&self) -> Option<Duration> {
+        self.period
+    }
+
+    /// Returns when a frame may have arrived, or after at most [`MAX_WAIT`].
+    pub fn wait(
+        &self,
+        listener: &Listener<ipc::Service>,
+        frames: &Subscriber<ipc::Service, Frame, FrameStamp>,
+    ) -> Result<(), WaitError> {
+        let has = || {
+            frames
+                .has_samples()
+                .map_err(|e| WaitError(format!("{e:?}")))
+        };
+        let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
+        let spin_until = |end: Instant| -> Result<(), WaitError> {
+            while !has()? && Instant::now() < end {
+                std::hint::spin_loop();
+            }
+            Ok(())
+        };
+        if has()? {
+            return Ok(());
+        }
+        let now = Instant::now();
+        match self.strategy {
+            WaitStrategy::Spin => spin_until(now + MAX_WAIT),
+            WaitStrategy::Block => sleep(MAX_WAIT),
+            WaitStrategy::Hybrid => match self.expected() {
+                Some((due, lead)) if now + lead < due => sleep(due - lead - now),
+                Some((due, lead)) if now < due + lead => spin_until(due + lead),
+                _ => sleep(MAX_WAIT),
+            },
+        }
+    }
+
+    /// Takes note of a frame's arrival; `consecutive` when it directly follows the previous one.
+    pub fn arrived(&mut self, at: Instant, consecutive: bool) {
+        if let (Some(last), true) = (self.last_arrival, consecutive) {
+            let dt = at.saturating_duration_since(last);
+            self.period = Some(match self.period {
+                None => dt,
+                // a pause (SITL stopped, a breakpoint) says nothing about the period
+                Some(p) if dt > 10 * p => p,
+                Some(p) => (p * 7 + dt) / 8,
+            });
+        }
+        self.last_arrival = Some(at);
+    }
+
+    /// When the next frame is due, and the spin lead around it.
+    fn expected(&self) -> Option<(Instant, Duration)> {
+        let (last, period) = (self.last_arrival?, self.period?);
+        let lead = (period / 8).clamp(LEAD_MIN, LEAD_MAX);
+        Some((last + period, lead))
+    }
+}

@@ -1,0 +1,306 @@
+//! The service's per-frame pipeline in-process: every validation case, yaw scheduling through a
+//! whole turn, and frames of random bytes.
+
+mod common;
+
+use rand::{Rng, RngExt, SeedableRng, rngs::StdRng};
+use service::pipeline::{Pipeline, Processed};
+use service::settings::Settings;
+use wire::frame::{VALID_POSITION, VALID_TRUE_STATE};
+use wire::{Frame, RejectReason, Residual, Status};
+
+fn pipeline() -> Pipeline {
+    Pipeline::new(&Settings::default()).unwrap()
+}
+
+fn verdict(p: &Processed) -> (Status, RejectReason) {
+    (p.residual.status().unwrap(), p.residual.reason().unwrap())
+}
+
+/// Frames of a steady flight at 1200 Hz.
+fn frames() -> Vec<Frame> {
+    common::turning_hover(0.2, 833, 0.2, 0.02)
+}
+
+fn bits(r: &Residual) -> Vec<u64> {
+    r.xhat
+        .iter()
+        .chain(&r.y)
+        .chain(&r.r)
+        .map(|v| v.to_bits())
+        .collect()
+}
+
+/// Feeds `frames` and returns what each gave.
+fn run(p: &mut Pipeline, frames: &[Frame]) -> Vec<Processed> {
+    frames
+        .iter()
+        .map(|f| {
+            let out = p.process(f);
+            p.relinearise_if_due();
+            out
+        })
+        .collect()
+}
+
+#[test]
+fn first_frame_initialises_and_the_rest_are_taken() {
+    let out = run(&mut pipeline(), &frames());
+    assert_eq!(verdict(&out[0]), (Status::Initialising, RejectReason::None));
+    // the estimate starts at the measurement
+    assert!(
+        out[0].residual.r.iter().all(|&r| r == 0.0),
+        "{:?}",
+        out[0].residual.r
+    );
+    for p in &out[1..] {
+        assert_eq!(verdict(p), (Status::Ok, RejectReason::None));
+        assert_eq!(p.lost, 0);
+        assert!(p.residual.r.iter().all(|r| r.is_finite()));
+    }
+}
+
+/// A refused frame changes nothing: what follows is bit for bit what follows without it.
+fn assert_refused_without_effect(bad: Frame, at: usize, reason: RejectReason) {
+    let good = frames();
+    let mut with_bad = good.clone();
+    with_bad.insert(at, bad);
+    let out = run(&mut pipeline(), &with_bad);
+    assert_eq!(verdict(&out[at]), (Status::Rejected, reason));
+    assert!(out[at].residual.r.iter().all(|r| r.is_nan()));
+    assert!(
+        out.iter().all(|p| p.lost == 0),
+        "a refused frame is not a lost one"
+    );
+    // a refused frame reports the last estimate
+    assert_eq!(out[at].residual.xhat, out[at - 1].residual.xhat);
+    let reference = run(&mut pipeline(), &good);
+    for (a, b) in out[at + 1..].iter().zip(&reference[at..]) {
+        assert_eq!(bits(&a.residual), bits(&b.residual));
+        assert_eq!(a.residual.status, b.residual.status);
+    }
+}
+
+#[test]
+fn non_finite_or_invalid_state_is_refused_and_changes_nothing() {
+    let f = frames();
+    // a frame between frames 50 and 51 that repeats 51's count would be "repeated": use 51 itself
+    for corrupt in [
+        |g: &mut Frame| g.velocity_ned[1] = f64::NAN,
+        |g: &mut Frame| g.attitude[2] = f64::INFINITY,
+        |g: &mut Frame| g.gyro[0] = f64::NEG_INFINITY,
+        |g: &mut Frame| g.valid = VALID_TRUE_STATE & !VALID_POSITION,
+    ] {
+        let mut bad = f[50];
+        corrupt(&mut bad);
+        assert_refused_without_effect(bad, 50, RejectReason::NonFinite);
+    }
+}
+
+#[test]
+fn an_unmeasured_channel_may_be_nan() {
+    let settings = Settings::from_toml_str(
+        "[observer]\nmeasured = [\"n\", \"e\", \"d\", \"p\", \"q\", \"r\", \"roll\", \"pitch\", \"yaw\"]\n",
+    )
+    .unwrap();
+    let mut p = Pipeline::new(&settings).unwrap();
+    let mut f = frames();
+    for g in &mut f {
+        g.velocity_ned = [f64::NAN; 3];
+    }
+    let out = run(&mut p, &f);
+    assert!(
+        out[1..]
+            .iter()
+            .all(|p| verdict(p) == (Status::Ok, RejectReason::None))
+    );
+    let last = &out.last().unwrap().residual;
+    assert!(
+        last.r[3].is_nan() && last.y[3].is_nan(),
+        "unmeasured: no residual"
+    );
+    assert!(last.xhat[3].is_finite(), "the velocity is estimated");
+}
+
+#[test]
+fn bad_pwm_is_refused_and_changes_nothing() {
+    let f = frames();
+    let cases: [(fn(&mut Frame), RejectReason); 5] = [
+        (|g| g.pwm[2] = 0, RejectReason::UndrivenMotor),
+        (|g| g.pwm_count = 3, RejectReason::UndrivenMotor),
+        (|g| g.pwm[0] = 2101, RejectReason::PwmOutOfRange),
+        (|g| g.pwm[3] = 899, RejectReason::PwmOutOfRange),
+        (|g| g.pwm[1] = 65535, RejectReason::PwmOutOfRange),
+    ];
+    for (corrupt, reason) in cases {
+        let mut bad = f[30];
+        corrupt(&mut bad);
+        assert_refused_without_effect(bad, 30, reason);
+    }
+    // within the margin is taken (and clamped by the mixer)
+    let mut edge = f.clone();
+    edge[30].pwm[0] = 2100;
+    edge[31].pwm[1] = 900;
+    let out = run(&mut pipeline(), &edge);
+    assert_eq!(verdict(&out[30]).0, Status::Ok);
+    assert_eq!(verdict(&out[31]).0, Status::Ok);
+}
+
+#[test]
+fn repeated_frames_and_standing_time_are_refused() {
+    let f = frames();
+    assert_refused_without_effect(f[39], 40, RejectReason::Repeated);
+    let mut standing = f[40];
+    standing.time_us = f[39].time_us;
+    assert_refused_without_effect(standing, 40, RejectReason::TimeBackwards);
+}
+
+/// After a re-initialisation the observer starts from that frame, as a fresh pipeline would.
+fn assert_restarts(frames: &[Frame], at: usize, reason: RejectReason) {
+    let out = run(&mut pipeline(), frames);
+    assert_eq!(verdict(&out[at]), (Status::Reinitialised, reason));
+    assert!(out[at].residual.r.iter().all(|&r| r == 0.0));
+    let fresh = run(&mut pipeline(), &frames[at..]);
+    for (a, b) in out[at + 1..].iter().zip(&fresh[1..]) {
+        assert_eq!(bits(&a.residual), bits(&b.residual));
+    }
+}
+
+#[test]
+fn restarts_resets_and_long_gaps_reinitialise() {
+    let f = frames();
+    // SITL restarted: frame_count starts again from 1, time from the start
+    let mut restart = f[..100].to_vec();
+    restart.extend_from_slice(&f[..60]);
+    assert_restarts(&restart, 100, RejectReason::FrameCountDecreased);
+    // physics reset: time goes back, frame_count goes on
+    let mut reset = f.clone();
+    for g in &mut reset[80..] {
+        g.time_us -= 40_000;
+    }
+    assert_restarts(&reset, 80, RejectReason::TimeBackwards);
+    // a pause longer than frames.max_period_us (50 ms)
+    let mut pause = f.clone();
+    for g in &mut pause[70..] {
+        g.time_us += 60_000;
+    }
+    assert_restarts(&pause, 70, RejectReason::FrameGap);
+}
+
+#[test]
+fn missed_frames_are_stepped_across_and_counted() {
+    let f = frames();
+    let mut gappy = f.clone();
+    gappy.drain(60..63);
+    let out = run(&mut pipeline(), &gappy);
+    assert_eq!(verdict(&out[60]), (Status::Ok, RejectReason::FrameGap));
+    assert_eq!(out[60].lost, 3);
+    assert_eq!(out.iter().map(|p| p.lost).sum::<u32>(), 3);
+    // stepping 4 periods at once with the held input stays close to the frame-by-frame estimate
+    let full = run(&mut pipeline(), &f);
+    let (a, b) = (&out[70].residual, &full[73].residual);
+    for i in 0..12 {
+        assert!(
+            (a.xhat[i] - b.xhat[i]).abs() < 1e-2,
+            "state {i}: {} {}",
+            a.xhat[i],
+            b.xhat[i]
+        );
+    }
+}
+
+#[test]
+fn frame_count_wraps_without_a_restart() {
+    let mut f = frames();
+    for (k, g) in f.iter_mut().enumerate() {
+        g.frame_count = (u32::MAX - 20).wrapping_add(k as u32);
+    }
+    let out = run(&mut pipeline(), &f);
+    assert!(
+        out[1..]
+            .iter()
+            .all(|p| verdict(p) == (Status::Ok, RejectReason::None))
+    );
+}
+
+#[test]
+fn random_bytes_never_panic_and_always_say_what_they_are() {
+    let mut rng = StdRng::seed_from_u64(7);
+    let mut p = pipeline();
+    let good = frames();
+    let mut seen = [0u64; 4];
+    for k in 0..20_000usize {
+        let mut frame = good[k % good.len()];
+        match rng.random_range(0..4) {
+            0 => {
+                // every byte random
+                let mut bytes = [0u8; std::mem::size_of::<Frame>()];
+                rng.fill_bytes(&mut bytes);
+                frame = unsafe { std::mem::transmute::<[u8; 264], Frame>(bytes) };
+            }
+            1 => frame.frame_count = rng.random(),
+            2 => frame.time_us = rng.random(),
+            _ => frame.pwm[rng.random_range(0..4)] = rng.random(),
+        }
+        let out = p.process(&frame);
+        p.relinearise_if_due();
+        let status = out.residual.status().expect("a known status");
+        seen[status as usize] += 1;
+        out.residual.reason().expect("a known reason");
+        if status == Status::Rejected {
+            assert!(out.residual.r.iter().all(|r| r.is_nan()));
+        }
+    }
+    assert!(
+        seen[Status::Rejected as usize] > 0 && seen[Status::Reinitialised as usize] > 0,
+        "{seen:?}"
+    );
+}
+
+/// The largest horizontal-velocity residual over the frames.
+fn worst_velocity_residual(out: &[Processed]) -> f64 {
+    out.iter()
+        .filter(|p| p.residual.status() == Some(Status::Ok))
+        .flat_map(|p| [p.residual.r[3], p.residual.r[4]])
+        .fold(0.0, |m: f64, r| m.max(r.abs()))
+}
+
+#[test]
+fn yaw_scheduling_keeps_the_residual_small_through_a_whole_turn() {
+    // one full turn in 24 s at 400 Hz with +-3 degree tilts
+    let frames = common::turning_hover(24.5, 2500, std::f64::consts::TAU / 24.0, 0.05);
+    let fixed_settings = Settings::from_toml_str("[observer]\nrelinearise_yaw_deg = 0\n").unwrap();
+    let mut fixed = Pipeline::new(&fixed_settings).unwrap();
+    let fixed_out = run(&mut fixed, &frames);
+    let mut scheduled = pipeline();
+    let mut relinearised = 0;
+    let scheduled_out: Vec<Processed> = frames
+        .iter()
+        .map(|f| {
+            let out = scheduled.process(f);
+            relinearised += usize::from(scheduled.relinearise_if_due().is_some());
+            out
+        })
+        .collect();
+    // 360 degrees in steps of a little over 10
+    assert!(
+        (30..=36).contains(&relinearised),
+        "{relinearised} re-linearisations"
+    );
+    assert_eq!(fixed.psi0(), 0.0);
+    // the fixed observer is right near psi0 = 0 and wrong once the vehicle has turned
+    let first = frames.len() / 60; // the first 6 degrees
+    let half = frames.len() / 2;
+    let fixed_early = worst_velocity_residual(&fixed_out[1..first]);
+    let fixed_turned = worst_velocity_residual(&fixed_out[half - first..half + first]);
+    let sched = worst_velocity_residual(&scheduled_out);
+    assert!(
+        fixed_turned > 5.0 * fixed_early,
+        "fixed: {fixed_early:e} then {fixed_turned:e}"
+    );
+    // re-linearised every 10 degrees, its worst over the whole turn is far below the fixed one's
+    assert!(
+        sched < fixed_turned / 5.0,
+        "scheduled {sched:e} against fixed {fixed_turned:e}"
+    );
+}

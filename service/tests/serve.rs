@@ -1,0 +1,266 @@
+//! `sitl-observer serve`, `watch` and `replay` as separate processes, with the shim's C API on the
+//! SITL side: every frame answered, the answers equal to the in-process pipeline's and to a
+//! replay of the recording bit for bit, 16 subscribers at once, a killed service replaced.
+
+mod common;
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::Path;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::Sitl;
+use service::pipeline::Pipeline;
+use service::settings::Settings;
+use wire::{Frame, Residual, Status, Transport};
+
+const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
+
+/// A prefix of this test's own, and removal of its files at the end.
+struct Setup(String);
+
+impl Setup {
+    fn new(test: &str) -> Setup {
+        Setup(format!("svc{}{test}_", std::process::id()))
+    }
+}
+
+impl Drop for Setup {
+    fn drop(&mut self) {
+        wire::services::remove_setup_files(&self.0);
+    }
+}
+
+/// A running `serve`, ready once it logged that it waits for frames.
+struct Service {
+    child: Child,
+}
+
+impl Service {
+    fn start(setup: &Setup, extra: &[&str]) -> Service {
+        let mut child = Command::new(BIN)
+            .args(["serve", "--iceoryx-prefix", &setup.0])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("serve starts");
+        let stderr = child.stderr.take().unwrap();
+        let mut lines = BufReader::new(stderr).lines();
+        loop {
+            let line = lines.next().expect("serve logs that it is ready").unwrap();
+            if line.contains("waiting for frames") {
+                break;
+            }
+        }
+        // keep draining the log so that the service never blocks on a full pipe
+        std::thread::spawn(move || lines.for_each(drop));
+        Service { child }
+    }
+
+    fn signal(&self, signal: i32) {
+        assert_eq!(unsafe { libc::kill(self.child.id() as i32, signal) }, 0);
+    }
+
+    /// Stops it with SIGTERM and returns its final report.
+    fn stop(mut self) -> String {
+        self.signal(libc::SIGTERM);
+        let status = self.child.wait().unwrap();
+        assert!(status.success(), "serve exits cleanly on SIGTERM: {status}");
+        let mut report = String::new();
+        self.child
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_string(&mut report)
+            .unwrap();
+        report
+    }
+}
+
+/// The number after `key: ` in a report.
+fn count(report: &str, key: &str) -> u64 {
+    report
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{key}: ")))
+        .unwrap_or_else(|| panic!("no `{key}` in the report:\n{report}"))
+        .parse()
+        .unwrap()
+}
+
+/// Publishes each frame and waits for its residual, as SIM_JSON in lockstep.
+fn fly(sitl: &mut Sitl, frames: &[Frame]) -> Vec<Residual> {
+    frames
+        .iter()
+        .map(|f| {
+            assert!(
+                sitl.publish(f),
+                "frame {} reached the service",
+                f.frame_count
+            );
+            sitl.wait(f.frame_count, 2_000_000)
+                .unwrap_or_else(|| panic!("frame {} answered", f.frame_count))
+        })
+        .collect()
+}
+
+fn bits(r: &Residual) -> Vec<u64> {
+    r.xhat
+        .iter()
+        .chain(&r.y)
+        .chain(&r.r)
+        .map(|v| v.to_bits())
+        .collect()
+}
+
+fn lines_of(path: &Path) -> usize {
+    std::fs::read_to_string(path).unwrap().lines().count()
+}
+
+#[test]
+fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
+    let setup = Setup::new("e2e");
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("run");
+    let service = Service::start(&setup, &["--record", record.to_str().unwrap()]);
+    let mut sitl = Sitl::open(&setup.0);
+
+    // a turning flight at 1200 Hz with a corrupt frame, three lost ones and a physics reset
+    let mut frames = common::turning_hover(3.0, 833, 0.4, 0.03);
+    frames[1000].gyro[1] = f64::NAN;
+    frames.drain(1500..1503);
+    for f in &mut frames[2500..] {
+        f.time_us -= 1_000_000;
+    }
+    let answers = fly(&mut sitl, &frames);
+
+    // the answers are the pipeline's, computed here in-process, bit for bit
+    let mut local = Pipeline::new(&Settings::default()).unwrap();
+    for (f, a) in frames.iter().zip(&answers) {
+        let mine = local.process(f).residual;
+        local.relinearise_if_due();
+        assert_eq!((a.frame_count, a.time_us), (f.frame_count, f.time_us));
+        assert_eq!(
+            (a.status, a.reason),
+            (mine.status, mine.reason),
+            "frame {}",
+            f.frame_count
+        );
+        assert_eq!(bits(a), bits(&mine), "frame {}", f.frame_count);
+        assert!(a.compute_ns > 0);
+    }
+    let status = |s: Status| answers.iter().filter(|a| a.status() == Some(s)).count() as u64;
+    assert_eq!(status(Status::Rejected), 1);
+    assert_eq!(status(Status::Reinitialised), 1);
+
+    let report = service.stop();
+    assert_eq!(count(&report, "frames"), frames.len() as u64, "{report}");
+    assert_eq!(count(&report, "rejected"), 1);
+    assert_eq!(count(&report, "reinitialised"), 1);
+    assert_eq!(count(&report, "lost"), 3);
+    assert!(report.contains("latency: p50"), "{report}");
+    assert!(
+        report.contains(&format!("recorded {} frame(s)", frames.len())),
+        "{report}"
+    );
+
+    // the recording: one row per frame, the report's logs one line per frame taken
+    assert_eq!(lines_of(&record.join("frames.csv")), frames.len() + 1);
+    assert_eq!(lines_of(&record.join("residuals.csv")), frames.len() + 1);
+    for log in ["Observer state.txt", "Sensor state.txt", "Error.txt"] {
+        assert_eq!(lines_of(&record.join(log)), frames.len() - 1, "{log}");
+    }
+
+    // replay with the settings the run used gives the same file, byte for byte
+    let replayed = dir.path().join("replayed.csv");
+    let out = Command::new(BIN)
+        .args(["replay", "--frames"])
+        .arg(record.join("frames.csv"))
+        .arg("--config")
+        .arg(record.join("settings.toml"))
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let original = std::fs::read(record.join("residuals.csv")).unwrap();
+    assert!(
+        original == std::fs::read(&replayed).unwrap(),
+        "replay differs from serve"
+    );
+}
+
+/// The first line a `watch` prints (its header, once it is subscribed).
+fn first_line(stdout: &mut BufReader<ChildStdout>) -> String {
+    let mut line = String::new();
+    stdout.read_line(&mut line).unwrap();
+    line
+}
+
+#[test]
+fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
+    let setup = Setup::new("subs");
+    let service = Service::start(&setup, &["--wait", "hybrid"]);
+    let mut watchers: Vec<(Child, BufReader<ChildStdout>)> = (0..15)
+        .map(|_| {
+            let mut child = Command::new(BIN)
+                .args(["watch", "--every", "0.1", "--iceoryx-prefix", &setup.0])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap();
+            let mut stdout = BufReader::new(child.stdout.take().unwrap());
+            assert!(first_line(&mut stdout).contains("r_yaw"));
+            (child, stdout)
+        })
+        .collect();
+    // the sixteenth subscribes and never reads: its buffer overflows, nobody waits for it
+    let transport = Transport::new(Some(&setup.0)).unwrap();
+    let _idle = transport.residual_subscriber(0).unwrap();
+
+    let mut sitl = Sitl::open(&setup.0);
+    let frames = common::turning_hover(2.0, 833, 0.0, 0.02);
+    let started = Instant::now();
+    let answers = fly(&mut sitl, &frames);
+    let elapsed = started.elapsed();
+    assert_eq!(answers.len(), frames.len());
+    assert_eq!(sitl.stats().timeouts, 0);
+
+    // let every watcher print at least one more line, then stop them
+    std::thread::sleep(Duration::from_millis(300).max(elapsed / 10));
+    for (child, stdout) in &mut watchers {
+        assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+        assert!(child.wait().unwrap().success());
+        let mut rest = String::new();
+        stdout.read_to_string(&mut rest).unwrap();
+        assert!(rest.lines().count() >= 1, "a watcher printed residuals");
+        assert!(rest.contains(" ok "), "{rest}");
+    }
+    let report = service.stop();
+    assert_eq!(count(&report, "frames"), frames.len() as u64, "{report}");
+    assert_eq!(count(&report, "lost"), 0);
+    assert_eq!(count(&report, "rejected"), 0);
+}
+
+#[test]
+fn a_killed_service_is_replaced_without_manual_clean_up() {
+    let setup = Setup::new("kill");
+    let frames = common::turning_hover(0.5, 2500, 0.0, 0.02);
+    let (first, second) = frames.split_at(100);
+    let mut sitl = Sitl::open(&setup.0);
+    let service = Service::start(&setup, &[]);
+    fly(&mut sitl, first);
+    service.signal(libc::SIGKILL);
+    let mut service = service;
+    service.child.wait().unwrap();
+
+    let replacement = Service::start(&setup, &[]);
+    let answers = fly(&mut sitl, second);
+    assert!(answers[1..].iter().all(|a| a.status() == Some(Status::Ok)));
+    let report = replacement.stop();
+    assert!(count(&report, "frames") >= second.len() as u64, "{report}");
+}
