@@ -83,7 +83,9 @@ typedef uint32_t SitlStatus;
 #endif // __cplusplus
 
 /**
- * Why a frame was refused or forced a re-initialisation.
+ * Why a frame was refused or forced a re-initialisation; with status [`Status::Ok`], what was
+ * unusual about a frame that was taken (only [`RejectReason::FrameGap`]: frames were missed and the
+ * observer stepped across the longer interval).
  */
 enum SitlRejectReason
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
@@ -107,7 +109,7 @@ enum SitlRejectReason
    */
   SITL_REJECT_REASON_UNDRIVEN_MOTOR = 3,
   /**
-   * Physics time went backwards (a SITL physics reset).
+   * Physics time went backwards (a SITL physics reset: re-initialised) or stood still (refused).
    */
   SITL_REJECT_REASON_TIME_BACKWARDS = 4,
   /**
@@ -115,9 +117,14 @@ enum SitlRejectReason
    */
   SITL_REJECT_REASON_FRAME_COUNT_DECREASED = 5,
   /**
-   * Frames were missed, or the period exceeded the limit.
+   * Frames were missed (taken, stepped across), or the period exceeded the limit
+   * (re-initialised).
    */
   SITL_REJECT_REASON_FRAME_GAP = 6,
+  /**
+   * The frame repeats the previous frame's `frame_count` (published twice).
+   */
+  SITL_REJECT_REASON_REPEATED = 7,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L

@@ -247,14 +247,15 @@ impl SitlShim {
                 *out = r;
                 return Ok(SITL_SHIM_OK);
             }
-            let now = Instant::now();
-            if now >= deadline {
+            let left = deadline.saturating_duration_since(Instant::now());
+            // the event socket's timeout has whole microseconds, and a zero one means "forever"
+            if left < Duration::from_micros(1) {
                 self.stats.timeouts += 1;
                 return Ok(SITL_SHIM_TIMEOUT);
             }
             Self::answers(&self.answers)?
                 .ready
-                .timed_wait(|_| {}, deadline - now)
+                .timed_wait(|_| {}, left)
                 .map_err(|e| {
                     (
                         SITL_SHIM_ERR_TRANSPORT,

@@ -248,6 +248,24 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
         waited >= Duration::from_millis(20) && waited < Duration::from_millis(500),
         "waited {waited:?}"
     );
+    // the shortest timeouts return too: a socket timeout rounded down to zero would never return
+    struct Shim(*mut SitlShim);
+    unsafe impl Send for Shim {}
+    let (done, finished) = std::sync::mpsc::channel();
+    let moved = Shim(shim);
+    std::thread::spawn(move || {
+        let moved = moved;
+        let mut r = Residual::pending(0, 0, 0);
+        let all = (0..2000).all(
+            |_| unsafe { sitl_shim_wait_residual(moved.0, 1000, 1, &mut r) } == SITL_SHIM_TIMEOUT,
+        );
+        let _ = done.send(all);
+    });
+    assert_eq!(
+        finished.recv_timeout(Duration::from_secs(20)),
+        Ok(true),
+        "2000 waits of 1 us each returned SITL_SHIM_TIMEOUT"
+    );
     let mut stats = SitlShimStats::default();
     assert_eq!(unsafe { sitl_shim_stats(shim, &mut stats) }, SITL_SHIM_OK);
     assert_eq!(
@@ -256,7 +274,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
             published: 1000,
             unobserved: 1000,
             residuals: 0,
-            timeouts: 1
+            timeouts: 2001
         }
     );
     unsafe { sitl_shim_close(shim) };

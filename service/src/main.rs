@@ -40,6 +40,8 @@ fn main() -> ExitCode {
         .with_target(false)
         .with_ansi(std::io::stderr().is_terminal())
         .init();
+    // iceoryx2's own warnings (no config file, a stale service being cleaned) are not the user's
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
     let result = match cli.command {
         Command::Place(args) => commands::place::run(&args),
         Command::Gain(args) => commands::gain::run(&args),

@@ -151,4 +151,29 @@ mod tests {
             assert!(err.contains(key), "{text:?}: {err}");
         }
     }
+
+    #[test]
+    fn the_example_file_documents_every_key_with_its_default() {
+        let text = include_str!("../../sitl-observer.example.toml");
+        assert_eq!(Settings::from_toml_str(text).unwrap(), Settings::default());
+        let keys = |t: &toml::Table| -> Vec<String> {
+            t.iter()
+                .flat_map(|(table, v)| {
+                    let inner = v.as_table().expect("tables at the top");
+                    inner
+                        .keys()
+                        .map(move |k| format!("{table}.{k}"))
+                        .collect::<Vec<_>>()
+                })
+                .collect()
+        };
+        let documented = keys(&text.parse::<toml::Table>().unwrap());
+        let all = keys(
+            &Settings::default()
+                .to_toml()
+                .parse::<toml::Table>()
+                .unwrap(),
+        );
+        assert_eq!(documented, all);
+    }
 }

@@ -25,7 +25,13 @@ const LEAD_MAX: Duration = Duration::from_micros(200);
 /// Sleeps on an event until a notification or the timeout; a signal ends the sleep early, as a
 /// notification would (the caller then sees its stop flag).
 pub fn sleep_on(listener: &Listener<ipc::Service>, timeout: Duration) -> Result<(), WaitError> {
-    match listener.timed_wait(|_| {}, timeout) {
+    // the socket timeout has whole microseconds, and a zero one means "forever"
+    let woken = if timeout < Duration::from_micros(1) {
+        listener.try_wait(|_| {})
+    } else {
+        listener.timed_wait(|_| {}, timeout)
+    };
+    match woken {
         Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
         Err(e) => Err(WaitError(format!("{e:?}"))),
     }
@@ -135,5 +141,50 @@ impl Waiter {
         let (last, period) = (self.last_arrival?, self.period?);
         let lead = (period / 8).clamp(LEAD_MIN, LEAD_MAX);
         Some((last + period, lead))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shortest_sleeps_return() {
+        let prefix = format!("wait{}_", std::process::id());
+        let (done, finished) = std::sync::mpsc::channel();
+        let inner = prefix.clone();
+        std::thread::spawn(move || {
+            let t = wire::Transport::new(Some(&inner)).unwrap();
+            let listener = t.listener("sitl/0/frames/ready").unwrap();
+            for ns in [0, 1, 500, 999, 1000, 20_000] {
+                sleep_on(&listener, Duration::from_nanos(ns)).unwrap();
+            }
+            let _ = done.send(());
+        });
+        let returned = finished.recv_timeout(Duration::from_secs(10));
+        wire::services::remove_setup_files(&prefix);
+        assert!(returned.is_ok(), "a sub-microsecond sleep never returned");
+    }
+
+    #[test]
+    fn the_period_is_learnt_from_consecutive_frames_and_ignores_pauses() {
+        let mut w = Waiter::new(WaitStrategy::Hybrid);
+        let start = Instant::now();
+        let mut at = start;
+        for _ in 0..200 {
+            w.arrived(at, true);
+            at += Duration::from_micros(833);
+        }
+        let p = w.period().unwrap();
+        assert!(
+            p.abs_diff(Duration::from_micros(833)) < Duration::from_micros(2),
+            "{p:?}"
+        );
+        w.arrived(at + Duration::from_secs(1), true);
+        w.arrived(at + Duration::from_secs(3), false);
+        assert_eq!(w.period(), Some(p));
+        let (due, lead) = w.expected().unwrap();
+        assert_eq!(due, at + Duration::from_secs(3) + p);
+        assert_eq!(lead, p / 8);
     }
 }

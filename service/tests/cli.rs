@@ -248,3 +248,57 @@ fn gain_prints_h_and_honours_a_config_or_names_its_error() {
         "cannot be placed",
     );
 }
+
+#[test]
+fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("c.toml");
+    let path = config.to_str().unwrap();
+    let prefix = format!("cli{}_", std::process::id());
+    let serve = |extra: &[&str]| {
+        let mut args = vec!["serve", "--iceoryx-prefix", &prefix, "--config", path];
+        args.extend_from_slice(extra);
+        sitl_observer(&args)
+    };
+    for (text, needle) in [
+        ("[service]\nwiat = \"spin\"\n", "wiat"),
+        ("[frames]\nmax_period_us = 0\n", "frames.max_period_us"),
+        (
+            "[observer]\nrelinearise_yaw_deg = -1\n",
+            "relinearise_yaw_deg",
+        ),
+        ("[service]\nwait = \"often\"\n", "often"),
+    ] {
+        std::fs::write(&config, text).unwrap();
+        assert_refused(&serve(&[]), needle);
+    }
+    std::fs::write(&config, "").unwrap();
+    assert_refused(&serve(&["--relinearise-yaw", "200"]), "relinearise_yaw_deg");
+    assert_refused(&serve(&["--summary-every=-1"]), "summary_interval_s");
+    let missing = dir.path().join("none.toml");
+    assert_refused(
+        &sitl_observer(&["serve", "--config", missing.to_str().unwrap()]),
+        "cannot read configuration",
+    );
+
+    let frames = dir.path().join("frames.csv");
+    let out = dir.path().join("out.csv");
+    let replay = || {
+        sitl_observer(&[
+            "replay",
+            "--frames",
+            frames.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    assert_refused(&replay(), "cannot open");
+    let header = "time_us,frame_count,n,e,d,vn,ve,vd,p,q,r,roll,pitch,yaw,pwm1,pwm2,pwm3,pwm4";
+    std::fs::write(&frames, format!("{header}\n10,1,0,0,0,0,0,0,0,0,0,0,0,0,1500,1500,1500,1500\n11,2,0,0,0,0,zero,0,0,0,0,0,0,0,1500,1500,1500,1500\n")).unwrap();
+    assert_refused(&replay(), "line 3: ve `zero`");
+    std::fs::write(&frames, header.replace("pitch", "tilt")).unwrap();
+    assert_refused(&replay(), "tilt");
+
+    assert_refused(&sitl_observer(&["watch", "--every", "0"]), "--every");
+    wire::services::remove_setup_files(&prefix);
+}

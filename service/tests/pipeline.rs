@@ -125,7 +125,8 @@ fn an_unmeasured_channel_may_be_nan() {
 #[test]
 fn bad_pwm_is_refused_and_changes_nothing() {
     let f = frames();
-    let cases: [(fn(&mut Frame), RejectReason); 5] = [
+    type Corruption = fn(&mut Frame);
+    let cases: [(Corruption, RejectReason); 5] = [
         (|g| g.pwm[2] = 0, RejectReason::UndrivenMotor),
         (|g| g.pwm_count = 3, RejectReason::UndrivenMotor),
         (|g| g.pwm[0] = 2101, RejectReason::PwmOutOfRange),

@@ -33,7 +33,7 @@ impl Drop for Setup {
 
 /// A running `serve`, ready once it logged that it waits for frames.
 struct Service {
-    child: Child,
+    child: Reaped,
 }
 
 impl Service {
@@ -55,26 +55,41 @@ impl Service {
         }
         // keep draining the log so that the service never blocks on a full pipe
         std::thread::spawn(move || lines.for_each(drop));
-        Service { child }
+        Service {
+            child: Reaped(child),
+        }
     }
 
     fn signal(&self, signal: i32) {
-        assert_eq!(unsafe { libc::kill(self.child.id() as i32, signal) }, 0);
+        assert_eq!(unsafe { libc::kill(self.child.0.id() as i32, signal) }, 0);
     }
 
     /// Stops it with SIGTERM and returns its final report.
     fn stop(mut self) -> String {
         self.signal(libc::SIGTERM);
-        let status = self.child.wait().unwrap();
+        let status = self.child.0.wait().unwrap();
         assert!(status.success(), "serve exits cleanly on SIGTERM: {status}");
         let mut report = String::new();
         self.child
+            .0
             .stdout
             .take()
             .unwrap()
             .read_to_string(&mut report)
             .unwrap();
         report
+    }
+}
+
+/// Kills a child process that a failing test leaves behind.
+struct Reaped(Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
     }
 }
 
@@ -205,7 +220,7 @@ fn first_line(stdout: &mut BufReader<ChildStdout>) -> String {
 fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     let setup = Setup::new("subs");
     let service = Service::start(&setup, &["--wait", "hybrid"]);
-    let mut watchers: Vec<(Child, BufReader<ChildStdout>)> = (0..15)
+    let mut watchers: Vec<(Reaped, BufReader<ChildStdout>)> = (0..15)
         .map(|_| {
             let mut child = Command::new(BIN)
                 .args(["watch", "--every", "0.1", "--iceoryx-prefix", &setup.0])
@@ -215,7 +230,7 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
                 .unwrap();
             let mut stdout = BufReader::new(child.stdout.take().unwrap());
             assert!(first_line(&mut stdout).contains("r_yaw"));
-            (child, stdout)
+            (Reaped(child), stdout)
         })
         .collect();
     // the sixteenth subscribes and never reads: its buffer overflows, nobody waits for it
@@ -233,8 +248,8 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     // let every watcher print at least one more line, then stop them
     std::thread::sleep(Duration::from_millis(300).max(elapsed / 10));
     for (child, stdout) in &mut watchers {
-        assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
-        assert!(child.wait().unwrap().success());
+        assert_eq!(unsafe { libc::kill(child.0.id() as i32, libc::SIGTERM) }, 0);
+        assert!(child.0.wait().unwrap().success());
         let mut rest = String::new();
         stdout.read_to_string(&mut rest).unwrap();
         assert!(rest.lines().count() >= 1, "a watcher printed residuals");
@@ -256,7 +271,7 @@ fn a_killed_service_is_replaced_without_manual_clean_up() {
     fly(&mut sitl, first);
     service.signal(libc::SIGKILL);
     let mut service = service;
-    service.child.wait().unwrap();
+    service.child.0.wait().unwrap();
 
     let replacement = Service::start(&setup, &[]);
     let answers = fly(&mut sitl, second);
