@@ -69,6 +69,8 @@ pub fn discretise(f: &StateMatrix, g: &DriveMatrix, dt_us: u64) -> Option<Discre
 
 /// How many frame periods are kept.
 pub const CACHE_SLOTS: usize = 4;
+/// A period looked up within this many lookups counts as in use.
+pub const RECENT: u64 = 64;
 
 /// Discretisations of one continuous observer for the few periods a run uses, least recently used
 /// evicted. Lookup and refill work on the stack only.
@@ -122,16 +124,22 @@ impl DiscretisationCache {
         &self.entries[index]
     }
 
-    /// Switches to another continuous observer `(F, G)` (finite), recomputing at once the periods
-    /// the cache holds so that the next frames find them.
+    /// Switches to another continuous observer `(F, G)` (finite). The periods used within the
+    /// last [`RECENT`] lookups are recomputed at once, so that the next frames find them; older
+    /// ones (a gap's long period) are dropped.
     pub fn switch_to(&mut self, f: StateMatrix, g: DriveMatrix) {
         self.f = f;
         self.g = g;
-        for (slot, period) in self.entries.iter_mut().zip(&self.periods) {
-            if let Some(dt_us) = *period {
-                *slot =
+        for i in 0..CACHE_SLOTS {
+            let Some(dt_us) = self.periods[i] else {
+                continue;
+            };
+            if self.clock - self.last_used[i] < RECENT {
+                self.entries[i] =
                     discretise(&self.f, &self.g, dt_us).expect("the continuous observer is finite");
                 self.computed += 1;
+            } else {
+                self.periods[i] = None;
             }
         }
     }
@@ -139,5 +147,41 @@ impl DiscretisationCache {
     /// How many discretisations have been computed (cache misses) so far.
     pub fn computed(&self) -> u64 {
         self.computed
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::design::Design;
+
+    #[test]
+    fn switching_recomputes_the_periods_in_use_and_drops_old_ones() {
+        let config = Config::default();
+        let (f0, g0) = Design::new(&config).unwrap().continuous();
+        let (f1, g1) = Design::at_yaw(&config, 1.0).unwrap().continuous();
+        let mut cache = DiscretisationCache::new(f0, g0);
+        cache.get(3332);
+        for k in 0..100 {
+            cache.get(833 + k % 2);
+        }
+        assert_eq!(cache.computed(), 3);
+        cache.switch_to(f1, g1);
+        // 833 and 834 recomputed for the new observer, the gap's 3332 dropped
+        assert_eq!(cache.computed(), 5);
+        for dt in [833, 834] {
+            assert_eq!(
+                cache.get(dt).update,
+                discretise(&f1, &g1, dt).unwrap().update
+            );
+        }
+        assert_eq!(cache.computed(), 5);
+        cache.get(3332);
+        assert_eq!(cache.computed(), 6);
+        assert_eq!(
+            cache.get(3332).update,
+            discretise(&f1, &g1, 3332).unwrap().update
+        );
     }
 }

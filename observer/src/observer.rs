@@ -87,6 +87,15 @@ impl Observer {
         self.last_time_us = None;
     }
 
+    /// The current estimate `xe + xhat` (yaw wrapped), once a frame has been taken.
+    pub fn estimate(&self) -> Option<StateVector> {
+        self.last_time_us.map(|_| {
+            let mut state = self.xe + self.xhat;
+            state[YAW] = wrap_angle(state[YAW]);
+            state
+        })
+    }
+
     /// Yaw of the linearisation point in use, rad.
     pub fn psi0(&self) -> f64 {
         self.psi0
@@ -170,8 +179,7 @@ impl Observer {
         };
         self.last_time_us = Some(time_us);
 
-        let mut state = self.xe + self.xhat;
-        state[YAW] = wrap_angle(state[YAW]);
+        let state = self.estimate().expect("a frame was just taken");
         let nan = StateVector::repeat(f64::NAN);
         let measurement = measured_or(&self.mask, y, &nan);
         let mut residual = measured_or(&self.mask, &(self.xhat - dy), &nan);

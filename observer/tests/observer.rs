@@ -280,3 +280,43 @@ fn bad_frames_are_refused_and_change_nothing() {
     assert_eq!(obs.step(4000, &ue, &y), clean.step(4000, &ue, &y));
     assert_eq!(obs.discretisations_computed(), 1);
 }
+
+#[test]
+fn relinearising_keeps_the_estimate_and_moves_the_operating_point() {
+    let config = Config::default();
+    let design = Design::new(&config).unwrap();
+    let ue = hover_input(&design.params);
+    let mut obs = Observer::new(&design);
+    assert_eq!(obs.estimate(), None);
+    let mut t = 10_000;
+    for k in 0..50 {
+        t += 3000;
+        obs.step(t, &ue, &measurement(k as f64 * 0.003)).unwrap();
+    }
+    let before = obs.estimate().unwrap();
+    let mut twin = obs.clone();
+    let turned = Design::at_yaw(&config, 3.0).unwrap();
+    obs.relinearise(&turned);
+    assert_eq!(obs.psi0(), 3.0);
+    let after = obs.estimate().unwrap();
+    for i in 0..12 {
+        assert!(
+            (after[i] - before[i]).abs() < 1e-12,
+            "state {i}: {} {}",
+            before[i],
+            after[i]
+        );
+    }
+    // the next frame goes on from there: the positions, which the new linearisation reaches
+    // only through the velocities, stay with the twin that kept psi0; the velocities do not
+    let y = measurement(50.0 * 0.003);
+    let next = obs.step(t + 3000, &ue, &y).unwrap();
+    let kept = twin.step(t + 3000, &ue, &y).unwrap();
+    for i in 0..3 {
+        assert!(
+            (next.residual[i] - kept.residual[i]).abs() < 1e-5,
+            "position {i}"
+        );
+    }
+    assert!((3..5).any(|i| (next.residual[i] - kept.residual[i]).abs() > 1e-5));
+}

@@ -22,15 +22,6 @@ fn frames() -> Vec<Frame> {
     common::turning_hover(0.2, 833, 0.2, 0.02)
 }
 
-fn bits(r: &Residual) -> Vec<u64> {
-    r.xhat
-        .iter()
-        .chain(&r.y)
-        .chain(&r.r)
-        .map(|v| v.to_bits())
-        .collect()
-}
-
 /// Feeds `frames` and returns what each gave.
 fn run(p: &mut Pipeline, frames: &[Frame]) -> Vec<Processed> {
     frames
@@ -76,7 +67,7 @@ fn assert_refused_without_effect(bad: Frame, at: usize, reason: RejectReason) {
     assert_eq!(out[at].residual.xhat, out[at - 1].residual.xhat);
     let reference = run(&mut pipeline(), &good);
     for (a, b) in out[at + 1..].iter().zip(&reference[at..]) {
-        assert_eq!(bits(&a.residual), bits(&b.residual));
+        assert_eq!(common::bits(&a.residual), common::bits(&b.residual));
         assert_eq!(a.residual.status, b.residual.status);
     }
 }
@@ -163,7 +154,7 @@ fn assert_restarts(frames: &[Frame], at: usize, reason: RejectReason) {
     assert!(out[at].residual.r.iter().all(|&r| r == 0.0));
     let fresh = run(&mut pipeline(), &frames[at..]);
     for (a, b) in out[at + 1..].iter().zip(&fresh[1..]) {
-        assert_eq!(bits(&a.residual), bits(&b.residual));
+        assert_eq!(common::bits(&a.residual), common::bits(&b.residual));
     }
 }
 

@@ -119,15 +119,6 @@ fn fly(sitl: &mut Sitl, frames: &[Frame]) -> Vec<Residual> {
         .collect()
 }
 
-fn bits(r: &Residual) -> Vec<u64> {
-    r.xhat
-        .iter()
-        .chain(&r.y)
-        .chain(&r.r)
-        .map(|v| v.to_bits())
-        .collect()
-}
-
 fn lines_of(path: &Path) -> usize {
     std::fs::read_to_string(path).unwrap().lines().count()
 }
@@ -161,7 +152,12 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
             "frame {}",
             f.frame_count
         );
-        assert_eq!(bits(a), bits(&mine), "frame {}", f.frame_count);
+        assert_eq!(
+            common::bits(a),
+            common::bits(&mine),
+            "frame {}",
+            f.frame_count
+        );
         assert!(a.compute_ns > 0);
     }
     let status = |s: Status| answers.iter().filter(|a| a.status() == Some(s)).count() as u64;
@@ -169,6 +165,7 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
     assert_eq!(status(Status::Reinitialised), 1);
 
     let report = service.stop();
+    eprintln!("{report}");
     assert_eq!(count(&report, "frames"), frames.len() as u64, "{report}");
     assert_eq!(count(&report, "rejected"), 1);
     assert_eq!(count(&report, "reinitialised"), 1);

@@ -79,6 +79,16 @@ pub fn turning_hover(seconds: f64, period_us: u64, yaw_rate: f64, tilt: f64) -> 
     frames
 }
 
+/// A residual's values as bits, to compare runs exactly.
+pub fn bits(r: &Residual) -> Vec<u64> {
+    r.xhat
+        .iter()
+        .chain(&r.y)
+        .chain(&r.r)
+        .map(|v| v.to_bits())
+        .collect()
+}
+
 /// The SITL side: the shim's C API, called as SIM_JSON calls it.
 pub struct Sitl(*mut SitlShim);
 

@@ -1,0 +1,126 @@
+//! The service's cost per frame and per re-linearisation. Run with
+//! `cargo bench -p benchmarks --bench service`.
+//!
+//! - `frame_pipeline`: validate, map PWM, step the observer, fill the residual;
+//! - `frame_whole`: that, plus the timing histograms and the residual's publish and wake-up over
+//!   iceoryx2 (to one subscriber), i.e. everything `serve` does per frame but receive;
+//! - `relinearise`: placing H at a new yaw and recomputing the discretisations in use (1 or 4
+//!   frame periods), the work yaw scheduling does between two frames.
+
+use divan::{Bencher, black_box};
+use observer::config::Config;
+use observer::design::Design;
+use observer::observer::Observer;
+use service::pipeline::Pipeline;
+use service::settings::Settings;
+use service::timing::Timing;
+use wire::frame::VALID_TRUE_STATE;
+use wire::services::ServiceNames;
+use wire::{Frame, Transport};
+
+fn main() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+    divan::main();
+}
+
+/// A hover frame at 1200 Hz; `next` advances it by one frame.
+struct Frames(Frame);
+
+impl Frames {
+    fn new() -> Frames {
+        let mut f = Frame {
+            frame_count: 1,
+            time_us: 1_000_000,
+            pwm_count: 16,
+            valid: VALID_TRUE_STATE,
+            position_ned: [1.0, -2.0, -100.0],
+            velocity_ned: [0.1, 0.05, -0.02],
+            gyro: [0.01, -0.02, 0.005],
+            attitude: [0.02, -0.01, 0.1],
+            ..Frame::EMPTY
+        };
+        f.pwm[..4].copy_from_slice(&[1540, 1545, 1538, 1542]);
+        Frames(f)
+    }
+
+    fn next(&mut self) -> &Frame {
+        self.0.frame_count += 1;
+        self.0.time_us += 833;
+        self.0.pwm[0] = 1530 + (self.0.frame_count % 20) as u16;
+        &self.0
+    }
+}
+
+/// A pipeline that has taken a few frames of `frames` (its frame period is cached).
+fn pipeline(frames: &mut Frames) -> Pipeline {
+    let settings = Settings::from_toml_str("[observer]\nrelinearise_yaw_deg = 0\n").unwrap();
+    let mut p = Pipeline::new(&settings).unwrap();
+    for _ in 0..3 {
+        p.process(frames.next());
+    }
+    p
+}
+
+#[divan::bench(sample_count = 1000, sample_size = 100)]
+fn frame_pipeline(bencher: Bencher) {
+    let mut frames = Frames::new();
+    let mut p = pipeline(&mut frames);
+    bencher.bench_local(|| black_box(p.process(black_box(frames.next()))));
+}
+
+#[divan::bench(sample_count = 1000, sample_size = 100)]
+fn frame_whole(bencher: Bencher) {
+    let prefix = format!("bench{}_", std::process::id());
+    let transport = Transport::new(Some(&prefix)).unwrap();
+    let names = ServiceNames::for_instance(0);
+    let residuals = transport.residual_publisher(0).unwrap();
+    let ready = transport.notifier(&names.residuals_ready).unwrap();
+    let subscriber = transport.residual_subscriber(0).unwrap();
+    let _listener = transport.listener(&names.residuals_ready).unwrap();
+    let mut frames = Frames::new();
+    let mut p = pipeline(&mut frames);
+    let mut timing = Timing::default();
+    let mut k = 0u32;
+    bencher.bench_local(|| {
+        let processed = p.process(black_box(frames.next()));
+        let sample = residuals.loan_uninit().unwrap();
+        sample.write_payload(processed.residual).send().unwrap();
+        let _ = ready.notify();
+        timing.record_frame(
+            &processed.residual,
+            processed.lost,
+            1000,
+            Some((9000, 833_000)),
+        );
+        // the subscriber keeps up now and then, as a reader at a slower rate would
+        k += 1;
+        if k % 32 == 0 {
+            while let Ok(Some(s)) = subscriber.receive() {
+                black_box(&*s);
+            }
+        }
+    });
+    drop((residuals, ready, subscriber, _listener, transport));
+    wire::services::remove_setup_files(&prefix);
+}
+
+#[divan::bench(args = [1, 4])]
+fn relinearise(bencher: Bencher, periods: u64) {
+    let config = Config::default();
+    let mut observer = Observer::new(&Design::new(&config).unwrap());
+    let (u, y) = (
+        Design::new(&config).unwrap().hover_input(),
+        observer::model::StateVector::zeros(),
+    );
+    let mut t = 1_000_000;
+    for k in 0..=periods {
+        t += 800 + k;
+        observer.step(t, &u, &y).unwrap();
+    }
+    let mut yaw = 0.0;
+    bencher.bench_local(|| {
+        yaw += 0.2;
+        let design = Design::at_yaw(&config, yaw).unwrap();
+        observer.relinearise(&design);
+    });
+}
