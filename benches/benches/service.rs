@@ -94,7 +94,7 @@ fn frame_whole(bencher: Bencher) {
         );
         // the subscriber keeps up now and then, as a reader at a slower rate would
         k += 1;
-        if k % 32 == 0 {
+        if k.is_multiple_of(32) {
             while let Ok(Some(s)) = subscriber.receive() {
                 black_box(&*s);
             }
