@@ -7,7 +7,7 @@ use rand::{Rng, RngExt, SeedableRng, rngs::StdRng};
 use service::pipeline::{Pipeline, Processed};
 use service::settings::Settings;
 use wire::frame::{VALID_POSITION, VALID_TRUE_STATE};
-use wire::{Frame, RejectReason, Residual, Status};
+use wire::{Frame, RejectReason, Status};
 
 fn pipeline() -> Pipeline {
     Pipeline::new(&Settings::default()).unwrap()
