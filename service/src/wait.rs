@@ -5,8 +5,9 @@
 //!   kernel's wake-up latency on every frame.
 //! - `hybrid` (the default): learns the frame period from the arrivals, sleeps on the event until
 //!   shortly before the next frame is due, spins through a short window around that moment, and
-//!   sleeps again if the frame is late. It spins at most a quarter of each period, so on a 2-core
-//!   machine SITL keeps a core.
+//!   sleeps again if the frame is late. The window is a quarter of the period (40 to 400 us), so
+//!   at SITL's rates a 2-core machine keeps a core for SITL; at periods under 160 us (lockstep
+//!   far faster than real time) it covers the whole period.
 
 use std::time::{Duration, Instant};
 
