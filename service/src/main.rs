@@ -27,6 +27,10 @@ enum Command {
     Replay(commands::replay::Args),
     /// Print a SITL instance's residuals at a readable rate.
     Watch(commands::watch::Args),
+    /// Fly the built-in quadrotor's mission with a fault against the observer service, and sum up.
+    Demo(commands::demo::Args),
+    /// Run the built-in quadrotor as ArduPilot SITL's JSON physics backend.
+    Sim(commands::sim::Args),
 }
 
 fn main() -> ExitCode {
@@ -48,6 +52,8 @@ fn main() -> ExitCode {
         Command::Serve(args) => commands::serve::run(&args),
         Command::Replay(args) => commands::replay::run(&args),
         Command::Watch(args) => commands::watch::run(&args),
+        Command::Demo(args) => commands::demo::run(&args),
+        Command::Sim(args) => commands::sim::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,9 +8,9 @@ use observer::model::StateVector;
 use observer::observer::StepError;
 use observer::schedule::{Relinearisation, YawScheduled};
 use observer::state::N_STATES;
-use wire::frame::{VALID_ATTITUDE, VALID_GYRO, VALID_POSITION, VALID_VELOCITY};
 use wire::{Frame, RejectReason, Residual, Status};
 
+use crate::measurement::Sources;
 use crate::settings::Settings;
 use crate::validate::{Validator, Verdict};
 
@@ -21,6 +21,8 @@ pub struct Processed {
     pub residual: Residual,
     /// Frames that never arrived between the previous frame received and this one.
     pub lost: u32,
+    /// The whole measurement taken from the frame, state order (what `frames.csv` records).
+    pub measurement: [f64; N_STATES],
 }
 
 /// The per-frame pipeline of one vehicle.
@@ -30,6 +32,7 @@ pub struct Pipeline {
     validator: Validator,
     observer: YawScheduled,
     mask: [bool; N_STATES],
+    sources: Sources,
     /// The last estimate, reported with refused frames (NaN before the first).
     last_state: StateVector,
     /// `frame_count` of the last frame received, whatever became of it.
@@ -52,6 +55,7 @@ impl Pipeline {
             validator: Validator::new(&config.vehicle, &settings.frames),
             observer,
             mask,
+            sources: settings.measurement,
             last_state: StateVector::repeat(f64::NAN),
             last_received: None,
         })
@@ -69,7 +73,7 @@ impl Pipeline {
 
     /// Processes one frame. Never allocates, never panics on any frame content.
     pub fn process(&mut self, frame: &Frame) -> Processed {
-        let y = measurement(frame);
+        let y = self.sources.measure(frame);
         let mut residual = Residual::pending(frame.instance, frame.frame_count, frame.time_us);
         residual.y = masked(&y, &self.mask);
         let initialising = !self.validator.started();
@@ -101,7 +105,11 @@ impl Pipeline {
             (advance - 1).max(0) as u32
         });
         self.last_received = Some(frame.frame_count);
-        Processed { residual, lost }
+        Processed {
+            residual,
+            lost,
+            measurement: y.into(),
+        }
     }
 
     /// Re-linearises at the current yaw if the last frame asked for it (allocates: call it after
@@ -145,22 +153,6 @@ fn gap(missed: u32) -> RejectReason {
     } else {
         RejectReason::None
     }
-}
-
-/// The frame's state in state order; NaN for a group the frame does not mark valid.
-pub fn measurement(frame: &Frame) -> StateVector {
-    let group = |bit: u32, v: [f64; 3]| {
-        if frame.valid & bit != 0 {
-            v
-        } else {
-            [f64::NAN; 3]
-        }
-    };
-    let [n, e, d] = group(VALID_POSITION, frame.position_ned);
-    let [vn, ve, vd] = group(VALID_VELOCITY, frame.velocity_ned);
-    let [p, q, r] = group(VALID_GYRO, frame.gyro);
-    let [roll, pitch, yaw] = group(VALID_ATTITUDE, frame.attitude);
-    StateVector::from([n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw])
 }
 
 fn masked(y: &StateVector, mask: &[bool; N_STATES]) -> [f64; N_STATES] {

@@ -17,7 +17,7 @@ use observer::state::Channel;
 use wire::frame::{MAX_CHANNELS, VALID_TRUE_STATE};
 use wire::{Frame, RejectReason, Residual, Status};
 
-use crate::pipeline::measurement;
+use crate::pipeline::Processed;
 
 /// PWM channels `frames.csv` holds.
 pub const RECORDED_CHANNELS: usize = 16;
@@ -85,11 +85,11 @@ impl<W: Write> FramesCsv<W> {
         Ok(FramesCsv(w))
     }
 
-    /// One row: the frame's state (NaN where the frame marks a group invalid) and its first 16
-    /// channels (0 where it sent fewer).
-    pub fn write(&mut self, frame: &Frame) -> io::Result<()> {
+    /// One row: the measurement taken from the frame (`y`, state order; NaN where the frame
+    /// marked its source invalid) and the frame's first 16 channels (0 where it sent fewer).
+    pub fn write(&mut self, frame: &Frame, y: &[f64; 12]) -> io::Result<()> {
         write!(self.0, "{},{}", frame.time_us, frame.frame_count)?;
-        write_values(&mut self.0, measurement(frame).as_slice(), ',')?;
+        write_values(&mut self.0, y, ',')?;
         let channels = frame.channels();
         for i in 0..RECORDED_CHANNELS {
             write!(self.0, ",{}", channels.get(i).copied().unwrap_or(0))?;
@@ -325,13 +325,16 @@ impl ReportLogs {
 pub struct RecordSummary {
     /// Frames written (with their residuals).
     pub written: u64,
-    /// Frames dropped because the writer fell more than the queue behind.
+    /// Frames the frame path had to wait to queue, because the writer was a whole queue behind.
+    pub stalls: u64,
+    /// Frames lost because the writer had stopped on an error.
     pub dropped: u64,
 }
 
 /// Records every frame and residual of a run into a directory, from its own thread.
 pub struct Recorder {
-    queue: Option<SyncSender<(Frame, Residual)>>,
+    queue: Option<SyncSender<(Frame, Processed)>>,
+    stalls: u64,
     dropped: u64,
     worker: Option<JoinHandle<io::Result<u64>>>,
 }
@@ -350,18 +353,28 @@ impl Recorder {
             .spawn(move || write_all(&rx, frames, residuals, logs))?;
         Ok(Recorder {
             queue: Some(tx),
+            stalls: 0,
             dropped: 0,
             worker: Some(worker),
         })
     }
 
-    /// Queues one frame and its residual; never blocks (a full queue drops and counts).
-    pub fn push(&mut self, frame: &Frame, residual: &Residual) {
-        if let Some(queue) = &self.queue
-            && let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-                queue.try_send((*frame, *residual))
-        {
-            self.dropped += 1;
+    /// Queues one frame and what the pipeline made of it. A recording loses nothing: when the
+    /// writer is a whole queue (about 3 s at 1200 Hz) behind, this waits for room and counts a
+    /// stall; only a writer stopped by an I/O error makes it drop (and count).
+    pub fn push(&mut self, frame: &Frame, processed: &Processed) {
+        let Some(queue) = &self.queue else {
+            return;
+        };
+        match queue.try_send((*frame, *processed)) {
+            Ok(()) => {}
+            Err(TrySendError::Full(item)) => {
+                self.stalls += 1;
+                if queue.send(item).is_err() {
+                    self.dropped += 1;
+                }
+            }
+            Err(TrySendError::Disconnected(_)) => self.dropped += 1,
         }
     }
 
@@ -375,6 +388,7 @@ impl Recorder {
         };
         Ok(RecordSummary {
             written,
+            stalls: self.stalls,
             dropped: self.dropped,
         })
     }
@@ -383,7 +397,7 @@ impl Recorder {
 /// The writer thread: polls the queue (a blocked receiver would make every send wake it), writes,
 /// and flushes whenever the queue is empty.
 fn write_all(
-    rx: &Receiver<(Frame, Residual)>,
+    rx: &Receiver<(Frame, Processed)>,
     mut frames: FramesCsv<BufWriter<File>>,
     mut residuals: ResidualsCsv<BufWriter<File>>,
     mut logs: ReportLogs,
@@ -391,10 +405,10 @@ fn write_all(
     let mut written = 0;
     loop {
         match rx.try_recv() {
-            Ok((frame, residual)) => {
-                frames.write(&frame)?;
-                residuals.write(&residual)?;
-                logs.write(&residual)?;
+            Ok((frame, processed)) => {
+                frames.write(&frame, &processed.measurement)?;
+                residuals.write(&processed.residual)?;
+                logs.write(&processed.residual)?;
                 written += 1;
             }
             Err(TryRecvError::Empty) => {
@@ -431,7 +445,8 @@ mod tests {
         };
         f.pwm[..4].copy_from_slice(&[1000, 1500, 2000, 1234]);
         let mut csv = FramesCsv::new(Vec::new()).unwrap();
-        csv.write(&f).unwrap();
+        let y = crate::measurement::Sources::default().measure(&f);
+        csv.write(&f, &y.into()).unwrap();
         let bytes = csv.finish().unwrap();
         let back: Vec<Frame> = FramesReader::new(bytes.as_slice())
             .unwrap()

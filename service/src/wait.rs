@@ -160,6 +160,7 @@ mod tests {
             for ns in [0, 1, 500, 999, 1000, 20_000] {
                 sleep_on(&listener, Duration::from_nanos(ns)).unwrap();
             }
+            drop((listener, t));
             let _ = done.send(());
         });
         let returned = finished.recv_timeout(Duration::from_secs(10));

@@ -76,7 +76,7 @@ fn the_frame_path_does_not_allocate() {
             1500,
             Some((9000, 833_000)),
         );
-        recorder.push(f, &processed.residual);
+        recorder.push(f, &processed);
     }
     ARMED.with(|a| a.set(false));
 
@@ -87,5 +87,5 @@ fn the_frame_path_does_not_allocate() {
     );
     assert!(timing.rejected >= 3 && timing.reinitialised >= 1 && timing.lost == 5);
     let written = recorder.finish().unwrap();
-    assert_eq!(written.written + written.dropped, frames.len() as u64);
+    assert_eq!((written.written, written.dropped), (frames.len() as u64, 0));
 }

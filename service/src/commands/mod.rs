@@ -1,10 +1,12 @@
 //! One module per subcommand: argument parsing and reporting; the work is in the `observer` crate
 //! and the service library.
 
+pub mod demo;
 pub mod gain;
 pub mod place;
 pub mod replay;
 pub mod serve;
+pub mod sim;
 pub mod watch;
 
 use std::sync::Arc;

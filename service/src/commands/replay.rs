@@ -5,6 +5,7 @@ use std::io::{BufReader, BufWriter};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use service::measurement::Sources;
 use service::pipeline::Pipeline;
 use service::recording::{FramesReader, ResidualsCsv};
 use service::settings::Settings;
@@ -27,7 +28,9 @@ pub struct Args {
 
 /// Runs `replay`.
 pub fn run(args: &Args) -> Result<()> {
-    let settings = Settings::load(args.config.as_deref())?;
+    let mut settings = Settings::load(args.config.as_deref())?;
+    // frames.csv holds the measurement the run took, whatever its sources: it is read as the state
+    settings.measurement = Sources::default();
     let mut pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
     let input = File::open(&args.frames)
         .with_context(|| format!("cannot open {}", args.frames.display()))?;

@@ -170,7 +170,7 @@ pub fn run(args: &Args) -> Result<()> {
             waiter.arrived(arrived, consecutive);
             previous = Some((frame.frame_count, frame.time_us));
             if let Some(recorder) = recorder.as_mut() {
-                recorder.push(&frame, &processed.residual);
+                recorder.push(&frame, &processed);
             }
             let started = Instant::now();
             if let Some(done) = pipeline.relinearise_if_due() {
@@ -207,9 +207,10 @@ pub fn run(args: &Args) -> Result<()> {
             .finish()
             .with_context(|| format!("recording into {} failed", dir.display()))?;
         println!(
-            "recorded {} frame(s) into {} ({} dropped)",
+            "recorded {} frame(s) into {} ({} stall(s) waiting for the disk, {} dropped)",
             summary.written,
             dir.display(),
+            summary.stalls,
             summary.dropped
         );
     }

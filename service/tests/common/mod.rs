@@ -1,13 +1,10 @@
 //! What the service's tests share: frames of a simulated flight, and the SITL side of the shim.
 #![allow(dead_code)] // each test file uses its own part
 
-use std::ffi::CString;
-
 use nalgebra::{Matrix4, Vector4};
 use observer::mixer::Mixer;
 use observer::model::{InputVector, StateVector, dynamics};
 use observer::params::Params;
-use sitl_shim::*;
 use wire::frame::VALID_TRUE_STATE;
 use wire::{Frame, Residual};
 
@@ -89,49 +86,29 @@ pub fn bits(r: &Residual) -> Vec<u64> {
         .collect()
 }
 
-/// The SITL side: the shim's C API, called as SIM_JSON calls it.
-pub struct Sitl(*mut SitlShim);
+/// The SITL side: the shim's C API, as SIM_JSON calls it.
+pub struct Sitl(service::shim_link::ShimLink);
 
 impl Sitl {
     /// Opens the shim for instance 0 of `prefix`, reading residuals back.
     pub fn open(prefix: &str) -> Sitl {
-        let prefix = CString::new(prefix).unwrap();
-        let options = SitlShimOptions {
-            instance: 0,
-            wait_for_residuals: 1,
-            timeout_us: 2_000_000,
-            prefix: prefix.as_ptr(),
-        };
-        let mut shim = std::ptr::null_mut();
-        let code = unsafe { sitl_shim_open(&options, &mut shim) };
-        assert_eq!(code, SITL_SHIM_OK, "sitl_shim_open");
-        Sitl(shim)
+        Sitl(service::shim_link::ShimLink::open(0, Some(prefix), true).expect("sitl_shim_open"))
     }
 
     /// Publishes a frame; whether a service received it.
     pub fn publish(&mut self, frame: &Frame) -> bool {
-        let before = self.stats().unobserved;
-        assert_eq!(unsafe { sitl_shim_publish(self.0, frame) }, SITL_SHIM_OK);
-        self.stats().unobserved == before
+        self.0.publish(frame).expect("sitl_shim_publish")
     }
 
     /// The residual of `frame_count`, waiting at most `timeout_us`.
     pub fn wait(&mut self, frame_count: u32, timeout_us: u64) -> Option<Residual> {
-        let mut out = Residual::pending(0, 0, 0);
-        let code = unsafe { sitl_shim_wait_residual(self.0, frame_count, timeout_us, &mut out) };
-        (code == SITL_SHIM_OK).then_some(out)
+        self.0
+            .wait(frame_count, timeout_us)
+            .expect("sitl_shim_wait_residual")
     }
 
     /// The shim's counters.
-    pub fn stats(&self) -> SitlShimStats {
-        let mut stats = SitlShimStats::default();
-        assert_eq!(unsafe { sitl_shim_stats(self.0, &mut stats) }, SITL_SHIM_OK);
-        stats
-    }
-}
-
-impl Drop for Sitl {
-    fn drop(&mut self) {
-        unsafe { sitl_shim_close(self.0) };
+    pub fn stats(&self) -> sitl_shim::SitlShimStats {
+        self.0.stats().expect("sitl_shim_stats")
     }
 }

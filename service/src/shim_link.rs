@@ -1,0 +1,96 @@
+//! The SITL side of the link, in Rust: the shim's C API called exactly as SIM_JSON calls it, for
+//! the built-in simulator (`demo`, `sim --json --publish`) and the tests.
+
+use std::ffi::{CStr, CString};
+
+use sitl_shim::*;
+use wire::{Frame, Residual};
+
+/// Why the shim refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{call} failed ({code}): {message}")]
+pub struct ShimError {
+    /// The C function.
+    pub call: &'static str,
+    /// Its `SITL_SHIM_*` code.
+    pub code: i32,
+    /// `sitl_shim_last_error()`.
+    pub message: String,
+}
+
+/// An open shim of one SITL instance.
+pub struct ShimLink(*mut SitlShim);
+
+fn check(call: &'static str, code: i32) -> Result<i32, ShimError> {
+    if code >= 0 {
+        return Ok(code);
+    }
+    let message = unsafe { CStr::from_ptr(sitl_shim_last_error()) }
+        .to_string_lossy()
+        .into_owned();
+    Err(ShimError {
+        call,
+        code,
+        message,
+    })
+}
+
+impl ShimLink {
+    /// Opens the shim for `instance` of the setup `prefix` (None: the default one); with
+    /// `residuals` it also reads residuals back.
+    pub fn open(
+        instance: u32,
+        prefix: Option<&str>,
+        residuals: bool,
+    ) -> Result<ShimLink, ShimError> {
+        let prefix = prefix.map(|p| CString::new(p).unwrap_or_default());
+        let options = SitlShimOptions {
+            instance,
+            wait_for_residuals: u32::from(residuals),
+            timeout_us: 2_000_000,
+            prefix: prefix.as_ref().map_or(std::ptr::null(), |p| p.as_ptr()),
+        };
+        let mut shim = std::ptr::null_mut();
+        check("sitl_shim_open", unsafe {
+            sitl_shim_open(&options, &mut shim)
+        })?;
+        Ok(ShimLink(shim))
+    }
+
+    /// Publishes a frame; whether a service received it.
+    pub fn publish(&mut self, frame: &Frame) -> Result<bool, ShimError> {
+        let before = self.stats()?.unobserved;
+        check("sitl_shim_publish", unsafe {
+            sitl_shim_publish(self.0, frame)
+        })?;
+        Ok(self.stats()?.unobserved == before)
+    }
+
+    /// The residual of `frame_count`, waiting at most `timeout_us`; None on a timeout.
+    pub fn wait(
+        &mut self,
+        frame_count: u32,
+        timeout_us: u64,
+    ) -> Result<Option<Residual>, ShimError> {
+        let mut out = Residual::pending(0, 0, 0);
+        let code = check("sitl_shim_wait_residual", unsafe {
+            sitl_shim_wait_residual(self.0, frame_count, timeout_us, &mut out)
+        })?;
+        Ok((code == SITL_SHIM_OK).then_some(out))
+    }
+
+    /// The shim's counters.
+    pub fn stats(&self) -> Result<SitlShimStats, ShimError> {
+        let mut stats = SitlShimStats::default();
+        check("sitl_shim_stats", unsafe {
+            sitl_shim_stats(self.0, &mut stats)
+        })?;
+        Ok(stats)
+    }
+}
+
+impl Drop for ShimLink {
+    fn drop(&mut self) {
+        unsafe { sitl_shim_close(self.0) };
+    }
+}

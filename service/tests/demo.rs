@@ -1,0 +1,132 @@
+//! `sitl-observer demo`, the README's main command, end to end: the service and a watch
+//! subscriber as processes, the built-in flight with a fault from a scenario file through the
+//! shim, the summary, and a recording that replays bit for bit although the measurement came from
+//! the GPS and the barometer.
+
+use std::process::Command;
+
+const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
+
+#[test]
+fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("glitch.toml");
+    std::fs::write(
+        &scenario,
+        "[[fault]]\nkind = \"gps-glitch\"\nvalue = [20.0, 0.0, 0.0]\nstart_s = 40.0\nend_s = 50.0\n",
+    )
+    .unwrap();
+    let record = dir.path().join("run");
+    let out = Command::new(BIN)
+        .args(["demo", "--scenario"])
+        .arg(&scenario)
+        .arg("--record")
+        .arg(&record)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for phase in ["take-off", "waypoint 1", "waypoint 4", "landing", "landed"] {
+        assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
+    }
+    // the watch subscriber printed residual lines
+    assert!(
+        stdout.contains("r_yaw") && stdout.matches(" ok ").count() >= 2,
+        "{stdout}"
+    );
+
+    // the glitch is north only: it shows on n and nowhere else
+    let row = |name: &str| {
+        stdout
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
+            .to_owned()
+    };
+    assert!(row("n").ends_with("<-"), "{}", row("n"));
+    for name in ["d", "vd", "p", "q", "r", "roll", "pitch", "yaw"] {
+        assert!(!row(name).ends_with("<-"), "{}", row(name));
+    }
+
+    // the summary's frame count is the service's, with nothing lost or rejected
+    let frames: u64 = stdout
+        .split(" frames at 1200 Hz")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(frames > 100_000, "{frames}");
+    assert!(stdout.contains(&format!("frames: {frames}\n")), "{stdout}");
+    assert!(
+        stdout.contains("lost: 0\n") && stdout.contains("rejected: 0\n"),
+        "{stdout}"
+    );
+
+    // replaying the recording with the settings it ran under reproduces every residual
+    let replayed = dir.path().join("replayed.csv");
+    let run = Command::new(BIN)
+        .args(["replay", "--frames"])
+        .arg(record.join("frames.csv"))
+        .arg("--config")
+        .arg(record.join("settings.toml"))
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let original = std::fs::read(record.join("residuals.csv")).unwrap();
+    assert!(
+        original == std::fs::read(&replayed).unwrap(),
+        "replay differs from the demo's run"
+    );
+    let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
+    assert!(settings.contains("position = \"gps\""), "{settings}");
+}
+
+#[test]
+fn a_bad_scenario_is_refused_with_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = dir.path().join("bad.toml");
+    std::fs::write(
+        &scenario,
+        "[[fault]]\nkind = \"gps-glitch\"\nvalue = [1, 2]\nstart_s = 1\n",
+    )
+    .unwrap();
+    for arg in [scenario.to_str().unwrap(), "lightning"] {
+        let out = Command::new(BIN)
+            .args(["demo", "--scenario", arg])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains("scenario"), "{stderr}");
+    }
+    let out = Command::new(BIN)
+        .args([
+            "demo",
+            "--fault",
+            "accel-bias",
+            "--value",
+            "2,0",
+            "--start",
+            "50",
+            "--end",
+            "40",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("end_s"), "{stderr}");
+}

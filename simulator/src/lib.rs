@@ -1,0 +1,18 @@
+//! The built-in stand-in for ArduPilot SITL with AirSim, so that the whole system runs anywhere.
+//!
+//! - [`airframe`]: the report's drone as a rigid body with lagged rotors, drag and ground contact;
+//! - [`sensors`]: IMUs, GPS, barometer and compass, with noise and the report's four faults;
+//! - [`scenario`]: the faults and their schedule (TOML);
+//! - [`estimator`]: the navigation estimate the controller flies from;
+//! - [`controller`]: an ArduPilot-shaped cascade of loops, its mixer, and the mission;
+//! - [`simulation`]: all of it stepped at the SITL rate, one wire [`wire::Frame`] per step, and the
+//!   physics alone for ArduPilot's JSON backend;
+//! - [`json`]: SITL's JSON physics protocol.
+
+pub mod airframe;
+pub mod controller;
+pub mod estimator;
+pub mod json;
+pub mod scenario;
+pub mod sensors;
+pub mod simulation;
