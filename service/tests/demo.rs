@@ -5,6 +5,8 @@
 
 use std::process::Command;
 
+mod common;
+
 const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
 
 #[test]
@@ -68,26 +70,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     );
 
     // replaying the recording with the settings it ran under reproduces every residual
-    let replayed = dir.path().join("replayed.csv");
-    let run = Command::new(BIN)
-        .args(["replay", "--frames"])
-        .arg(record.join("frames.csv"))
-        .arg("--config")
-        .arg(record.join("settings.toml"))
-        .arg("--out")
-        .arg(&replayed)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let original = std::fs::read(record.join("residuals.csv")).unwrap();
-    assert!(
-        original == std::fs::read(&replayed).unwrap(),
-        "replay differs from the demo's run"
-    );
+    common::assert_replay_reproduces(&record);
     let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
     assert!(settings.contains("position = \"gps\""), "{settings}");
 }

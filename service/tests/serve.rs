@@ -184,26 +184,7 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
     }
 
     // replay with the settings the run used gives the same file, byte for byte
-    let replayed = dir.path().join("replayed.csv");
-    let out = Command::new(BIN)
-        .args(["replay", "--frames"])
-        .arg(record.join("frames.csv"))
-        .arg("--config")
-        .arg(record.join("settings.toml"))
-        .arg("--out")
-        .arg(&replayed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let original = std::fs::read(record.join("residuals.csv")).unwrap();
-    assert!(
-        original == std::fs::read(&replayed).unwrap(),
-        "replay differs from serve"
-    );
+    common::assert_replay_reproduces(&record);
 }
 
 /// The first line a `watch` prints (its header, once it is subscribed).

@@ -151,23 +151,12 @@ impl Simulation {
         self.frame()
     }
 
-    /// The current frame, as the shim fills it.
+    /// The current frame, as the shim fills it, with the GPS fix and the barometer.
     fn frame(&self) -> Frame {
-        let b = &self.body;
-        let mut frame = Frame {
-            instance: 0,
-            frame_count: self.frames as u32,
-            time_us: self.frames * self.frame_us,
-            pwm_count: 16,
-            valid: VALID_TRUE_STATE,
-            position_ned: b.position.into(),
-            velocity_ned: b.velocity.into(),
-            gyro: b.rates.into(),
-            accel_body: b.specific_force.into(),
-            attitude: b.euler(),
-            ..Frame::EMPTY
-        };
+        let mut frame =
+            true_state_frame(&self.body, self.frames as u32, self.frames * self.frame_us);
         frame.pwm[..4].copy_from_slice(&self.pwm);
+        frame.pwm_count = 16;
         if let Some(r) = &self.readings {
             if let Some(fix) = r.gps {
                 frame.gps_position_ned = fix.position.into();
@@ -178,6 +167,21 @@ impl Simulation {
             frame.valid |= VALID_BARO;
         }
         frame
+    }
+}
+
+/// A frame of a body's true state, as the shim fills it from SIM_JSON's `Aircraft` (no PWM yet).
+pub fn true_state_frame(body: &RigidBody, frame_count: u32, time_us: u64) -> Frame {
+    Frame {
+        frame_count,
+        time_us,
+        valid: VALID_TRUE_STATE,
+        position_ned: body.position.into(),
+        velocity_ned: body.velocity.into(),
+        gyro: body.rates.into(),
+        accel_body: body.specific_force.into(),
+        attitude: body.euler(),
+        ..Frame::EMPTY
     }
 }
 

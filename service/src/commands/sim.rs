@@ -9,8 +9,7 @@ use anyhow::{Context, Result};
 use service::shim_link::ShimLink;
 use simulator::airframe::Airframe;
 use simulator::json::{Handled, JsonBackend};
-use wire::Frame;
-use wire::frame::VALID_TRUE_STATE;
+use simulator::simulation::true_state_frame;
 
 use super::Shm;
 
@@ -75,7 +74,10 @@ pub fn run(args: &Args) -> Result<()> {
             Handled::Resent => {}
             Handled::Stepped(packet) => {
                 if let Some(link) = link.as_mut() {
-                    let mut frame = frame_of(&backend, args.instance, packet.frame_count);
+                    let physics = backend.physics();
+                    let mut frame =
+                        true_state_frame(physics.body(), packet.frame_count, physics.time_us());
+                    frame.instance = args.instance;
                     frame.pwm = packet.pwm;
                     frame.pwm_count = packet.channels as u32;
                     link.publish(&frame).context("cannot publish a frame")?;
@@ -93,22 +95,4 @@ pub fn run(args: &Args) -> Result<()> {
         s.frames, s.resends, s.restarts, s.bad
     );
     Ok(())
-}
-
-/// The frame of the backend's current state, as the shim fills it from SIM_JSON.
-fn frame_of(backend: &JsonBackend, instance: u32, frame_count: u32) -> Frame {
-    let physics = backend.physics();
-    let b = physics.body();
-    Frame {
-        instance,
-        frame_count,
-        time_us: physics.time_us(),
-        valid: VALID_TRUE_STATE,
-        position_ned: b.position.into(),
-        velocity_ned: b.velocity.into(),
-        gyro: b.rates.into(),
-        accel_body: b.specific_force.into(),
-        attitude: b.euler(),
-        ..Frame::EMPTY
-    }
 }

@@ -76,6 +76,31 @@ pub fn turning_hover(seconds: f64, period_us: u64, yaw_rate: f64, tilt: f64) -> 
     frames
 }
 
+/// Replays a `serve --record` directory with the settings it ran under, and checks that the
+/// residuals come out byte for byte as recorded.
+pub fn assert_replay_reproduces(record: &std::path::Path) {
+    let replayed = record.join("replayed.csv");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
+        .args(["replay", "--frames"])
+        .arg(record.join("frames.csv"))
+        .arg("--config")
+        .arg(record.join("settings.toml"))
+        .arg("--out")
+        .arg(&replayed)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let original = std::fs::read(record.join("residuals.csv")).unwrap();
+    assert!(
+        original == std::fs::read(&replayed).unwrap(),
+        "the replay differs from the run"
+    );
+}
+
 /// A residual's values as bits, to compare runs exactly.
 pub fn bits(r: &Residual) -> Vec<u64> {
     r.xhat
