@@ -207,6 +207,12 @@ typedef struct SitlShimOptions {
    * iceoryx2 prefix of the setup to join, NUL-terminated; null for the default setup.
    */
   const char *prefix;
+  /**
+   * `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
+   * the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
+   * price of the waiting thread's CPU for at most this long. 0: sleep at once.
+   */
+  uint64_t spin_us;
 } SitlShimOptions;
 
 /**

@@ -56,6 +56,10 @@ pub struct SitlShimOptions {
     pub timeout_us: u64,
     /// iceoryx2 prefix of the setup to join, NUL-terminated; null for the default setup.
     pub prefix: *const c_char,
+    /// `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
+    /// the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
+    /// price of the waiting thread's CPU for at most this long. 0: sleep at once.
+    pub spin_us: u64,
 }
 
 /// Counters of a shim, for the host's diagnostics.
@@ -81,6 +85,7 @@ pub struct SitlShim {
     answers: Option<Answers>,
     latest: Option<Residual>,
     timeout: Duration,
+    spin: Duration,
     stats: SitlShimStats,
 }
 
@@ -163,6 +168,7 @@ impl SitlShim {
             _transport: transport,
             latest: None,
             timeout,
+            spin: Duration::from_micros(options.spin_us),
             stats: SitlShimStats::default(),
         })
     }
@@ -240,12 +246,19 @@ impl SitlShim {
         timeout: Duration,
         out: &mut Residual,
     ) -> Result<i32, (i32, String)> {
-        let deadline = Instant::now() + timeout;
+        let start = Instant::now();
+        let deadline = start + timeout;
+        let spin_until = start + self.spin.min(timeout);
         loop {
             self.drain()?;
             if let Some(r) = self.latest.filter(|r| r.frame_count == frame_count) {
                 *out = r;
                 return Ok(SITL_SHIM_OK);
+            }
+            if Instant::now() < spin_until {
+                // yield at each turn, so that a service sharing this core answers at once
+                std::thread::yield_now();
+                continue;
             }
             let left = deadline.saturating_duration_since(Instant::now());
             // the event socket's timeout has whole microseconds, and a zero one means "forever"

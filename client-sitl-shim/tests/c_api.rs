@@ -131,6 +131,7 @@ fn options(prefix: &CString, timeout_us: u64) -> SitlShimOptions {
         instance: INSTANCE,
         wait_for_residuals: 1,
         timeout_us,
+        spin_us: 0,
         prefix: prefix.as_ptr(),
     }
 }

@@ -31,6 +31,11 @@ enum Command {
     Demo(commands::demo::Args),
     /// Run the built-in quadrotor as ArduPilot SITL's JSON physics backend.
     Sim(commands::sim::Args),
+    /// Measure the frame round trip through the service against UDP loopback and raw iceoryx2.
+    Bench(commands::bench::Args),
+    /// One side of a `bench` round trip (spawned by `bench`).
+    #[command(hide = true)]
+    BenchPeer(commands::bench_peer::Args),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +59,8 @@ fn main() -> ExitCode {
         Command::Watch(args) => commands::watch::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Sim(args) => commands::sim::run(&args),
+        Command::Bench(args) => commands::bench::run(&args),
+        Command::BenchPeer(args) => commands::bench_peer::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

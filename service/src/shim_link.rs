@@ -6,6 +6,10 @@ use std::ffi::{CStr, CString};
 use sitl_shim::*;
 use wire::{Frame, Residual};
 
+/// How long a lockstep simulator's wait polls for its residual before it sleeps, us: enough for
+/// an answer from a service that catches the frame spinning, short against a frame period.
+pub const LOCKSTEP_SPIN_US: u64 = 50;
+
 /// Why the shim refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{call} failed ({code}): {message}")]
@@ -37,11 +41,12 @@ fn check(call: &'static str, code: i32) -> Result<i32, ShimError> {
 
 impl ShimLink {
     /// Opens the shim for `instance` of the setup `prefix` (None: the default one); with
-    /// `residuals` it also reads residuals back.
+    /// `residuals` it also reads residuals back, and a wait first polls for `spin_us`.
     pub fn open(
         instance: u32,
         prefix: Option<&str>,
         residuals: bool,
+        spin_us: u64,
     ) -> Result<ShimLink, ShimError> {
         let prefix = prefix.map(|p| CString::new(p).unwrap_or_default());
         let options = SitlShimOptions {
@@ -49,6 +54,7 @@ impl ShimLink {
             wait_for_residuals: u32::from(residuals),
             timeout_us: 2_000_000,
             prefix: prefix.as_ref().map_or(std::ptr::null(), |p| p.as_ptr()),
+            spin_us,
         };
         let mut shim = std::ptr::null_mut();
         check("sitl_shim_open", unsafe {

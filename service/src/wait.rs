@@ -3,9 +3,10 @@
 //! - `spin`: polls the subscriber without pause; the lowest latency, a whole core.
 //! - `block`: sleeps on the `frames/ready` event until the shim's wake-up; no CPU while idle, the
 //!   kernel's wake-up latency on every frame.
-//! - `hybrid` (the default): learns the frame period from the arrivals, sleeps on the event until
-//!   shortly before the next frame is due, spins through a short window around that moment, and
-//!   sleeps again if the frame is late. The window is a quarter of the period (40 to 400 us), so
+//! - `hybrid` (the default): learns the frame period from the arrivals, sleeps (on a
+//!   high-resolution timer: a socket's timeout has the kernel's tick) until shortly before the
+//!   next frame is due, spins through a short window around that moment, and sleeps on the event
+//!   if the frame is late. The window is a quarter of the period (40 to 400 us), so
 //!   at SITL's rates a 2-core machine keeps a core for SITL; at periods under 160 us (lockstep
 //!   far faster than real time) it covers the whole period.
 
@@ -19,7 +20,8 @@ use wire::{Frame, FrameStamp};
 
 /// The longest single wait, so that the caller sees stop requests and writes its summaries.
 pub const MAX_WAIT: Duration = Duration::from_millis(50);
-/// Shortest and longest spin lead (half the spin window) around an expected frame.
+/// Shortest spin on either side of an expected frame, and the longest after it (or of a timer's
+/// lateness taken into account).
 const LEAD_MIN: Duration = Duration::from_micros(20);
 const LEAD_MAX: Duration = Duration::from_micros(200);
 
@@ -62,12 +64,30 @@ impl WaitStrategy {
     }
 }
 
+/// Asks the kernel to wake this thread's timed sleeps without its default slack of 50 us, which
+/// the hybrid strategy would otherwise have to spin through. Harmless where it is not granted.
+pub fn precise_timers() {
+    // PR_SET_TIMERSLACK takes the slack in ns; 1 is the smallest
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1u64, 0u64, 0u64, 0u64) };
+}
+
+/// The moment a frame stamped `published_ns` (`wire::clock::monotonic_ns`) was published, as an
+/// `Instant`; `None` for an unstamped frame or a stamp that is not from the last 10 s.
+pub fn published_at(published_ns: u64) -> Option<Instant> {
+    let age = wire::clock::monotonic_ns().checked_sub(published_ns)?;
+    (published_ns > 0 && age < 10_000_000_000)
+        .then(|| Instant::now().checked_sub(Duration::from_nanos(age)))
+        .flatten()
+}
+
 /// The waiting side of the service's loop.
 pub struct Waiter {
     strategy: WaitStrategy,
     /// Smoothed wall-clock period between consecutive frames.
     period: Option<Duration>,
     last_arrival: Option<Instant>,
+    /// Smoothed lateness of the timer's wake-ups, which the spin window must start before.
+    oversleep: Duration,
 }
 
 /// Why waiting failed.
@@ -82,6 +102,7 @@ impl Waiter {
             strategy,
             period: None,
             last_arrival: None,
+            oversleep: Duration::from_micros(50),
         }
     }
 
@@ -92,7 +113,7 @@ impl Waiter {
 
     /// Returns when a frame may have arrived, or after at most [`MAX_WAIT`].
     pub fn wait(
-        &self,
+        &mut self,
         listener: &Listener<ipc::Service>,
         frames: &Subscriber<ipc::Service, Frame, FrameStamp>,
     ) -> Result<(), WaitError> {
@@ -102,9 +123,15 @@ impl Waiter {
                 .map_err(|e| WaitError(format!("{e:?}")))
         };
         let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
-        let spin_until = |end: Instant| -> Result<(), WaitError> {
+        // spinning yields the core at each turn: a peer that shares it (the kernel likes to wake
+        // a process on its waker's core) then runs at once instead of after a time slice
+        let spin_until = |end: Instant, yielding: bool| -> Result<(), WaitError> {
             while !has()? && Instant::now() < end {
-                std::hint::spin_loop();
+                if yielding {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
             }
             Ok(())
         };
@@ -113,17 +140,27 @@ impl Waiter {
         }
         let now = Instant::now();
         match self.strategy {
-            WaitStrategy::Spin => spin_until(now + MAX_WAIT),
+            WaitStrategy::Spin => spin_until(now + MAX_WAIT, false),
             WaitStrategy::Block => sleep(MAX_WAIT),
             WaitStrategy::Hybrid => match self.expected() {
-                Some((due, lead)) if now + lead < due => sleep(due - lead - now),
-                Some((due, lead)) if now < due + lead => spin_until(due + lead),
+                // a socket timeout has the kernel's tick (up to 4 ms): sleep on a high-resolution
+                // timer to the window instead; a frame earlier than the window waits for it
+                Some((opens, _)) if now < opens => {
+                    let wanted = (opens - now).min(MAX_WAIT);
+                    std::thread::sleep(wanted);
+                    let late = now.elapsed().saturating_sub(wanted);
+                    self.oversleep = (self.oversleep * 7 + late.min(LEAD_MAX)) / 8;
+                    Ok(())
+                }
+                Some((_, closes)) if now < closes => spin_until(closes, true),
                 _ => sleep(MAX_WAIT),
             },
         }
     }
 
-    /// Takes note of a frame's arrival; `consecutive` when it directly follows the previous one.
+    /// Takes note of a frame's arrival (its publish time where known: the time it was noticed
+    /// would drift later with every late wake-up); `consecutive` when it directly follows the
+    /// previous one.
     pub fn arrived(&mut self, at: Instant, consecutive: bool) {
         if let (Some(last), true) = (self.last_arrival, consecutive) {
             let dt = at.saturating_duration_since(last);
@@ -137,11 +174,16 @@ impl Waiter {
         self.last_arrival = Some(at);
     }
 
-    /// When the next frame is due, and the spin lead around it.
-    fn expected(&self) -> Option<(Instant, Duration)> {
+    /// The spin window around the next frame: it opens early enough for the timer's lateness
+    /// (twice its smoothed value) and closes a sixteenth of a period after the frame is due; it
+    /// never covers more than half the period, unless the period is shorter than the smallest
+    /// window.
+    fn expected(&self) -> Option<(Instant, Instant)> {
         let (last, period) = (self.last_arrival?, self.period?);
-        let lead = (period / 8).clamp(LEAD_MIN, LEAD_MAX);
-        Some((last + period, lead))
+        let due = last + period;
+        let before = (self.oversleep * 2 + LEAD_MIN).min(period * 3 / 8);
+        let after = (period / 16).clamp(LEAD_MIN, LEAD_MAX);
+        Some((due - before, due + after))
     }
 }
 
@@ -185,8 +227,9 @@ mod tests {
         w.arrived(at + Duration::from_secs(1), true);
         w.arrived(at + Duration::from_secs(3), false);
         assert_eq!(w.period(), Some(p));
-        let (due, lead) = w.expected().unwrap();
-        assert_eq!(due, at + Duration::from_secs(3) + p);
-        assert_eq!(lead, p / 8);
+        let (opens, closes) = w.expected().unwrap();
+        let due = at + Duration::from_secs(3) + p;
+        assert_eq!(opens, due - (Duration::from_micros(100) + LEAD_MIN));
+        assert_eq!(closes, due + p / 16);
     }
 }

@@ -15,7 +15,7 @@ use observer::state::Channel;
 use service::measurement::{AltitudeSource, Source, Sources};
 use service::pipeline::Pipeline;
 use service::settings::Settings;
-use service::shim_link::ShimLink;
+use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
 use simulator::controller::{Mission, Phase};
 use simulator::scenario::{Fault, FaultKind, Scenario};
@@ -240,7 +240,8 @@ pub fn run(args: &Args) -> Result<()> {
             .spawn()
             .context("cannot start the watch subscriber")?,
     );
-    let mut link = ShimLink::open(0, Some(&prefix), true).context("cannot open the shim")?;
+    let mut link =
+        ShimLink::open(0, Some(&prefix), true, LOCKSTEP_SPIN_US).context("cannot open the shim")?;
     let stop = super::stop_flag()?;
 
     let (fault_start, fault_end) = fault_window(&scenario);

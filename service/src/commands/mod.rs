@@ -1,6 +1,8 @@
 //! One module per subcommand: argument parsing and reporting; the work is in the `observer` crate
 //! and the service library.
 
+pub mod bench;
+pub mod bench_peer;
 pub mod demo;
 pub mod gain;
 pub mod place;

@@ -11,7 +11,7 @@ use service::pipeline::Pipeline;
 use service::recording::Recorder;
 use service::settings::Settings;
 use service::timing::Timing;
-use service::wait::{WaitStrategy, Waiter};
+use service::wait::{WaitStrategy, Waiter, precise_timers, published_at};
 use wire::services::ServiceNames;
 use wire::{Residual, Transport};
 
@@ -120,6 +120,7 @@ pub fn run(args: &Args) -> Result<()> {
         None => None,
     };
     let stop = super::stop_flag()?;
+    precise_timers();
     let mut waiter = Waiter::new(settings.service.wait);
     let mut timing = Timing::default();
     let summary_every = Duration::from_secs_f64(settings.service.summary_interval_s);
@@ -167,7 +168,7 @@ pub fn run(args: &Args) -> Result<()> {
             );
             let consecutive =
                 previous.is_some_and(|(count, _)| frame.frame_count == count.wrapping_add(1));
-            waiter.arrived(arrived, consecutive);
+            waiter.arrived(published_at(published_ns).unwrap_or(arrived), consecutive);
             previous = Some((frame.frame_count, frame.time_us));
             if let Some(recorder) = recorder.as_mut() {
                 recorder.push(&frame, &processed);

@@ -42,7 +42,7 @@ pub fn run(args: &Args) -> Result<()> {
         .context("cannot set the socket's timeout")?;
     let mut link = match args.publish {
         true => Some(
-            ShimLink::open(args.instance, args.shm.iceoryx_prefix.as_deref(), false)
+            ShimLink::open(args.instance, args.shm.iceoryx_prefix.as_deref(), false, 0)
                 .context("cannot open the link to the observer service")?,
         ),
         false => None,

@@ -117,7 +117,7 @@ pub struct Sitl(service::shim_link::ShimLink);
 impl Sitl {
     /// Opens the shim for instance 0 of `prefix`, reading residuals back.
     pub fn open(prefix: &str) -> Sitl {
-        Sitl(service::shim_link::ShimLink::open(0, Some(prefix), true).expect("sitl_shim_open"))
+        Sitl(service::shim_link::ShimLink::open(0, Some(prefix), true, 0).expect("sitl_shim_open"))
     }
 
     /// Publishes a frame; whether a service received it.

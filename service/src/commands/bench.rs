@@ -1,0 +1,326 @@
+//! `sitl-observer bench`: the round trip a SITL frame makes, through the observer service and
+//! through what a user would use instead, measured in one run with the same payload.
+//!
+//! - `shm`: a publisher process calls the shim's C API as SIM_JSON would, the service answers
+//!   (K extra `watch` subscribers beside it); publish to residual back in the publisher.
+//! - `iceoryx2_raw`: the same publisher against a process that answers each frame at once with
+//!   the same wait strategy and no observer: what the transport costs alone.
+//! - `udp`: a frame-sized datagram and a residual-sized answer over loopback, both sides blocking
+//!   in recv, as SIM_JSON receives; `udp_spin`: both sides polling non-blocking sockets.
+
+use std::fmt::Write as _;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use serde_json::json;
+use service::wait::WaitStrategy;
+
+use super::bench_peer::Measured;
+
+/// Arguments of `bench`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Frames to time per transport (after 200 untimed ones).
+    #[arg(long, default_value_t = 12_000)]
+    frames: u64,
+    /// Frames per second, or `max` (each frame as soon as the last was answered).
+    #[arg(long, default_value = "1200")]
+    rate: String,
+    /// Extra residual subscribers (`watch` processes) beside the publisher.
+    #[arg(long, default_value_t = 0)]
+    subscribers: u32,
+    /// The service's wait strategy (and the raw iceoryx2 answerer's).
+    #[arg(long, value_enum, default_value = "hybrid")]
+    wait: WaitStrategy,
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A spawned peer, killed if the bench ends early.
+struct Peer(Child);
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// The service's resource use over the timed run.
+#[derive(Debug, Clone, Copy)]
+struct Usage {
+    cpu_share: f64,
+    rss_mb: f64,
+    peak_rss_mb: f64,
+}
+
+/// CPU seconds (user + system) of a process so far.
+fn cpu_seconds(pid: u32) -> Result<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // the fields after the command name, which is in parentheses and may hold spaces
+    let fields: Vec<&str> = stat[stat.rfind(')').ok_or_else(|| anyhow!("bad stat"))? + 2..]
+        .split_whitespace()
+        .collect();
+    let ticks: f64 = fields[11].parse::<f64>()? + fields[12].parse::<f64>()?;
+    Ok(ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64)
+}
+
+/// A `VmRSS`-style line of /proc/PID/status, MB.
+fn memory_mb(pid: u32, key: &str) -> Result<f64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status"))?;
+    let kb: f64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix(key))
+        .and_then(|v| v.split_whitespace().next())
+        .ok_or_else(|| anyhow!("no {key} in /proc/{pid}/status"))?
+        .parse()?;
+    Ok(kb / 1024.0)
+}
+
+fn spawn(exe: &Path, args: &[&str], stdout: bool) -> Result<Peer> {
+    let child = Command::new(exe)
+        .args(args)
+        .stdout(if stdout {
+            Stdio::piped()
+        } else {
+            Stdio::null()
+        })
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start sitl-observer {}", args.join(" ")))?;
+    Ok(Peer(child))
+}
+
+/// Reads lines of a peer's stream until one contains `needle`; keeps draining it afterwards.
+fn wait_for(stream: impl std::io::Read + Send + 'static, needle: &str) -> Result<String> {
+    let mut lines = BufReader::new(stream).lines();
+    let line = loop {
+        match lines.next() {
+            Some(Ok(line)) if line.contains(needle) => break line,
+            Some(Ok(_)) => {}
+            _ => bail!("a peer stopped before it said `{needle}`"),
+        }
+    };
+    std::thread::spawn(move || lines.for_each(drop));
+    Ok(line)
+}
+
+/// Runs a measuring peer to its end and reads its JSON line.
+fn measure(exe: &Path, args: &[&str]) -> Result<Measured> {
+    let out = Command::new(exe)
+        .args(args)
+        .output()
+        .with_context(|| format!("cannot run sitl-observer {}", args.join(" ")))?;
+    if !out.status.success() {
+        bail!(
+            "sitl-observer {} failed: {}",
+            args.join(" "),
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.trim()).with_context(|| format!("unexpected answer {text:?}"))
+}
+
+impl Args {
+    /// The rate as `bench-peer` takes it (0: as fast as possible).
+    fn rate_hz(&self) -> Result<f64> {
+        if self.rate == "max" {
+            return Ok(0.0);
+        }
+        match self.rate.parse::<f64>() {
+            Ok(r) if r.is_finite() && r > 0.0 => Ok(r),
+            _ => bail!(
+                "--rate {} must be a positive number of frames per second or `max`",
+                self.rate
+            ),
+        }
+    }
+}
+
+/// The service with K watchers, and the publisher: the `shm` row and the service's usage.
+fn through_service(exe: &Path, args: &Args, load: &[String]) -> Result<(Measured, Usage)> {
+    let prefix = format!("bench{}s_", std::process::id());
+    let wait = args.wait.name();
+    let mut service = spawn(
+        exe,
+        &[
+            "serve",
+            "--iceoryx-prefix",
+            &prefix,
+            "--wait",
+            wait,
+            "--summary-every",
+            "0",
+        ],
+        false,
+    )?;
+    wait_for(
+        service.0.stderr.take().expect("piped"),
+        "waiting for frames",
+    )?;
+    let mut watchers = Vec::new();
+    for _ in 0..args.subscribers {
+        let mut w = spawn(
+            exe,
+            &["watch", "--iceoryx-prefix", &prefix, "--every", "1"],
+            true,
+        )?;
+        wait_for(w.0.stdout.take().expect("piped"), "r_yaw")?;
+        watchers.push(w);
+    }
+    let pid = service.0.id();
+    let (cpu_before, started) = (cpu_seconds(pid)?, Instant::now());
+    let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
+    publisher.extend(load.iter().map(String::as_str));
+    let measured = measure(exe, &publisher)?;
+    let usage = Usage {
+        cpu_share: (cpu_seconds(pid)? - cpu_before) / started.elapsed().as_secs_f64(),
+        rss_mb: memory_mb(pid, "VmRSS:")?,
+        peak_rss_mb: memory_mb(pid, "VmHWM:")?,
+    };
+    drop((watchers, service));
+    wire::services::remove_setup_files(&prefix);
+    Ok((measured, usage))
+}
+
+fn raw_iceoryx2(exe: &Path, args: &Args, load: &[String]) -> Result<Measured> {
+    let prefix = format!("bench{}r_", std::process::id());
+    let mut pong = spawn(
+        exe,
+        &[
+            "bench-peer",
+            "pong",
+            "--prefix",
+            &prefix,
+            "--wait",
+            args.wait.name(),
+        ],
+        true,
+    )?;
+    wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
+    let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
+    publisher.extend(load.iter().map(String::as_str));
+    let measured = measure(exe, &publisher);
+    drop(pong);
+    wire::services::remove_setup_files(&prefix);
+    measured
+}
+
+fn udp(exe: &Path, spin: bool, load: &[String]) -> Result<Measured> {
+    let mut echo_args = vec!["bench-peer", "udp-echo"];
+    if spin {
+        echo_args.push("--spin");
+    }
+    let mut echo = spawn(exe, &echo_args, true)?;
+    let ready = wait_for(echo.0.stdout.take().expect("piped"), "ready")?;
+    let address = ready.trim_start_matches("ready ").to_owned();
+    let mut client = vec!["bench-peer", "udp-client", "--server", &address];
+    if spin {
+        client.push("--spin");
+    }
+    client.extend(load.iter().map(String::as_str));
+    let measured = measure(exe, &client);
+    drop(echo);
+    measured
+}
+
+/// Runs `bench`.
+pub fn run(args: &Args) -> Result<()> {
+    let rate = args.rate_hz()?;
+    let exe: PathBuf = std::env::current_exe().context("cannot find the sitl-observer binary")?;
+    let load = vec![
+        "--frames".to_owned(),
+        args.frames.to_string(),
+        "--rate".to_owned(),
+        rate.to_string(),
+    ];
+    let (shm, usage) = through_service(&exe, args, &load)?;
+    let raw = raw_iceoryx2(&exe, args, &load)?;
+    let blocking = udp(&exe, false, &load)?;
+    let spinning = udp(&exe, true, &load)?;
+    let rows = [
+        ("shm", shm),
+        ("udp", blocking),
+        ("udp_spin", spinning),
+        ("iceoryx2_raw", raw),
+    ];
+    if args.json {
+        let transports: serde_json::Map<String, serde_json::Value> = rows
+            .iter()
+            .map(|(name, m)| {
+                (
+                    name.to_string(),
+                    serde_json::to_value(m).expect("plain numbers"),
+                )
+            })
+            .collect();
+        let rate_hz = if rate > 0.0 {
+            json!(rate)
+        } else {
+            json!("max")
+        };
+        let out = json!({
+            "rate_hz": rate_hz,
+            "frames": args.frames,
+            "subscribers": args.subscribers,
+            "wait": args.wait.name(),
+            "transports": transports,
+            "service": {
+                "cpu_share": usage.cpu_share,
+                "rss_mb": usage.rss_mb,
+                "peak_rss_mb": usage.peak_rss_mb,
+            },
+        });
+        println!("{out}");
+    } else {
+        print!("{}", table(args, &rows, &usage));
+    }
+    Ok(())
+}
+
+fn table(args: &Args, rows: &[(&str, Measured); 4], usage: &Usage) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait:",
+        args.frames,
+        args.rate,
+        args.subscribers,
+        args.wait.name()
+    );
+    let _ = writeln!(
+        s,
+        "  {:<14} {:>9} {:>9} {:>9} {:>10} {:>6} {:>16}",
+        "transport", "p50 us", "p99 us", "p99.9 us", "max us", "lost", "deadline misses"
+    );
+    for (name, m) in rows {
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>6} {:>16}",
+            name, m.p50_us, m.p99_us, m.p999_us, m.max_us, m.lost, m.deadline_misses
+        );
+    }
+    let [(_, shm), (_, udp), (_, spin), (_, raw)] = rows;
+    let _ = writeln!(
+        s,
+        "p50 ratios: UDP blocking / shm {:.2}x, UDP spinning / shm {:.2}x, shm / raw iceoryx2 {:.2}x",
+        udp.p50_us / shm.p50_us,
+        spin.p50_us / shm.p50_us,
+        shm.p50_us / raw.p50_us
+    );
+    let _ = writeln!(
+        s,
+        "service: {:.1} % of a core, RSS {:.1} MB (peak {:.1} MB)",
+        usage.cpu_share * 100.0,
+        usage.rss_mb,
+        usage.peak_rss_mb
+    );
+    s
+}

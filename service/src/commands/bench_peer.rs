@@ -1,0 +1,282 @@
+//! `sitl-observer bench-peer`: the processes `bench` spawns, each one role of a round trip. Not
+//! meant to be run by hand; each prints one JSON line (its result) or `ready ...` lines.
+
+use std::net::UdpSocket;
+use std::sync::atomic::Ordering;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow};
+use serde::{Deserialize, Serialize};
+use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
+use service::timing::Timing;
+use service::wait::{WaitStrategy, Waiter, precise_timers, published_at};
+use wire::frame::VALID_TRUE_STATE;
+use wire::services::ServiceNames;
+use wire::{Frame, Residual, Status, Transport};
+
+/// Arguments of `bench-peer`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    role: Role,
+}
+
+/// One side of a round trip.
+#[derive(Debug, clap::Subcommand)]
+enum Role {
+    /// Publish frames through the shim's C API and time each residual's return.
+    Publisher {
+        #[arg(long)]
+        prefix: String,
+        #[command(flatten)]
+        load: Load,
+    },
+    /// Answer each frame with a residual at once, without an observer (raw iceoryx2).
+    Pong {
+        #[arg(long)]
+        prefix: String,
+        #[arg(long, value_enum)]
+        wait: WaitStrategy,
+    },
+    /// Answer each datagram with a residual-sized one.
+    UdpEcho {
+        /// Poll a non-blocking socket instead of blocking in recv.
+        #[arg(long)]
+        spin: bool,
+    },
+    /// Send frame-sized datagrams and time each answer.
+    UdpClient {
+        #[arg(long)]
+        server: String,
+        #[arg(long)]
+        spin: bool,
+        #[command(flatten)]
+        load: Load,
+    },
+}
+
+/// How many frames at which rate.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Load {
+    /// Frames to time (after 200 untimed ones).
+    #[arg(long)]
+    pub frames: u64,
+    /// Frames per second; 0: as fast as the answers come.
+    #[arg(long)]
+    pub rate: f64,
+}
+
+/// What one transport measured, as `bench` reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Measured {
+    /// Median round trip, us.
+    pub p50_us: f64,
+    /// 99th percentile, us.
+    pub p99_us: f64,
+    /// 99.9th percentile, us.
+    pub p999_us: f64,
+    /// Largest, us.
+    pub max_us: f64,
+    /// Frames never answered (within 10 periods, and at least 20 ms).
+    pub lost: u64,
+    /// Frames answered later than one period.
+    pub deadline_misses: u64,
+}
+
+const WARM_UP: u64 = 200;
+
+impl Load {
+    fn period(&self) -> Option<Duration> {
+        (self.rate > 0.0).then(|| Duration::from_secs_f64(1.0 / self.rate))
+    }
+
+    fn timeout(&self) -> Duration {
+        self.period()
+            .map_or(Duration::ZERO, |p| p * 10)
+            .max(Duration::from_millis(20))
+    }
+
+    /// Runs `round_trip(k)` (Some(rtt) or None for lost) for the warm-up and the timed frames, at
+    /// the rate, and sums up the timed ones.
+    fn run(&self, mut round_trip: impl FnMut(u32) -> Result<Option<Duration>>) -> Result<Measured> {
+        let mut timing = Timing::default();
+        let mut lost = 0;
+        let period = self.period();
+        let start = Instant::now();
+        for k in 1..=(WARM_UP + self.frames) {
+            if let Some(p) = period {
+                pace(start + p * k as u32);
+            }
+            let answer = round_trip(k as u32)?;
+            if k <= WARM_UP {
+                continue;
+            }
+            match answer {
+                Some(rtt) => {
+                    let deadline = period.map_or(0, |p| p.as_nanos() as u64);
+                    let r = Residual::pending(0, k as u32, 0);
+                    timing.record_frame(&r, 0, 0, Some((rtt.as_nanos() as u64, deadline)));
+                }
+                None => lost += 1,
+            }
+        }
+        let q = timing.latency();
+        let us = |ns: u64| ns as f64 / 1e3;
+        Ok(Measured {
+            p50_us: us(q.p50),
+            p99_us: us(q.p99),
+            p999_us: us(q.p999),
+            max_us: us(q.max),
+            lost,
+            deadline_misses: timing.deadline_misses,
+        })
+    }
+}
+
+/// Sleeps until shortly before `due`, then spins to it, as a fixed-rate simulator does.
+fn pace(due: Instant) {
+    let margin = Duration::from_micros(300);
+    let now = Instant::now();
+    if due > now + margin {
+        std::thread::sleep(due - now - margin);
+    }
+    while Instant::now() < due {
+        std::hint::spin_loop();
+    }
+}
+
+/// A hover frame with this count, one period after the previous one.
+fn frame(k: u32) -> Frame {
+    let mut f = Frame {
+        frame_count: k,
+        time_us: 1_000_000 + u64::from(k) * 833,
+        pwm_count: 16,
+        valid: VALID_TRUE_STATE,
+        position_ned: [0.0, 0.0, -100.0],
+        attitude: [0.0, 0.0, 0.1],
+        ..Frame::EMPTY
+    };
+    f.pwm[..4].copy_from_slice(&[1619; 4]);
+    f
+}
+
+/// Runs `bench-peer`.
+pub fn run(args: &Args) -> Result<()> {
+    precise_timers();
+    match &args.role {
+        Role::Publisher { prefix, load } => publisher(prefix, load),
+        Role::Pong { prefix, wait } => pong(prefix, *wait),
+        Role::UdpEcho { spin } => udp_echo(*spin),
+        Role::UdpClient { server, spin, load } => udp_client(server, *spin, load),
+    }
+}
+
+fn publisher(prefix: &str, load: &Load) -> Result<()> {
+    let mut link = ShimLink::open(0, Some(prefix), true, LOCKSTEP_SPIN_US)?;
+    // wait until the answering side is subscribed
+    let ready = Instant::now() + Duration::from_secs(10);
+    while !link.publish(&frame(0))? {
+        if Instant::now() > ready {
+            return Err(anyhow!("nobody subscribed to the frames within 10 s"));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let timeout = load.timeout().as_micros() as u64;
+    let measured = load.run(|k| {
+        let sent = Instant::now();
+        link.publish(&frame(k))?;
+        Ok(link.wait(k, timeout)?.map(|_| sent.elapsed()))
+    })?;
+    println!("{}", serde_json::to_string(&measured)?);
+    Ok(())
+}
+
+fn pong(prefix: &str, wait: WaitStrategy) -> Result<()> {
+    let transport = Transport::new(Some(prefix))?;
+    let names = ServiceNames::for_instance(0);
+    let frames = transport.frame_subscriber(0)?;
+    let frames_ready = transport.listener(&names.frames_ready)?;
+    let residuals = transport.residual_publisher(0)?;
+    let residuals_ready = transport.notifier(&names.residuals_ready)?;
+    let stop = super::stop_flag()?;
+    let mut waiter = Waiter::new(wait);
+    println!("ready");
+    let mut previous = None;
+    while !stop.load(Ordering::Relaxed) {
+        waiter.wait(&frames_ready, &frames)?;
+        let _ = frames_ready.try_wait(|_| {});
+        while let Some(sample) = frames.receive().map_err(|e| anyhow!("{e:?}"))? {
+            let arrived =
+                published_at(sample.user_header().published_ns).unwrap_or_else(Instant::now);
+            let mut r = Residual::pending(sample.instance, sample.frame_count, sample.time_us);
+            r.status = Status::Ok as u32;
+            let count = sample.frame_count;
+            drop(sample);
+            if let Ok(s) = residuals.loan_uninit() {
+                let _ = s.write_payload(r).send();
+            }
+            let _ = residuals_ready.notify();
+            waiter.arrived(
+                arrived,
+                previous.is_some_and(|p: u32| count == p.wrapping_add(1)),
+            );
+            previous = Some(count);
+        }
+    }
+    Ok(())
+}
+
+fn udp_echo(spin: bool) -> Result<()> {
+    let socket = UdpSocket::bind("127.0.0.1:0").context("cannot bind a UDP socket")?;
+    if spin {
+        socket.set_nonblocking(true)?;
+    } else {
+        socket.set_read_timeout(Some(Duration::from_millis(50)))?;
+    }
+    let stop = super::stop_flag()?;
+    println!("ready {}", socket.local_addr()?);
+    let mut answer = [0u8; std::mem::size_of::<Residual>()];
+    let mut buffer = [0u8; 2048];
+    while !stop.load(Ordering::Relaxed) {
+        match socket.recv_from(&mut buffer) {
+            Ok((_, from)) => {
+                // the residual's frame_count sits where the frame's does (bytes 4..8)
+                answer[4..8].copy_from_slice(&buffer[4..8]);
+                socket.send_to(&answer, from)?;
+            }
+            Err(_) if spin => std::hint::spin_loop(),
+            Err(_) => {}
+        }
+    }
+    Ok(())
+}
+
+fn udp_client(server: &str, spin: bool, load: &Load) -> Result<()> {
+    let socket = UdpSocket::bind("127.0.0.1:0")?;
+    socket.connect(server)?;
+    let timeout = load.timeout();
+    if spin {
+        socket.set_nonblocking(true)?;
+    } else {
+        socket.set_read_timeout(Some(timeout))?;
+    }
+    let mut buffer = [0u8; 2048];
+    let mut datagram = [0u8; std::mem::size_of::<Frame>()];
+    let measured = load.run(|k| {
+        datagram[4..8].copy_from_slice(&k.to_le_bytes());
+        let sent = Instant::now();
+        socket.send(&datagram)?;
+        loop {
+            match socket.recv(&mut buffer) {
+                Ok(_) if buffer[4..8] == k.to_le_bytes() => return Ok(Some(sent.elapsed())),
+                // a late answer to an earlier frame
+                Ok(_) => {}
+                Err(_) if sent.elapsed() >= timeout => return Ok(None),
+                Err(_) if spin => std::hint::spin_loop(),
+                Err(_) => return Ok(None),
+            }
+        }
+    })?;
+    println!("{}", serde_json::to_string(&measured)?);
+    Ok(())
+}

@@ -1,0 +1,73 @@
+//! `sitl-observer bench` end to end: every transport measured, the JSON line in its documented
+//! shape, extra subscribers spawned, and a bad rate refused.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
+
+#[test]
+fn bench_measures_every_transport_and_prints_one_json_line() {
+    let out = Command::new(BIN)
+        .args([
+            "bench",
+            "--frames",
+            "300",
+            "--rate",
+            "max",
+            "--subscribers",
+            "2",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(stdout.trim_end().lines().count(), 1, "one line: {stdout}");
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["rate_hz"], "max");
+    assert_eq!(v["frames"], 300);
+    assert_eq!(v["subscribers"], 2);
+    assert_eq!(v["wait"], "hybrid");
+    for name in ["shm", "udp", "udp_spin", "iceoryx2_raw"] {
+        let t = &v["transports"][name];
+        let q: Vec<f64> = ["p50_us", "p99_us", "p999_us", "max_us"]
+            .iter()
+            .map(|k| t[k].as_f64().unwrap_or_else(|| panic!("{name}.{k} in {t}")))
+            .collect();
+        assert!(
+            q[0] > 0.0 && q.windows(2).all(|w| w[0] <= w[1]),
+            "{name}: {q:?}"
+        );
+        // at `max` every frame waits for its answer: none is late, few if any lost
+        assert_eq!(t["deadline_misses"], 0, "{name}");
+        assert!(t["lost"].as_u64().unwrap() < 30, "{name}: {t}");
+    }
+    let service = &v["service"];
+    assert!(
+        (0.0..=2.0).contains(&service["cpu_share"].as_f64().unwrap()),
+        "{service}"
+    );
+    let rss = service["rss_mb"].as_f64().unwrap();
+    assert!(
+        rss > 1.0 && rss <= service["peak_rss_mb"].as_f64().unwrap(),
+        "{service}"
+    );
+}
+
+#[test]
+fn a_bad_rate_is_refused_with_one_line() {
+    let out = Command::new(BIN)
+        .args(["bench", "--rate", "fast"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("--rate"), "{stderr}");
+}
