@@ -1,33 +1,22 @@
 //! `sitl-observer bench` end to end: every transport measured, the JSON line in its documented
 //! shape, extra subscribers spawned, and a bad rate refused.
 
-use std::process::Command;
-
 use serde_json::Value;
 
-const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
+mod common;
 
 #[test]
 fn bench_measures_every_transport_and_prints_one_json_line() {
-    let out = Command::new(BIN)
-        .args([
-            "bench",
-            "--frames",
-            "300",
-            "--rate",
-            "max",
-            "--subscribers",
-            "2",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = common::run_ok(&[
+        "bench",
+        "--frames",
+        "300",
+        "--rate",
+        "max",
+        "--subscribers",
+        "2",
+        "--json",
+    ]);
     assert_eq!(stdout.trim_end().lines().count(), 1, "one line: {stdout}");
     let v: Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(v["rate_hz"], "max");
@@ -62,12 +51,5 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
 
 #[test]
 fn a_bad_rate_is_refused_with_one_line() {
-    let out = Command::new(BIN)
-        .args(["bench", "--rate", "fast"])
-        .output()
-        .unwrap();
-    assert!(!out.status.success());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(stderr.contains("--rate"), "{stderr}");
+    common::assert_refused(&common::run(&["bench", "--rate", "fast"]), "--rate");
 }

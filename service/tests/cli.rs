@@ -2,18 +2,19 @@
 //! (nalgebra eigenvalues of A - B K), every rejection a non-zero exit with one line on stderr.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::assert_refused;
 
 use nalgebra::{Complex, DMatrix};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde_json::{Value, json};
 
+mod common;
+
 fn sitl_observer(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
+    common::run(args)
 }
 
 fn place_file(dir: &Path, name: &str, problem: &Value) -> Output {
@@ -138,17 +139,6 @@ fn place_warns_when_a_pole_is_missed_by_more_than_10_percent() {
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("missed a pole"),
         "the warning is logged too"
-    );
-}
-
-fn assert_refused(out: &Output, needle: &str) {
-    assert!(!out.status.success());
-    assert!(out.stdout.is_empty());
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
-    assert!(
-        stderr.to_lowercase().contains(&needle.to_lowercase()),
-        "{needle:?} not in {stderr:?}"
     );
 }
 

@@ -3,11 +3,9 @@
 //! shim, the summary, and a recording that replays bit for bit although the measurement came from
 //! the GPS and the barometer.
 
-use std::process::Command;
+use std::ffi::OsStr;
 
 mod common;
-
-const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
 
 #[test]
 fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly() {
@@ -19,19 +17,13 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     )
     .unwrap();
     let record = dir.path().join("run");
-    let out = Command::new(BIN)
-        .args(["demo", "--scenario"])
-        .arg(&scenario)
-        .arg("--record")
-        .arg(&record)
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = common::run_ok(&[
+        OsStr::new("demo"),
+        OsStr::new("--scenario"),
+        scenario.as_os_str(),
+        OsStr::new("--record"),
+        record.as_os_str(),
+    ]);
     for phase in ["take-off", "waypoint 1", "waypoint 4", "landing", "landed"] {
         assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
     }
@@ -85,17 +77,10 @@ fn a_bad_scenario_is_refused_with_one_line() {
     )
     .unwrap();
     for arg in [scenario.to_str().unwrap(), "lightning"] {
-        let out = Command::new(BIN)
-            .args(["demo", "--scenario", arg])
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-        assert!(stderr.contains("scenario"), "{stderr}");
+        common::assert_refused(&common::run(&["demo", "--scenario", arg]), "scenario");
     }
-    let out = Command::new(BIN)
-        .args([
+    common::assert_refused(
+        &common::run(&[
             "demo",
             "--fault",
             "accel-bias",
@@ -105,11 +90,7 @@ fn a_bad_scenario_is_refused_with_one_line() {
             "50",
             "--end",
             "40",
-        ])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(stderr.contains("end_s"), "{stderr}");
+        ]),
+        "end_s",
+    );
 }

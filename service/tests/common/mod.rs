@@ -76,6 +76,43 @@ pub fn turning_hover(seconds: f64, period_us: u64, yaw_rate: f64, tilt: f64) -> 
     frames
 }
 
+/// Runs `sitl-observer` with `args` to its end.
+pub fn run<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// Runs `sitl-observer` with `args`, checks that it succeeded, and returns its stdout.
+pub fn run_ok<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> String {
+    let out = run(args);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+/// Checks that a run refused: a failure, nothing on stdout, and exactly one line on stderr that
+/// contains `needle` (in any case).
+pub fn assert_refused(out: &std::process::Output, needle: &str) {
+    assert!(!out.status.success());
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        stderr.to_lowercase().contains(&needle.to_lowercase()),
+        "{needle:?} not in {stderr:?}"
+    );
+}
+
 /// Replays a `serve --record` directory with the settings it ran under, and checks that the
 /// residuals come out byte for byte as recorded.
 pub fn assert_replay_reproduces(record: &std::path::Path) {
