@@ -249,15 +249,22 @@ impl SitlShim {
         let start = Instant::now();
         let deadline = start + timeout;
         let spin_until = start + self.spin.min(timeout);
+        let mut yielded = start;
         loop {
             self.drain()?;
             if let Some(r) = self.latest.filter(|r| r.frame_count == frame_count) {
                 *out = r;
                 return Ok(SITL_SHIM_OK);
             }
-            if Instant::now() < spin_until {
-                // yield at each turn, so that a service sharing this core answers at once
-                std::thread::yield_now();
+            let now = Instant::now();
+            if now < spin_until {
+                // give the core away every 20 us, so that a service sharing it is not starved
+                if now - yielded >= Duration::from_micros(20) {
+                    std::thread::yield_now();
+                    yielded = now;
+                } else {
+                    std::hint::spin_loop();
+                }
                 continue;
             }
             let left = deadline.saturating_duration_since(Instant::now());

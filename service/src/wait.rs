@@ -20,6 +20,10 @@ use wire::{Frame, FrameStamp};
 
 /// The longest single wait, so that the caller sees stop requests and writes its summaries.
 pub const MAX_WAIT: Duration = Duration::from_millis(50);
+/// How many intervals between frames the period is the median of.
+const INTERVALS: usize = 9;
+/// How long a hybrid spin keeps the core before it lets another process on it run.
+pub const YIELD_EVERY: Duration = Duration::from_micros(20);
 /// Shortest spin on either side of an expected frame, and the longest after it (or of a timer's
 /// lateness taken into account).
 const LEAD_MIN: Duration = Duration::from_micros(20);
@@ -83,8 +87,11 @@ pub fn published_at(published_ns: u64) -> Option<Instant> {
 /// The waiting side of the service's loop.
 pub struct Waiter {
     strategy: WaitStrategy,
-    /// Smoothed wall-clock period between consecutive frames.
+    /// The median of the last intervals between consecutive frames: a pause moves it for no
+    /// more than a few frames, and a new rate takes over within a few.
     period: Option<Duration>,
+    intervals: [Duration; INTERVALS],
+    recorded: usize,
     last_arrival: Option<Instant>,
     /// Smoothed lateness of the timer's wake-ups, which the spin window must start before.
     oversleep: Duration,
@@ -101,6 +108,8 @@ impl Waiter {
         Waiter {
             strategy,
             period: None,
+            intervals: [Duration::ZERO; INTERVALS],
+            recorded: 0,
             last_arrival: None,
             oversleep: Duration::from_micros(50),
         }
@@ -123,12 +132,18 @@ impl Waiter {
                 .map_err(|e| WaitError(format!("{e:?}")))
         };
         let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
-        // spinning yields the core at each turn: a peer that shares it (the kernel likes to wake
-        // a process on its waker's core) then runs at once instead of after a time slice
+        // a hybrid spin yields the core every YIELD_EVERY: a peer that shares it (the kernel
+        // likes to wake a process on its waker's core) then waits that long, not a time slice
         let spin_until = |end: Instant, yielding: bool| -> Result<(), WaitError> {
-            while !has()? && Instant::now() < end {
-                if yielding {
+            let mut yielded = Instant::now();
+            while !has()? {
+                let now = Instant::now();
+                if now >= end {
+                    break;
+                }
+                if yielding && now - yielded >= YIELD_EVERY {
                     std::thread::yield_now();
+                    yielded = now;
                 } else {
                     std::hint::spin_loop();
                 }
@@ -145,6 +160,10 @@ impl Waiter {
             WaitStrategy::Hybrid => match self.expected() {
                 // a socket timeout has the kernel's tick (up to 4 ms): sleep on a high-resolution
                 // timer to the window instead; a frame earlier than the window waits for it
+                // a sleep shorter than the timer's lateness would overshoot the window: spin
+                Some((opens, closes)) if now < opens && opens - now < self.oversleep * 2 => {
+                    spin_until(closes, true)
+                }
                 Some((opens, _)) if now < opens => {
                     let wanted = (opens - now).min(MAX_WAIT);
                     std::thread::sleep(wanted);
@@ -163,13 +182,12 @@ impl Waiter {
     /// previous one.
     pub fn arrived(&mut self, at: Instant, consecutive: bool) {
         if let (Some(last), true) = (self.last_arrival, consecutive) {
-            let dt = at.saturating_duration_since(last);
-            self.period = Some(match self.period {
-                None => dt,
-                // a pause (SITL stopped, a breakpoint) says nothing about the period
-                Some(p) if dt > 10 * p => p,
-                Some(p) => (p * 7 + dt) / 8,
-            });
+            self.intervals[self.recorded % INTERVALS] = at.saturating_duration_since(last);
+            self.recorded += 1;
+            let mut sorted = self.intervals;
+            let known = &mut sorted[..self.recorded.min(INTERVALS)];
+            known.sort_unstable();
+            self.period = Some(known[known.len() / 2]);
         }
         self.last_arrival = Some(at);
     }
@@ -224,6 +242,7 @@ mod tests {
             p.abs_diff(Duration::from_micros(833)) < Duration::from_micros(2),
             "{p:?}"
         );
+        // a pause of a second is one interval of nine: the median stays
         w.arrived(at + Duration::from_secs(1), true);
         w.arrived(at + Duration::from_secs(3), false);
         assert_eq!(w.period(), Some(p));
@@ -231,5 +250,23 @@ mod tests {
         let due = at + Duration::from_secs(3) + p;
         assert_eq!(opens, due - (Duration::from_micros(100) + LEAD_MIN));
         assert_eq!(closes, due + p / 16);
+    }
+
+    #[test]
+    fn a_new_rate_takes_over_within_a_few_frames() {
+        // frames in a burst (a warm-up, a history sample), then at 1200 Hz: the burst's period
+        // must not stick
+        let mut w = Waiter::new(WaitStrategy::Hybrid);
+        let mut at = Instant::now();
+        for _ in 0..20 {
+            w.arrived(at, true);
+            at += Duration::from_micros(16);
+        }
+        assert_eq!(w.period(), Some(Duration::from_micros(16)));
+        for _ in 0..5 {
+            at += Duration::from_micros(833);
+            w.arrived(at, true);
+        }
+        assert_eq!(w.period(), Some(Duration::from_micros(833)));
     }
 }
