@@ -3,12 +3,13 @@
 //! - `spin`: polls the subscriber without pause; the lowest latency, a whole core.
 //! - `block`: sleeps on the `frames/ready` event until the shim's wake-up; no CPU while idle, the
 //!   kernel's wake-up latency on every frame.
-//! - `hybrid` (the default): learns the frame period from the arrivals, sleeps (on a
-//!   high-resolution timer: a socket's timeout has the kernel's tick) until shortly before the
-//!   next frame is due, spins through a short window around that moment, and sleeps on the event
-//!   if the frame is late. The window is a quarter of the period (40 to 400 us), so
-//!   at SITL's rates a 2-core machine keeps a core for SITL; at periods under 160 us (lockstep
-//!   far faster than real time) it covers the whole period.
+//! - `hybrid` (the default): learns the frame period from the publish stamps (the median of the
+//!   last intervals), sleeps on a high-resolution timer (a socket's timeout has the kernel's
+//!   tick) until shortly before the next frame is due, spins through a window around that
+//!   moment, and sleeps on the event if the frame is late. The window opens twice the timer's
+//!   smoothed lateness early (at most 3/8 of the period) and closes a sixteenth of the period
+//!   late, so at SITL's rates a 2-core machine keeps a core for SITL. Where the sleep would be
+//!   shorter than the timer's lateness (lockstep far faster than real time) it spins instead.
 
 use std::time::{Duration, Instant};
 
