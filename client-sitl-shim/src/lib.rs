@@ -21,7 +21,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
-use wire::services::ServiceNames;
+use wire::services::{ServiceNames, sleep_on};
 use wire::{Frame, FrameStamp, Residual, Transport, TransportError};
 
 /// The call succeeded.
@@ -268,20 +268,16 @@ impl SitlShim {
                 continue;
             }
             let left = deadline.saturating_duration_since(Instant::now());
-            // the event socket's timeout has whole microseconds, and a zero one means "forever"
-            if left < Duration::from_micros(1) {
+            if left.is_zero() {
                 self.stats.timeouts += 1;
                 return Ok(SITL_SHIM_TIMEOUT);
             }
-            Self::answers(&self.answers)?
-                .ready
-                .timed_wait(|_| {}, left)
-                .map_err(|e| {
-                    (
-                        SITL_SHIM_ERR_TRANSPORT,
-                        format!("cannot wait for a residual: {e:?}"),
-                    )
-                })?;
+            sleep_on(&Self::answers(&self.answers)?.ready, left).map_err(|e| {
+                (
+                    SITL_SHIM_ERR_TRANSPORT,
+                    format!("cannot wait for a residual: {e}"),
+                )
+            })?;
         }
     }
 }

@@ -86,10 +86,15 @@ impl Timing {
         }
         self.compute.saturating_record(compute_ns.max(1));
         if let Some((latency_ns, deadline_ns)) = latency {
-            self.latency.saturating_record(latency_ns.max(1));
-            if deadline_ns > 0 && latency_ns > deadline_ns {
-                self.deadline_misses += 1;
-            }
+            self.record_latency(latency_ns, deadline_ns);
+        }
+    }
+
+    /// Records one latency (ns) against its deadline (ns; 0: none).
+    pub fn record_latency(&mut self, latency_ns: u64, deadline_ns: u64) {
+        self.latency.saturating_record(latency_ns.max(1));
+        if deadline_ns > 0 && latency_ns > deadline_ns {
+            self.deadline_misses += 1;
         }
     }
 

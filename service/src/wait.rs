@@ -13,11 +13,12 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
-use wire::{Frame, FrameStamp};
+use wire::services::sleep_on;
+use wire::{Frame, FrameStamp, TransportError};
 
 /// The longest single wait, so that the caller sees stop requests and writes its summaries.
 pub const MAX_WAIT: Duration = Duration::from_millis(50);
@@ -29,21 +30,6 @@ pub const YIELD_EVERY: Duration = Duration::from_micros(20);
 /// lateness taken into account).
 const LEAD_MIN: Duration = Duration::from_micros(20);
 const LEAD_MAX: Duration = Duration::from_micros(200);
-
-/// Sleeps on an event until a notification or the timeout; a signal ends the sleep early, as a
-/// notification would (the caller then sees its stop flag).
-pub fn sleep_on(listener: &Listener<ipc::Service>, timeout: Duration) -> Result<(), WaitError> {
-    // the socket timeout has whole microseconds, and a zero one means "forever"
-    let woken = if timeout < Duration::from_micros(1) {
-        listener.try_wait(|_| {})
-    } else {
-        listener.timed_wait(|_| {}, timeout)
-    };
-    match woken {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(WaitError(format!("{e:?}"))),
-    }
-}
 
 /// A way of waiting for frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -98,11 +84,6 @@ pub struct Waiter {
     oversleep: Duration,
 }
 
-/// Why waiting failed.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("cannot wait on an iceoryx2 event: {0}")]
-pub struct WaitError(String);
-
 impl Waiter {
     /// A waiter with no period learnt yet.
     pub fn new(strategy: WaitStrategy) -> Self {
@@ -126,16 +107,16 @@ impl Waiter {
         &mut self,
         listener: &Listener<ipc::Service>,
         frames: &Subscriber<ipc::Service, Frame, FrameStamp>,
-    ) -> Result<(), WaitError> {
+    ) -> Result<(), TransportError> {
         let has = || {
             frames
                 .has_samples()
-                .map_err(|e| WaitError(format!("{e:?}")))
+                .map_err(|e| TransportError::Wait(format!("{e:?}")))
         };
         let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
         // a hybrid spin yields the core every YIELD_EVERY: a peer that shares it (the kernel
         // likes to wake a process on its waker's core) then waits that long, not a time slice
-        let spin_until = |end: Instant, yielding: bool| -> Result<(), WaitError> {
+        let spin_until = |end: Instant, yielding: bool| -> Result<(), TransportError> {
             let mut yielded = Instant::now();
             while !has()? {
                 let now = Instant::now();

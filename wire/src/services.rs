@@ -8,7 +8,7 @@
 
 use std::fmt::Debug;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -65,6 +65,9 @@ pub enum TransportError {
         /// What iceoryx2 said.
         reason: String,
     },
+    /// Waiting on an event, or looking for samples, failed.
+    #[error("cannot wait on an iceoryx2 event: {0}")]
+    Wait(String),
     /// A port (publisher, subscriber, notifier, listener) could not be created.
     #[error("cannot create a {port} on {service}: {reason}")]
     Port {
@@ -265,6 +268,24 @@ impl Transport {
                 service: name.to_owned(),
                 reason: format!("{e:?}"),
             })
+    }
+}
+
+/// Sleeps on an event until a notification or `timeout`; a signal ends the sleep early, as a
+/// notification would. iceoryx2 gives the timeout to the event's socket in whole microseconds,
+/// where zero means "forever": a timeout under 1 us therefore only looks for a notification.
+pub fn sleep_on(
+    listener: &Listener<ipc::Service>,
+    timeout: std::time::Duration,
+) -> Result<(), TransportError> {
+    let woken = if timeout < std::time::Duration::from_micros(1) {
+        listener.try_wait(|_| {})
+    } else {
+        listener.timed_wait(|_| {}, timeout)
+    };
+    match woken {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(TransportError::Wait(format!("{e:?}"))),
     }
 }
 

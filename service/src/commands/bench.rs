@@ -11,13 +11,14 @@
 use std::fmt::Write as _;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
 use serde_json::json;
 use service::wait::WaitStrategy;
 
+use super::Peer;
 use super::bench_peer::Measured;
 
 /// Arguments of `bench`.
@@ -38,18 +39,6 @@ pub struct Args {
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     json: bool,
-}
-
-/// A spawned peer, killed if the bench ends early.
-struct Peer(Child);
-
-impl Drop for Peer {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-            let _ = self.0.wait();
-        }
-    }
 }
 
 /// The service's resource use over the timed run.

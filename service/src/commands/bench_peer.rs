@@ -112,11 +112,10 @@ impl Load {
                 continue;
             }
             match answer {
-                Some(rtt) => {
-                    let deadline = period.map_or(0, |p| p.as_nanos() as u64);
-                    let r = Residual::pending(0, k as u32, 0);
-                    timing.record_frame(&r, 0, 0, Some((rtt.as_nanos() as u64, deadline)));
-                }
+                Some(rtt) => timing.record_latency(
+                    rtt.as_nanos() as u64,
+                    period.map_or(0, |p| p.as_nanos() as u64),
+                ),
                 None => lost += 1,
             }
         }

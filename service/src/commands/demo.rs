@@ -4,9 +4,9 @@
 //! summary.
 
 use std::fmt::Write as _;
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
@@ -22,7 +22,7 @@ use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::simulation::{SimSettings, Simulation};
 use wire::{Residual, Status};
 
-use super::Shm;
+use super::{Peer, Shm};
 
 /// Arguments of `demo`.
 #[derive(Debug, clap::Args)]
@@ -83,31 +83,6 @@ impl Window {
 
     fn rms(&self, i: usize) -> f64 {
         (self.sum_sq[i] / self.frames.max(1) as f64).sqrt()
-    }
-}
-
-/// A child process that is stopped when the demo ends, however it ends.
-struct Process(Child);
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
-impl Process {
-    /// Asks it to stop (SIGTERM) and returns what it printed on stdout.
-    fn stop(mut self) -> Result<String> {
-        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
-        self.0.wait()?;
-        let mut out = String::new();
-        if let Some(mut stdout) = self.0.stdout.take() {
-            stdout.read_to_string(&mut out)?;
-        }
-        Ok(out)
     }
 }
 
@@ -181,7 +156,7 @@ fn start_service(
     prefix: &str,
     config: &PathBuf,
     record: Option<&PathBuf>,
-) -> Result<Process> {
+) -> Result<Peer> {
     let mut command = Command::new(exe);
     command
         .args(["serve", "--iceoryx-prefix", prefix, "--config"])
@@ -191,7 +166,7 @@ fn start_service(
     if let Some(dir) = record {
         command.arg("--record").arg(dir);
     }
-    let mut child = Process(
+    let mut child = Peer(
         command
             .spawn()
             .context("cannot start the observer service")?,
@@ -231,7 +206,7 @@ pub fn run(args: &Args) -> Result<()> {
         .context("cannot write the service's settings")?;
 
     let service = start_service(&exe, &prefix, &config, args.record.as_ref())?;
-    let watch = Process(
+    let watch = Peer(
         Command::new(&exe)
             .args(["watch", "--iceoryx-prefix", &prefix, "--every"])
             .arg(args.watch_every.to_string())

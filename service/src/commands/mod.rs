@@ -31,6 +31,33 @@ pub struct Shm {
     pub iceoryx_prefix: Option<String>,
 }
 
+/// A child process of this binary, asked to stop (SIGTERM) when dropped, however the parent
+/// command ends.
+pub struct Peer(pub std::process::Child);
+
+impl Peer {
+    /// Asks it to stop (SIGTERM), waits for it, and returns what it printed on a piped stdout.
+    pub fn stop(mut self) -> Result<String> {
+        use std::io::Read;
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        self.0.wait()?;
+        let mut out = String::new();
+        if let Some(mut stdout) = self.0.stdout.take() {
+            stdout.read_to_string(&mut out)?;
+        }
+        Ok(out)
+    }
+}
+
+impl Drop for Peer {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            let _ = self.0.wait();
+        }
+    }
+}
+
 /// A flag that turns true on SIGINT or SIGTERM.
 pub fn stop_flag() -> Result<Arc<AtomicBool>> {
     let stop = Arc::new(AtomicBool::new(false));

@@ -6,8 +6,8 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow};
 use observer::state::Channel;
 use service::recording::status_text;
-use service::wait::sleep_on;
 use wire::services::ServiceNames;
+use wire::services::sleep_on;
 use wire::{Residual, Status, Transport};
 
 use super::Shm;
