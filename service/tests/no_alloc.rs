@@ -2,49 +2,12 @@
 //! residual, the timing histograms and the recorder's queue, over frames of every kind. Only the
 //! thread that runs the frame path is counted (the recorder's own thread writes files).
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use service::pipeline::Pipeline;
 use service::recording::Recorder;
 use service::settings::Settings;
 use service::timing::Timing;
 
 mod common;
-
-/// Counts the allocations of the threads that armed it.
-struct PerThread;
-
-static COUNTED: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-fn count() {
-    // try_with: the allocator also runs while thread-locals are torn down
-    if ARMED.try_with(Cell::get).unwrap_or(false) {
-        COUNTED.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-unsafe impl GlobalAlloc for PerThread {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: PerThread = PerThread;
 
 #[test]
 fn the_frame_path_does_not_allocate() {
@@ -67,24 +30,20 @@ fn the_frame_path_does_not_allocate() {
     let dir = tempfile::tempdir().unwrap();
     let mut recorder = Recorder::create(dir.path()).unwrap();
 
-    ARMED.with(|a| a.set(true));
-    for f in &frames {
-        let processed = pipeline.process(f);
-        timing.record_frame(
-            &processed.residual,
-            processed.lost,
-            1500,
-            Some((9000, 833_000)),
-        );
-        recorder.push(f, &processed);
-    }
-    ARMED.with(|a| a.set(false));
+    let allocations = allocation_counter::measure(|| {
+        for f in &frames {
+            let processed = pipeline.process(f);
+            timing.record_frame(
+                &processed.residual,
+                processed.lost,
+                1500,
+                Some((9000, 833_000)),
+            );
+            recorder.push(f, &processed);
+        }
+    });
 
-    assert_eq!(
-        COUNTED.load(Ordering::Relaxed),
-        0,
-        "allocations on the frame path"
-    );
+    assert_eq!(allocations.count_total, 0, "allocations on the frame path");
     assert!(timing.rejected >= 3 && timing.reinitialised >= 1 && timing.lost == 5);
     let written = recorder.finish().unwrap();
     assert_eq!((written.written, written.dropped), (frames.len() as u64, 0));
