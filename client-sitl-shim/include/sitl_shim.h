@@ -210,7 +210,8 @@ typedef struct SitlShimOptions {
   /**
    * `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
    * the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
-   * price of the waiting thread's CPU for at most this long. 0: sleep at once.
+   * price of the waiting thread's CPU for at most this long. The poll yields the core at every
+   * turn, so a service the kernel runs on the same core answers at once. 0: sleep at once.
    */
   uint64_t spin_us;
 } SitlShimOptions;

@@ -58,7 +58,8 @@ pub struct SitlShimOptions {
     pub prefix: *const c_char,
     /// `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
     /// the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
-    /// price of the waiting thread's CPU for at most this long. 0: sleep at once.
+    /// price of the waiting thread's CPU for at most this long. The poll yields the core at every
+    /// turn, so a service the kernel runs on the same core answers at once. 0: sleep at once.
     pub spin_us: u64,
 }
 
@@ -249,7 +250,6 @@ impl SitlShim {
         let start = Instant::now();
         let deadline = start + timeout;
         let spin_until = start + self.spin.min(timeout);
-        let mut yielded = start;
         loop {
             self.drain()?;
             if let Some(r) = self.latest.filter(|r| r.frame_count == frame_count) {
@@ -258,13 +258,8 @@ impl SitlShim {
             }
             let now = Instant::now();
             if now < spin_until {
-                // give the core away every 20 us, so that a service sharing it is not starved
-                if now - yielded >= Duration::from_micros(20) {
-                    std::thread::yield_now();
-                    yielded = now;
-                } else {
-                    std::hint::spin_loop();
-                }
+                // give the core away at every turn: a service that shares it answers at once
+                std::thread::yield_now();
                 continue;
             }
             let left = deadline.saturating_duration_since(Instant::now());

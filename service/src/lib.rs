@@ -8,8 +8,10 @@
 //! - [`timing`]: HDR histograms of compute time and latency, and the run's counters;
 //! - [`recording`]: the CSV files and report logs, written from their own thread;
 //! - [`wait`]: spin, block and hybrid waiting for the next frame;
+//! - [`cpu`]: pinning the frame loop to CPUs;
 //! - [`shim_link`]: the shim's C API from Rust, the SITL side of the built-in simulator.
 
+pub mod cpu;
 pub mod measurement;
 pub mod pipeline;
 pub mod recording;

@@ -28,6 +28,8 @@ pub struct ServiceSettings {
     /// A frame's deadline, us after it was published; 0: its own period (the physics time since
     /// the previous frame).
     pub deadline_us: u64,
+    /// CPUs the frame loop may run on; empty: wherever the kernel puts it.
+    pub cpus: Vec<usize>,
 }
 
 impl Default for ServiceSettings {
@@ -37,6 +39,7 @@ impl Default for ServiceSettings {
             wait: WaitStrategy::Hybrid,
             summary_interval_s: 5.0,
             deadline_us: 0,
+            cpus: Vec::new(),
         }
     }
 }

@@ -24,8 +24,6 @@ use wire::{Frame, FrameStamp, TransportError};
 pub const MAX_WAIT: Duration = Duration::from_millis(50);
 /// How many intervals between frames the period is the median of.
 const INTERVALS: usize = 9;
-/// How long a hybrid spin keeps the core before it lets another process on it run.
-pub const YIELD_EVERY: Duration = Duration::from_micros(20);
 /// Shortest spin on either side of an expected frame, and the longest after it (or of a timer's
 /// lateness taken into account).
 const LEAD_MIN: Duration = Duration::from_micros(20);
@@ -114,24 +112,22 @@ impl Waiter {
                 .map_err(|e| TransportError::Wait(format!("{e:?}")))
         };
         let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
-        // a hybrid spin yields the core every YIELD_EVERY: a peer that shares it (the kernel
-        // likes to wake a process on its waker's core) then waits that long, not a time slice
+        // a hybrid spin yields the core at every turn: a peer that shares it (the kernel may
+        // run SITL on the service's core) then runs at once, not after a time slice
         let spin_until = |end: Instant, yielding: bool| -> Result<(), TransportError> {
-            let mut yielded = Instant::now();
-            while !has()? {
-                let now = Instant::now();
-                if now >= end {
-                    break;
-                }
-                if yielding && now - yielded >= YIELD_EVERY {
+            while !has()? && Instant::now() < end {
+                if yielding {
                     std::thread::yield_now();
-                    yielded = now;
                 } else {
                     std::hint::spin_loop();
                 }
             }
             Ok(())
         };
+        // the wake-ups of frames already read, consumed here, after the last frame was answered,
+        // rather than before reading the next (a system call on the frame's path); a frame that
+        // comes after this still finds its wake-up pending
+        let _ = listener.try_wait(|_| {});
         if has()? {
             return Ok(());
         }

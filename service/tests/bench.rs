@@ -23,6 +23,15 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
     assert_eq!(v["frames"], 300);
     assert_eq!(v["subscribers"], 2);
     assert_eq!(v["wait"], "hybrid");
+    // `auto`: the SITL side on the first CPU, the service side on the last
+    let cpus = service::cpu::allowed().unwrap();
+    match cpus[..] {
+        [first, .., last] => assert_eq!(
+            v["cpus"],
+            serde_json::json!({"sitl": first, "service": last})
+        ),
+        _ => assert!(v["cpus"].is_null(), "one CPU: nothing to pin apart"),
+    }
     for name in ["shm", "udp", "udp_spin", "iceoryx2_raw"] {
         let t = &v["transports"][name];
         let q: Vec<f64> = ["p50_us", "p99_us", "p999_us", "max_us"]
@@ -50,6 +59,12 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
 }
 
 #[test]
-fn a_bad_rate_is_refused_with_one_line() {
+fn a_bad_rate_or_placement_is_refused_with_one_line() {
     common::assert_refused(&common::run(&["bench", "--rate", "fast"]), "--rate");
+    common::assert_refused(
+        &common::run(&["bench", "--cpus", "0,1023"]),
+        "--cpus 0,1023: CPU 1023 is not available",
+    );
+    common::assert_refused(&common::run(&["bench", "--cpus", "0"]), "two CPUs");
+    common::assert_refused(&common::run(&["bench", "--cpus", "first"]), "--cpus first");
 }

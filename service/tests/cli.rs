@@ -258,6 +258,10 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
             "relinearise_yaw_deg",
         ),
         ("[service]\nwait = \"often\"\n", "often"),
+        (
+            "[service]\ncpus = [1023]\n",
+            "service.cpus: CPU 1023 is not available",
+        ),
     ] {
         std::fs::write(&config, text).unwrap();
         assert_refused(&serve(&[]), needle);
@@ -265,6 +269,7 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
     std::fs::write(&config, "").unwrap();
     assert_refused(&serve(&["--relinearise-yaw", "200"]), "relinearise_yaw_deg");
     assert_refused(&serve(&["--summary-every=-1"]), "summary_interval_s");
+    assert_refused(&serve(&["--cpus", "1023"]), "service.cpus: CPU 1023");
     let missing = dir.path().join("none.toml");
     assert_refused(
         &sitl_observer(&["serve", "--config", missing.to_str().unwrap()]),

@@ -197,7 +197,16 @@ fn first_line(stdout: &mut BufReader<ChildStdout>) -> String {
 #[test]
 fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     let setup = Setup::new("subs");
-    let service = Service::start(&setup, &["--wait", "hybrid"]);
+    // pinned to one CPU, as the README advises beside a pinned SITL
+    let cpu = service::cpu::allowed().unwrap().last().unwrap().to_string();
+    let service = Service::start(&setup, &["--wait", "hybrid", "--cpus", &cpu]);
+    let status = std::fs::read_to_string(format!("/proc/{}/status", service.child.0.id())).unwrap();
+    assert!(
+        status
+            .lines()
+            .any(|l| l == format!("Cpus_allowed_list:\t{cpu}")),
+        "the frame loop runs on CPU {cpu} only: {status}"
+    );
     let mut watchers: Vec<(Reaped, BufReader<ChildStdout>)> = (0..15)
         .map(|_| {
             let mut child = Command::new(BIN)

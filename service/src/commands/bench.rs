@@ -36,9 +36,30 @@ pub struct Args {
     /// The service's wait strategy (and the raw iceoryx2 answerer's).
     #[arg(long, value_enum, default_value = "hybrid")]
     wait: WaitStrategy,
+    /// CPUs for the SITL side and the service side of every transport, `A,B`; `auto`: the first
+    /// and the last this process may use (when there are two); `none`: the kernel's choice.
+    #[arg(long, default_value = "auto", value_name = "A,B|auto|none")]
+    cpus: String,
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     json: bool,
+}
+
+/// Where the two sides of each round trip run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Placement {
+    sitl: usize,
+    service: usize,
+}
+
+impl Placement {
+    /// `--cpu N` for a peer of the SITL side or of the service side.
+    fn flag(placement: Option<Placement>, sitl_side: bool) -> Vec<String> {
+        placement.map_or_else(Vec::new, |p| {
+            let cpu = if sitl_side { p.sitl } else { p.service };
+            vec!["--cpu".to_owned(), cpu.to_string()]
+        })
+    }
 }
 
 /// The service's resource use over the timed run.
@@ -118,6 +139,40 @@ fn measure(exe: &Path, args: &[&str]) -> Result<Measured> {
 }
 
 impl Args {
+    /// The CPUs of `--cpus`.
+    fn placement(&self) -> Result<Option<Placement>> {
+        let allowed = service::cpu::allowed()?;
+        match self.cpus.as_str() {
+            "none" => Ok(None),
+            "auto" => Ok(match allowed.as_slice() {
+                [first, .., last] => Some(Placement {
+                    sitl: *first,
+                    service: *last,
+                }),
+                _ => None,
+            }),
+            pair => {
+                let parsed: Vec<usize> = pair
+                    .split(',')
+                    .map(|c| c.trim().parse::<usize>())
+                    .collect::<Result<_, _>>()
+                    .map_err(|_| anyhow!("--cpus {pair}: expected A,B, auto or none"))?;
+                let [sitl, service] = parsed[..] else {
+                    bail!("--cpus {pair}: expected two CPUs, A,B");
+                };
+                for cpu in [sitl, service] {
+                    if !allowed.contains(&cpu) {
+                        bail!(
+                            "--cpus {pair}: CPU {cpu} is not available (this process may use {})",
+                            service::cpu::list(&allowed)
+                        );
+                    }
+                }
+                Ok(Some(Placement { sitl, service }))
+            }
+        }
+    }
+
     /// The rate as `bench-peer` takes it (0: as fast as possible).
     fn rate_hz(&self) -> Result<f64> {
         if self.rate == "max" {
@@ -134,22 +189,28 @@ impl Args {
 }
 
 /// The service with K watchers, and the publisher: the `shm` row and the service's usage.
-fn through_service(exe: &Path, args: &Args, load: &[String]) -> Result<(Measured, Usage)> {
+fn through_service(
+    exe: &Path,
+    args: &Args,
+    placement: Option<Placement>,
+    load: &[String],
+) -> Result<(Measured, Usage)> {
     let prefix = format!("bench{}s_", std::process::id());
     let wait = args.wait.name();
-    let mut service = spawn(
-        exe,
-        &[
-            "serve",
-            "--iceoryx-prefix",
-            &prefix,
-            "--wait",
-            wait,
-            "--summary-every",
-            "0",
-        ],
-        false,
-    )?;
+    let cpus = placement.map(|p| p.service.to_string());
+    let mut serve = vec![
+        "serve",
+        "--iceoryx-prefix",
+        &prefix,
+        "--wait",
+        wait,
+        "--summary-every",
+        "0",
+    ];
+    if let Some(cpu) = &cpus {
+        serve.extend(["--cpus", cpu]);
+    }
+    let mut service = spawn(exe, &serve, false)?;
     wait_for(
         service.0.stderr.take().expect("piped"),
         "waiting for frames",
@@ -179,20 +240,18 @@ fn through_service(exe: &Path, args: &Args, load: &[String]) -> Result<(Measured
     Ok((measured, usage))
 }
 
-fn raw_iceoryx2(exe: &Path, args: &Args, load: &[String]) -> Result<Measured> {
+fn raw_iceoryx2(
+    exe: &Path,
+    args: &Args,
+    placement: Option<Placement>,
+    load: &[String],
+) -> Result<Measured> {
     let prefix = format!("bench{}r_", std::process::id());
-    let mut pong = spawn(
-        exe,
-        &[
-            "bench-peer",
-            "pong",
-            "--prefix",
-            &prefix,
-            "--wait",
-            args.wait.name(),
-        ],
-        true,
-    )?;
+    let cpu = Placement::flag(placement, false);
+    let mut pong = vec!["bench-peer", "pong", "--prefix", &prefix, "--wait"];
+    pong.push(args.wait.name());
+    pong.extend(cpu.iter().map(String::as_str));
+    let mut pong = spawn(exe, &pong, true)?;
     wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
     let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
     publisher.extend(load.iter().map(String::as_str));
@@ -202,8 +261,10 @@ fn raw_iceoryx2(exe: &Path, args: &Args, load: &[String]) -> Result<Measured> {
     measured
 }
 
-fn udp(exe: &Path, spin: bool, load: &[String]) -> Result<Measured> {
+fn udp(exe: &Path, spin: bool, placement: Option<Placement>, load: &[String]) -> Result<Measured> {
+    let cpu = Placement::flag(placement, false);
     let mut echo_args = vec!["bench-peer", "udp-echo"];
+    echo_args.extend(cpu.iter().map(String::as_str));
     if spin {
         echo_args.push("--spin");
     }
@@ -223,17 +284,20 @@ fn udp(exe: &Path, spin: bool, load: &[String]) -> Result<Measured> {
 /// Runs `bench`.
 pub fn run(args: &Args) -> Result<()> {
     let rate = args.rate_hz()?;
+    let placement = args.placement()?;
     let exe: PathBuf = std::env::current_exe().context("cannot find the sitl-observer binary")?;
-    let load = vec![
+    // what the SITL side of every transport is given
+    let mut load = vec![
         "--frames".to_owned(),
         args.frames.to_string(),
         "--rate".to_owned(),
         rate.to_string(),
     ];
-    let (shm, usage) = through_service(&exe, args, &load)?;
-    let raw = raw_iceoryx2(&exe, args, &load)?;
-    let blocking = udp(&exe, false, &load)?;
-    let spinning = udp(&exe, true, &load)?;
+    load.extend(Placement::flag(placement, true));
+    let (shm, usage) = through_service(&exe, args, placement, &load)?;
+    let raw = raw_iceoryx2(&exe, args, placement, &load)?;
+    let blocking = udp(&exe, false, placement, &load)?;
+    let spinning = udp(&exe, true, placement, &load)?;
     let rows = [
         ("shm", shm),
         ("udp", blocking),
@@ -260,6 +324,7 @@ pub fn run(args: &Args) -> Result<()> {
             "frames": args.frames,
             "subscribers": args.subscribers,
             "wait": args.wait.name(),
+            "cpus": placement.map(|p| json!({"sitl": p.sitl, "service": p.service})),
             "transports": transports,
             "service": {
                 "cpu_share": usage.cpu_share,
@@ -269,16 +334,27 @@ pub fn run(args: &Args) -> Result<()> {
         });
         println!("{out}");
     } else {
-        print!("{}", table(args, &rows, &usage));
+        print!("{}", table(args, placement, &rows, &usage));
     }
     Ok(())
 }
 
-fn table(args: &Args, rows: &[(&str, Measured); 4], usage: &Usage) -> String {
+fn table(
+    args: &Args,
+    placement: Option<Placement>,
+    rows: &[(&str, Measured); 4],
+    usage: &Usage,
+) -> String {
     let mut s = String::new();
+    let placed = placement.map_or("placed by the kernel".to_owned(), |p| {
+        format!(
+            "SITL side on CPU {}, service side on CPU {}",
+            p.sitl, p.service
+        )
+    });
     let _ = writeln!(
         s,
-        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait:",
+        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait, {placed}:",
         args.frames,
         args.rate,
         args.subscribers,

@@ -19,6 +19,9 @@ use wire::{Frame, Residual, Status, Transport};
 pub struct Args {
     #[command(subcommand)]
     role: Role,
+    /// Run on this CPU only.
+    #[arg(long, global = true)]
+    cpu: Option<usize>,
 }
 
 /// One side of a round trip.
@@ -161,6 +164,7 @@ fn frame(k: u32) -> Frame {
 
 /// Runs `bench-peer`.
 pub fn run(args: &Args) -> Result<()> {
+    service::cpu::pin_current_thread(args.cpu.as_slice()).context("--cpu")?;
     precise_timers();
     match &args.role {
         Role::Publisher { prefix, load } => publisher(prefix, load),
@@ -203,7 +207,6 @@ fn pong(prefix: &str, wait: WaitStrategy) -> Result<()> {
     let mut previous = None;
     while !stop.load(Ordering::Relaxed) {
         waiter.wait(&frames_ready, &frames)?;
-        let _ = frames_ready.try_wait(|_| {});
         while let Some(sample) = frames.receive().map_err(|e| anyhow!("{e:?}"))? {
             let arrived =
                 published_at(sample.user_header().published_ns).unwrap_or_else(Instant::now);

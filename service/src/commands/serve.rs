@@ -36,6 +36,10 @@ pub struct Args {
     /// Seconds between summary lines (0: none) [config: service.summary_interval_s, default 5].
     #[arg(long, value_name = "SECONDS")]
     summary_every: Option<f64>,
+    /// CPUs the frame loop may run on, e.g. `1` or `2,3` (none: the kernel's choice)
+    /// [config: service.cpus, default none].
+    #[arg(long, value_name = "LIST", value_delimiter = ',')]
+    cpus: Option<Vec<usize>>,
     /// Record frames.csv, residuals.csv, the report's three logs and the settings used into DIR.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
@@ -58,6 +62,9 @@ impl Args {
         }
         if let Some(angle) = self.relinearise_yaw {
             settings.observer.relinearise_yaw_deg = angle;
+        }
+        if let Some(cpus) = &self.cpus {
+            settings.service.cpus = cpus.clone();
         }
         if let Some(seconds) = self.summary_every {
             settings.service.summary_interval_s = seconds;
@@ -119,6 +126,8 @@ pub fn run(args: &Args) -> Result<()> {
         }
         None => None,
     };
+    // after the recorder's thread has started: it writes files wherever the kernel likes
+    service::cpu::pin_current_thread(&settings.service.cpus).context("service.cpus")?;
     let stop = super::stop_flag()?;
     precise_timers();
     let mut waiter = Waiter::new(settings.service.wait);
@@ -126,8 +135,12 @@ pub fn run(args: &Args) -> Result<()> {
     let summary_every = Duration::from_secs_f64(settings.service.summary_interval_s);
     let mut next_summary = Instant::now() + summary_every;
     let mut previous: Option<(u32, u64)> = None;
+    let placement = match settings.service.cpus.as_slice() {
+        [] => String::new(),
+        cpus => format!(", on CPU {}", service::cpu::list(cpus)),
+    };
     tracing::info!(
-        "serving SITL instance {instance} ({} wait, psi0 {:.4} rad): waiting for frames",
+        "serving SITL instance {instance} ({} wait{placement}, psi0 {:.4} rad): waiting for frames",
         settings.service.wait.name(),
         pipeline.psi0()
     );
@@ -136,8 +149,6 @@ pub fn run(args: &Args) -> Result<()> {
         waiter
             .wait(&ports.frames_ready, &ports.frames)
             .map_err(|e| anyhow!(e))?;
-        // consume the wake-ups of the frames about to be read
-        let _ = ports.frames_ready.try_wait(|_| {});
         while let Some(sample) = ports
             .frames
             .receive()
