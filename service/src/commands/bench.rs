@@ -53,11 +53,11 @@ struct Placement {
 }
 
 impl Placement {
-    /// `--cpu N` for a peer of the SITL side or of the service side.
+    /// `--cpus N` for a process of the SITL side or of the service side.
     fn flag(placement: Option<Placement>, sitl_side: bool) -> Vec<String> {
         placement.map_or_else(Vec::new, |p| {
             let cpu = if sitl_side { p.sitl } else { p.service };
-            vec!["--cpu".to_owned(), cpu.to_string()]
+            vec!["--cpus".to_owned(), cpu.to_string()]
         })
     }
 }
@@ -197,7 +197,7 @@ fn through_service(
 ) -> Result<(Measured, Usage)> {
     let prefix = format!("bench{}s_", std::process::id());
     let wait = args.wait.name();
-    let cpus = placement.map(|p| p.service.to_string());
+    let cpus = Placement::flag(placement, false);
     let mut serve = vec![
         "serve",
         "--iceoryx-prefix",
@@ -207,9 +207,7 @@ fn through_service(
         "--summary-every",
         "0",
     ];
-    if let Some(cpu) = &cpus {
-        serve.extend(["--cpus", cpu]);
-    }
+    serve.extend(cpus.iter().map(String::as_str));
     let mut service = spawn(exe, &serve, false)?;
     wait_for(
         service.0.stderr.take().expect("piped"),
@@ -247,10 +245,16 @@ fn raw_iceoryx2(
     load: &[String],
 ) -> Result<Measured> {
     let prefix = format!("bench{}r_", std::process::id());
-    let cpu = Placement::flag(placement, false);
-    let mut pong = vec!["bench-peer", "pong", "--prefix", &prefix, "--wait"];
-    pong.push(args.wait.name());
-    pong.extend(cpu.iter().map(String::as_str));
+    let cpus = Placement::flag(placement, false);
+    let mut pong = vec![
+        "bench-peer",
+        "pong",
+        "--prefix",
+        &prefix,
+        "--wait",
+        args.wait.name(),
+    ];
+    pong.extend(cpus.iter().map(String::as_str));
     let mut pong = spawn(exe, &pong, true)?;
     wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
     let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
@@ -262,9 +266,9 @@ fn raw_iceoryx2(
 }
 
 fn udp(exe: &Path, spin: bool, placement: Option<Placement>, load: &[String]) -> Result<Measured> {
-    let cpu = Placement::flag(placement, false);
+    let cpus = Placement::flag(placement, false);
     let mut echo_args = vec!["bench-peer", "udp-echo"];
-    echo_args.extend(cpu.iter().map(String::as_str));
+    echo_args.extend(cpus.iter().map(String::as_str));
     if spin {
         echo_args.push("--spin");
     }

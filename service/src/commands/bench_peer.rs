@@ -19,9 +19,9 @@ use wire::{Frame, Residual, Status, Transport};
 pub struct Args {
     #[command(subcommand)]
     role: Role,
-    /// Run on this CPU only.
-    #[arg(long, global = true)]
-    cpu: Option<usize>,
+    /// Run on these CPUs only (as `serve --cpus`).
+    #[arg(long, global = true, value_delimiter = ',')]
+    cpus: Vec<usize>,
 }
 
 /// One side of a round trip.
@@ -164,7 +164,7 @@ fn frame(k: u32) -> Frame {
 
 /// Runs `bench-peer`.
 pub fn run(args: &Args) -> Result<()> {
-    service::cpu::pin_current_thread(args.cpu.as_slice()).context("--cpu")?;
+    service::cpu::pin_current_thread(&args.cpus).context("--cpus")?;
     precise_timers();
     match &args.role {
         Role::Publisher { prefix, load } => publisher(prefix, load),
