@@ -187,9 +187,7 @@ impl SitlShim {
                 format!("cannot loan a frame sample: {e:?}"),
             )
         })?;
-        *sample.user_header_mut() = FrameStamp {
-            published_ns: wire::clock::monotonic_ns(),
-        };
+        *sample.user_header_mut() = FrameStamp::now();
         let delivered = sample.write_payload(*frame).send().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,

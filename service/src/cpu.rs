@@ -56,6 +56,11 @@ pub fn pin_current_thread(cpus: &[usize]) -> Result<(), CpuError> {
     Ok(())
 }
 
+/// The CPU the calling thread runs on now, if the kernel tells.
+pub fn current() -> Option<u32> {
+    u32::try_from(unsafe { libc::sched_getcpu() }).ok()
+}
+
 /// CPUs as `taskset` writes them: `0,2,5`.
 pub fn list(cpus: &[usize]) -> String {
     cpus.iter()

@@ -35,6 +35,8 @@ pub struct Timing {
     pub relinearisations: u64,
     /// Re-linearisations whose placement failed.
     pub relinearisation_failures: u64,
+    /// Frames the service read on the CPU that published them (SITL's).
+    pub on_sitl_cpu: u64,
 }
 
 fn histogram() -> Histogram<u64> {
@@ -54,6 +56,7 @@ impl Default for Timing {
             lost: 0,
             deadline_misses: 0,
             publish_failures: 0,
+            on_sitl_cpu: 0,
             relinearisations: 0,
             relinearisation_failures: 0,
         }
@@ -153,6 +156,7 @@ impl Timing {
         let _ = writeln!(s, "lost: {}", self.lost);
         let _ = writeln!(s, "deadline misses: {}", self.deadline_misses);
         let _ = writeln!(s, "publish failures: {}", self.publish_failures);
+        let _ = writeln!(s, "frames on sitl's cpu: {}", self.on_sitl_cpu);
         let _ = writeln!(s, "compute: {}", self.compute().long());
         let _ = writeln!(s, "latency: {}", self.latency().long());
         let _ = writeln!(

@@ -266,3 +266,33 @@ fn a_killed_service_is_replaced_without_manual_clean_up() {
     let report = replacement.stop();
     assert!(count(&report, "frames") >= second.len() as u64, "{report}");
 }
+
+#[test]
+fn the_report_counts_the_frames_read_on_sitls_cpu() {
+    let cpus = service::cpu::allowed().unwrap();
+    let frames = common::turning_hover(0.25, 833, 0.0, 0.02);
+    // SITL's thread on the first CPU; the service there too, then (given two) on the last
+    let mut placements = vec![(cpus[0], frames.len() as u64)];
+    if let [_, .., last] = cpus[..] {
+        placements.push((last, 0));
+    }
+    for (service_cpu, expected) in placements {
+        let setup = Setup::new(&format!("cpu{service_cpu}"));
+        let service = Service::start(&setup, &["--cpus", &service_cpu.to_string()]);
+        let (prefix, sitl_cpu, flown) = (setup.0.clone(), cpus[0], frames.clone());
+        std::thread::spawn(move || {
+            service::cpu::pin_current_thread(&[sitl_cpu]).unwrap();
+            fly(&mut Sitl::open(&prefix), &flown).len()
+        })
+        .join()
+        .unwrap();
+        let report = service.stop();
+        assert_eq!(count(&report, "frames"), frames.len() as u64, "{report}");
+        assert_eq!(
+            count(&report, "frames on sitl's cpu"),
+            expected,
+            "service on CPU {service_cpu}, SITL on CPU {sitl_cpu}: {report}",
+            sitl_cpu = cpus[0]
+        );
+    }
+}

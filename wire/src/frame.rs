@@ -81,14 +81,35 @@ pub struct Frame {
     pub baro_altitude: f64,
 }
 
-/// The iceoryx2 user header of every frame sample: when it was published. The shim stamps it, so
-/// C callers never fill it; the service measures its end-to-end latency from it.
+/// The iceoryx2 user header of every frame sample: when and on which CPU it was published. The
+/// shim stamps it, so C callers never fill it; the service measures its end-to-end latency from
+/// it, and counts the frames for which it ran on SITL's CPU.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("sitl_observer::FrameStamp@1")]
+#[type_name("sitl_observer::FrameStamp@2")]
 pub struct FrameStamp {
     /// [`crate::clock::monotonic_ns`] at publish.
     pub published_ns: u64,
+    /// The CPU the publishing thread ran on, [`FrameStamp::UNKNOWN_CPU`] if not known.
+    pub publisher_cpu: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+impl FrameStamp {
+    /// `publisher_cpu` when the kernel did not tell.
+    pub const UNKNOWN_CPU: u32 = u32::MAX;
+
+    /// A stamp of this moment and of the calling thread's CPU.
+    pub fn now() -> FrameStamp {
+        // sched_getcpu reads the CPU without a system call where the kernel offers it (vDSO)
+        let cpu = unsafe { libc::sched_getcpu() };
+        FrameStamp {
+            published_ns: crate::clock::monotonic_ns(),
+            publisher_cpu: u32::try_from(cpu).unwrap_or(Self::UNKNOWN_CPU),
+            reserved: 0,
+        }
+    }
 }
 
 impl Frame {

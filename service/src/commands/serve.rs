@@ -105,6 +105,21 @@ impl Ports {
     }
 }
 
+/// Says once, when most frames so far were read on the CPU that published them, that SITL and
+/// the service take turns on one core, and what to do about it.
+fn warn_of_shared_cpu(timing: &Timing, warned: &mut bool) {
+    if !*warned && timing.frames >= 100 && timing.on_sitl_cpu * 2 > timing.frames {
+        *warned = true;
+        tracing::warn!(
+            "{} of {} frames were read on the CPU SITL published them from: each answer waits \
+             for SITL to give that core up; pin the two apart (`taskset -c 0` for SITL, \
+             `serve --cpus 1`; README, Placement)",
+            timing.on_sitl_cpu,
+            timing.frames
+        );
+    }
+}
+
 /// Runs `serve`.
 pub fn run(args: &Args) -> Result<()> {
     let settings = args.settings()?;
@@ -135,6 +150,7 @@ pub fn run(args: &Args) -> Result<()> {
     let summary_every = Duration::from_secs_f64(settings.service.summary_interval_s);
     let mut next_summary = Instant::now() + summary_every;
     let mut previous: Option<(u32, u64)> = None;
+    let mut warned = false;
     let placement = match settings.service.cpus.as_slice() {
         [] => String::new(),
         cpus => format!(", on CPU {}", service::cpu::list(cpus)),
@@ -156,7 +172,8 @@ pub fn run(args: &Args) -> Result<()> {
         {
             let arrived = Instant::now();
             let frame = *sample.payload();
-            let published_ns = sample.user_header().published_ns;
+            let stamp = *sample.user_header();
+            let published_ns = stamp.published_ns;
             drop(sample);
             let mut processed = pipeline.process(&frame);
             processed.residual.compute_ns = arrived.elapsed().as_nanos() as u64;
@@ -177,6 +194,9 @@ pub fn run(args: &Args) -> Result<()> {
                 processed.residual.compute_ns,
                 latency,
             );
+            if service::cpu::current() == Some(stamp.publisher_cpu) {
+                timing.on_sitl_cpu += 1;
+            }
             let consecutive =
                 previous.is_some_and(|(count, _)| frame.frame_count == count.wrapping_add(1));
             waiter.arrived(published_at(published_ns).unwrap_or(arrived), consecutive);
@@ -199,9 +219,11 @@ pub fn run(args: &Args) -> Result<()> {
         if !summary_every.is_zero() && Instant::now() >= next_summary {
             next_summary += summary_every;
             tracing::info!("{}", timing.summary());
+            warn_of_shared_cpu(&timing, &mut warned);
             transport.clean_up_dead_peers();
         }
     }
+    warn_of_shared_cpu(&timing, &mut warned);
 
     println!("sitl-observer serve: instance {instance}");
     print!("{}", timing.report());
