@@ -4,8 +4,10 @@
 //! PWM law, and RK4 with 40 steps per frame.
 #![allow(clippy::needless_range_loop)] // matrix entries read clearer by index
 
+use std::ffi::OsStr;
 use std::fmt::Write as _;
-use std::process::Command;
+
+mod common;
 
 type Vec12 = [f64; 12];
 type Mat12 = [[f64; 12]; 12];
@@ -147,18 +149,13 @@ fn replaying_an_independent_frames_file_matches_an_independent_integration_to_1e
     let dir = tempfile::tempdir().unwrap();
     let (frames, out) = (dir.path().join("frames.csv"), dir.path().join("out.csv"));
     std::fs::write(&frames, csv).unwrap();
-    let run = Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
-        .args(["replay", "--frames"])
-        .arg(&frames)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    common::run_ok(&[
+        OsStr::new("replay"),
+        OsStr::new("--frames"),
+        frames.as_os_str(),
+        OsStr::new("--out"),
+        out.as_os_str(),
+    ]);
 
     // the reference: xe from the first frame, xhat_0 = y_0 - xe, u and y held over each period
     let observer = Observer::new();

@@ -117,20 +117,16 @@ pub fn assert_refused(out: &std::process::Output, needle: &str) {
 /// residuals come out byte for byte as recorded.
 pub fn assert_replay_reproduces(record: &std::path::Path) {
     let replayed = record.join("replayed.csv");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sitl-observer"))
-        .args(["replay", "--frames"])
-        .arg(record.join("frames.csv"))
-        .arg("--config")
-        .arg(record.join("settings.toml"))
-        .arg("--out")
-        .arg(&replayed)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (frames, settings) = (record.join("frames.csv"), record.join("settings.toml"));
+    run_ok(&[
+        std::ffi::OsStr::new("replay"),
+        std::ffi::OsStr::new("--frames"),
+        frames.as_os_str(),
+        std::ffi::OsStr::new("--config"),
+        settings.as_os_str(),
+        std::ffi::OsStr::new("--out"),
+        replayed.as_os_str(),
+    ]);
     let original = std::fs::read(record.join("residuals.csv")).unwrap();
     assert!(
         original == std::fs::read(&replayed).unwrap(),
