@@ -64,7 +64,9 @@ public:
         return sitl_shim_publish(shim_, &frame);
     }
 
-    // The newest residual, if one arrived: SITL_SHIM_OK or SITL_SHIM_NO_DATA. Never blocks.
+    // The newest answer to this link's publishes: SITL_SHIM_OK if it answers the latest publish,
+    // SITL_SHIM_STALE if an earlier one (its sequence says which), SITL_SHIM_NO_DATA if none has
+    // arrived. Never blocks.
     int poll(SitlResidual &out) {
         return shim_ == nullptr ? SITL_SHIM_NO_DATA : sitl_shim_poll_residual(shim_, &out);
     }
@@ -81,8 +83,7 @@ private:
         last_try_us_ = now_us;
         const char *instance = getenv("SITL_SHIM_INSTANCE");
         instance_ = instance != nullptr ? uint32_t(strtoul(instance, nullptr, 10)) : 0u;
-        SitlShimOptions options;
-        memset(&options, 0, sizeof options);
+        SitlShimOptions options = sitl_shim_options_init();
         options.instance = instance_;
         options.wait_for_residuals = 1;
         options.timeout_us = 1000;

@@ -8,6 +8,7 @@
 
 #include <stdint.h>
 #include <stddef.h>
+#include <string.h>
 
 /**
  * The call succeeded.
@@ -25,12 +26,19 @@
 #define SITL_SHIM_TIMEOUT 2
 
 /**
+ * `sitl_shim_poll_residual` copied a residual, but it answers an earlier publish than the latest
+ * (not an error: its `sequence` says which).
+ */
+#define SITL_SHIM_STALE 3
+
+/**
  * A required pointer was null.
  */
 #define SITL_SHIM_ERR_NULL -1
 
 /**
- * An argument is out of range (a prefix iceoryx2 cannot use, a channel count above 32).
+ * An argument is out of range (a prefix iceoryx2 cannot use, a channel count above 32, a
+ * struct `size` this library cannot read, a `frame_count` that is not the latest publish's).
  */
 #define SITL_SHIM_ERR_INVALID -2
 
@@ -185,9 +193,15 @@ typedef uint32_t SitlValidity;
 typedef struct SitlShim SitlShim;
 
 /**
- * Options of `sitl_shim_open`.
+ * Options of `sitl_shim_open`. Start from `sitl_shim_options_init()` (the header's), which sets
+ * `size`: the library reads only the first `size` bytes and takes the rest as zero, so a caller
+ * built against an older header, whose options end earlier, works with a newer library.
  */
 typedef struct SitlShimOptions {
+  /**
+   * `sizeof(SitlShimOptions)` as the caller's header has it.
+   */
+  uint32_t size;
   /**
    * SITL instance (`-I N`): selects the services `sitl/N/...`.
    */
@@ -198,6 +212,10 @@ typedef struct SitlShimOptions {
    * `SITL_SHIM_ERR_INVALID`).
    */
   uint32_t wait_for_residuals;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
   /**
    * Upper bound for any blocking inside `sitl_shim_open` (opening a service another process is
    * creating), and the default of `sitl_shim_wait_residual`, us.
@@ -323,12 +341,29 @@ typedef struct SitlResidual {
    * Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
    */
   double r[12];
+  /**
+   * The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
+   */
+  uint64_t link;
+  /**
+   * Which of that link's publishes it answers ([`FrameStamp::sequence`](crate::FrameStamp)).
+   */
+  uint64_t sequence;
 } SitlResidual;
 
 /**
- * Counters of a shim, for the host's diagnostics.
+ * Counters of a shim, for the host's diagnostics. Set `size` (the header's
+ * `sitl_shim_stats_init()` does) before `sitl_shim_stats`: the library fills only that many bytes.
  */
 typedef struct SitlShimStats {
+  /**
+   * `sizeof(SitlShimStats)` as the caller's header has it.
+   */
+  uint32_t size;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
   /**
    * Frames published.
    */
@@ -338,13 +373,18 @@ typedef struct SitlShimStats {
    */
   uint64_t unobserved;
   /**
-   * Residuals received.
+   * Residuals received that answer this shim's publishes.
    */
   uint64_t residuals;
   /**
    * `sitl_shim_wait_residual` calls that timed out.
    */
   uint64_t timeouts;
+  /**
+   * Residuals received that answer another link's publishes (a previous SITL run, another
+   * publisher on the instance): never returned.
+   */
+  uint64_t foreign;
 } SitlShimStats;
 
 #ifdef __cplusplus
@@ -353,10 +393,12 @@ extern "C" {
 
 /**
  * Opens the shim for one SITL instance and stores it in `*out`. Returns `SITL_SHIM_OK` or an
- * error code (`*out` is then null).
+ * error code (`*out` is then null). Reads `options->size` bytes of the options (see
+ * [`SitlShimOptions`]).
  *
  * # Safety
- * `options` and `out` must be null or valid; `options->prefix` must be null or NUL-terminated.
+ * `options` and `out` must be null or valid, `options` for `options->size` bytes;
+ * `options->prefix` must be null or NUL-terminated.
  */
 int32_t sitl_shim_open(const struct SitlShimOptions *options, struct SitlShim **out);
 
@@ -369,8 +411,9 @@ int32_t sitl_shim_open(const struct SitlShimOptions *options, struct SitlShim **
 int32_t sitl_shim_publish(struct SitlShim *shim, const struct SitlFrame *frame);
 
 /**
- * Copies the newest residual received so far into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA`
- * when none has arrived yet. Never blocks.
+ * Copies the newest residual received so far that answers one of this shim's publishes into
+ * `*out`: `SITL_SHIM_OK` if it answers the latest publish, `SITL_SHIM_STALE` if an earlier one,
+ * `SITL_SHIM_NO_DATA` when none has arrived yet. Never blocks.
  *
  * # Safety
  * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
@@ -378,8 +421,11 @@ int32_t sitl_shim_publish(struct SitlShim *shim, const struct SitlFrame *frame);
 int32_t sitl_shim_poll_residual(struct SitlShim *shim, struct SitlResidual *out);
 
 /**
- * Waits at most `timeout_us` (0: the open timeout) for the residual of `frame_count` and copies it
- * into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`.
+ * Waits at most `timeout_us` (0: the open timeout) for the answer to the latest publish and copies
+ * it into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`. The answer is matched by the publish's
+ * link and sequence (echoed in the residual), not by `frame_count`, so a resent or restarted
+ * count never returns an older answer; `frame_count` must be the latest publish's
+ * (`SITL_SHIM_ERR_INVALID` otherwise, as before anything is published).
  *
  * # Safety
  * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
@@ -390,10 +436,11 @@ int32_t sitl_shim_wait_residual(struct SitlShim *shim,
                                 struct SitlResidual *out);
 
 /**
- * Copies the shim's counters into `*out`.
+ * Copies the shim's counters into `*out`, its first `out->size` bytes (see [`SitlShimStats`]).
  *
  * # Safety
- * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+ * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid for `out->size`
+ * bytes.
  */
 int32_t sitl_shim_stats(const struct SitlShim *shim, struct SitlShimStats *out);
 
@@ -417,7 +464,8 @@ void sitl_shim_close(struct SitlShim *shim);
 
 #endif  /* SITL_SHIM_H */
 
-/* The layout both sides agree on: a failure here means this header and the library differ. */
+/* The layout both sides agree on: a failure here means this header and the library differ; and
+ * the initialisers of the sized structs. */
 #ifndef SITL_SHIM_LAYOUT_CHECKED
 #define SITL_SHIM_LAYOUT_CHECKED
 #ifdef __cplusplus
@@ -432,9 +480,29 @@ SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, pwm_count) == 80, "SitlFrame.pwm_cou
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, position_ned) == 88, "SitlFrame.position_ned at 88");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, attitude) == 184, "SitlFrame.attitude at 184");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, baro_altitude) == 256, "SitlFrame.baro_altitude at 256");
-SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 328, "SitlResidual is 328 bytes");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 344, "SitlResidual is 344 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, status) == 16, "SitlResidual.status at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, compute_ns) == 32, "SitlResidual.compute_ns at 32");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, xhat) == 40, "SitlResidual.xhat at 40");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 232, "SitlResidual.r at 232");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 336, "SitlResidual.sequence at 336");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimOptions, timeout_us) == 16, "SitlShimOptions.timeout_us at 16");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimStats, published) == 8, "SitlShimStats.published at 8");
+
+/* Options of this header's layout: size set, every other field zero or null. Start from these, so
+ * that a library newer than this header reads only the fields this header knows. */
+static inline SitlShimOptions sitl_shim_options_init(void) {
+    SitlShimOptions options;
+    memset(&options, 0, sizeof options);
+    options.size = (uint32_t)sizeof options;
+    return options;
+}
+
+/* Counters of this header's layout, to pass to sitl_shim_stats: size set, the rest zero. */
+static inline SitlShimStats sitl_shim_stats_init(void) {
+    SitlShimStats stats;
+    memset(&stats, 0, sizeof stats);
+    stats.size = (uint32_t)sizeof stats;
+    return stats;
+}
 #endif /* SITL_SHIM_LAYOUT_CHECKED */

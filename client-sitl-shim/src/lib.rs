@@ -30,9 +30,13 @@ pub const SITL_SHIM_OK: i32 = 0;
 pub const SITL_SHIM_NO_DATA: i32 = 1;
 /// The residual did not arrive within the timeout (not an error).
 pub const SITL_SHIM_TIMEOUT: i32 = 2;
+/// `sitl_shim_poll_residual` copied a residual, but it answers an earlier publish than the latest
+/// (not an error: its `sequence` says which).
+pub const SITL_SHIM_STALE: i32 = 3;
 /// A required pointer was null.
 pub const SITL_SHIM_ERR_NULL: i32 = -1;
-/// An argument is out of range (a prefix iceoryx2 cannot use, a channel count above 32).
+/// An argument is out of range (a prefix iceoryx2 cannot use, a channel count above 32, a
+/// struct `size` this library cannot read, a `frame_count` that is not the latest publish's).
 pub const SITL_SHIM_ERR_INVALID: i32 = -2;
 /// The shared-memory transport failed; see `sitl_shim_last_error`.
 pub const SITL_SHIM_ERR_TRANSPORT: i32 = -3;
@@ -41,16 +45,22 @@ pub const SITL_SHIM_ERR_INCOMPATIBLE: i32 = -4;
 /// An internal error was caught before it could cross into C.
 pub const SITL_SHIM_ERR_INTERNAL: i32 = -5;
 
-/// Options of `sitl_shim_open`.
+/// Options of `sitl_shim_open`. Start from `sitl_shim_options_init()` (the header's), which sets
+/// `size`: the library reads only the first `size` bytes and takes the rest as zero, so a caller
+/// built against an older header, whose options end earlier, works with a newer library.
 #[repr(C)]
 #[derive(Debug, Clone, Copy)]
 pub struct SitlShimOptions {
+    /// `sizeof(SitlShimOptions)` as the caller's header has it.
+    pub size: u32,
     /// SITL instance (`-I N`): selects the services `sitl/N/...`.
     pub instance: u32,
     /// Non-zero: the shim also subscribes to the residuals, for `sitl_shim_poll_residual` and
     /// `sitl_shim_wait_residual`; zero: it only publishes frames (those two calls then return
     /// `SITL_SHIM_ERR_INVALID`).
     pub wait_for_residuals: u32,
+    /// Zero.
+    pub reserved: u32,
     /// Upper bound for any blocking inside `sitl_shim_open` (opening a service another process is
     /// creating), and the default of `sitl_shim_wait_residual`, us.
     pub timeout_us: u64,
@@ -63,18 +73,70 @@ pub struct SitlShimOptions {
     pub spin_us: u64,
 }
 
-/// Counters of a shim, for the host's diagnostics.
+impl SitlShimOptions {
+    /// The first layout that carried its size: everything up to `prefix`.
+    const FIRST_SIZE: usize = std::mem::offset_of!(SitlShimOptions, spin_us);
+
+    /// Options with `size` set and everything else zero or null, as the header's
+    /// `sitl_shim_options_init()` makes them.
+    pub fn new() -> Self {
+        SitlShimOptions {
+            size: std::mem::size_of::<SitlShimOptions>() as u32,
+            instance: 0,
+            wait_for_residuals: 0,
+            reserved: 0,
+            timeout_us: 0,
+            prefix: std::ptr::null(),
+            spin_us: 0,
+        }
+    }
+}
+
+impl Default for SitlShimOptions {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Counters of a shim, for the host's diagnostics. Set `size` (the header's
+/// `sitl_shim_stats_init()` does) before `sitl_shim_stats`: the library fills only that many bytes.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SitlShimStats {
+    /// `sizeof(SitlShimStats)` as the caller's header has it.
+    pub size: u32,
+    /// Zero.
+    pub reserved: u32,
     /// Frames published.
     pub published: u64,
     /// Frames published while no subscriber (no observer service) was connected.
     pub unobserved: u64,
-    /// Residuals received.
+    /// Residuals received that answer this shim's publishes.
     pub residuals: u64,
     /// `sitl_shim_wait_residual` calls that timed out.
     pub timeouts: u64,
+    /// Residuals received that answer another link's publishes (a previous SITL run, another
+    /// publisher on the instance): never returned.
+    pub foreign: u64,
+}
+
+impl SitlShimStats {
+    /// The first layout that carried its size: everything up to `timeouts`.
+    const FIRST_SIZE: usize = std::mem::offset_of!(SitlShimStats, foreign);
+}
+
+impl Default for SitlShimStats {
+    fn default() -> Self {
+        SitlShimStats {
+            size: std::mem::size_of::<SitlShimStats>() as u32,
+            reserved: 0,
+            published: 0,
+            unobserved: 0,
+            residuals: 0,
+            timeouts: 0,
+            foreign: 0,
+        }
+    }
 }
 
 /// An open shim: the ports of one SITL instance. Opaque to C.
@@ -84,6 +146,11 @@ pub struct SitlShim {
     frames_ready: Notifier<ipc::Service>,
     /// The residual subscriber and its wake-up, when opened with `wait_for_residuals`.
     answers: Option<Answers>,
+    /// This shim's link identity, stamped into every frame and echoed by every answer.
+    link: u64,
+    /// The sequence and `frame_count` of the latest publish (sequence 0: none yet).
+    published: (u64, u32),
+    /// The newest answer to one of this link's publishes.
     latest: Option<Residual>,
     timeout: Duration,
     spin: Duration,
@@ -129,6 +196,49 @@ fn transport_error(e: TransportError) -> (i32, String) {
     (code, e.to_string())
 }
 
+/// Copies the caller's `size` bytes of a struct that starts with its `u32` size into a value of the
+/// library's layout, whose remaining fields keep `defaults`' values. Refuses a size below
+/// `first_size` (a struct of a layout before sizes were carried, or an unset size) and a larger
+/// struct whose fields unknown here are not zero (options this library cannot honour).
+///
+/// # Safety
+/// `ptr` must point to at least as many readable bytes as its leading `u32` says.
+unsafe fn read_sized<T: Copy>(
+    what: &str,
+    ptr: *const T,
+    first_size: usize,
+    defaults: T,
+) -> Result<T, (i32, String)> {
+    let size = unsafe { ptr.cast::<u32>().read_unaligned() } as usize;
+    let ours = std::mem::size_of::<T>();
+    if size < first_size {
+        return Err((
+            SITL_SHIM_ERR_INVALID,
+            format!(
+                "{what}.size is {size}: start from {what}_init() (the header sets size), or rebuild against this header ({ours} bytes)"
+            ),
+        ));
+    }
+    let bytes = unsafe { std::slice::from_raw_parts(ptr.cast::<u8>(), size) };
+    if bytes[size.min(ours)..].iter().any(|&b| b != 0) {
+        return Err((
+            SITL_SHIM_ERR_INVALID,
+            format!(
+                "{what} of {size} bytes set fields this library does not know (it reads {ours}): link the library of your header"
+            ),
+        ));
+    }
+    let mut value = defaults;
+    unsafe {
+        std::ptr::copy_nonoverlapping(
+            bytes.as_ptr(),
+            (&mut value as *mut T).cast::<u8>(),
+            size.min(ours),
+        )
+    };
+    Ok(value)
+}
+
 impl SitlShim {
     fn open(options: &SitlShimOptions) -> Result<SitlShim, (i32, String)> {
         let prefix = if options.prefix.is_null() {
@@ -167,6 +277,8 @@ impl SitlShim {
                 .map_err(transport_error)?,
             answers,
             _transport: transport,
+            link: wire::frame::new_link_id(),
+            published: (0, 0),
             latest: None,
             timeout,
             spin: Duration::from_micros(options.spin_us),
@@ -187,13 +299,15 @@ impl SitlShim {
                 format!("cannot loan a frame sample: {e:?}"),
             )
         })?;
-        *sample.user_header_mut() = FrameStamp::now();
+        let sequence = self.published.0 + 1;
+        *sample.user_header_mut() = FrameStamp::now(self.link, sequence);
         let delivered = sample.write_payload(*frame).send().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,
                 format!("cannot send the frame: {e:?}"),
             )
         })?;
+        self.published = (sequence, frame.frame_count);
         self.stats.published += 1;
         if delivered == 0 {
             self.stats.unobserved += 1;
@@ -213,7 +327,7 @@ impl SitlShim {
         })
     }
 
-    /// Takes every residual that arrived; keeps the newest.
+    /// Takes every residual that arrived; keeps the newest answer to this link's publishes.
     fn drain(&mut self) -> Result<(), (i32, String)> {
         let residuals = &Self::answers(&self.answers)?.residuals;
         while let Some(sample) = residuals.receive().map_err(|e| {
@@ -222,10 +336,21 @@ impl SitlShim {
                 format!("cannot receive residuals: {e:?}"),
             )
         })? {
-            self.latest = Some(*sample);
+            if sample.link != self.link {
+                self.stats.foreign += 1;
+                continue;
+            }
             self.stats.residuals += 1;
+            if self.latest.is_none_or(|r| r.sequence < sample.sequence) {
+                self.latest = Some(*sample);
+            }
         }
         Ok(())
+    }
+
+    /// The answer to the latest publish, if it has arrived.
+    fn current(&self) -> Option<Residual> {
+        self.latest.filter(|r| r.sequence == self.published.0)
     }
 
     fn poll(&mut self, out: &mut Residual) -> Result<i32, (i32, String)> {
@@ -233,7 +358,11 @@ impl SitlShim {
         match self.latest {
             Some(r) => {
                 *out = r;
-                Ok(SITL_SHIM_OK)
+                Ok(if r.sequence == self.published.0 {
+                    SITL_SHIM_OK
+                } else {
+                    SITL_SHIM_STALE
+                })
             }
             None => Ok(SITL_SHIM_NO_DATA),
         }
@@ -245,12 +374,30 @@ impl SitlShim {
         timeout: Duration,
         out: &mut Residual,
     ) -> Result<i32, (i32, String)> {
+        Self::answers(&self.answers)?;
+        match self.published {
+            (0, _) => {
+                return Err((
+                    SITL_SHIM_ERR_INVALID,
+                    "sitl_shim_wait_residual: nothing was published yet".to_owned(),
+                ));
+            }
+            (_, latest) if latest != frame_count => {
+                return Err((
+                    SITL_SHIM_ERR_INVALID,
+                    format!(
+                        "sitl_shim_wait_residual: frame_count {frame_count} is not the latest publish's ({latest}): only the latest publish is answered"
+                    ),
+                ));
+            }
+            _ => {}
+        }
         let start = Instant::now();
         let deadline = start + timeout;
         let spin_until = start + self.spin.min(timeout);
         loop {
             self.drain()?;
-            if let Some(r) = self.latest.filter(|r| r.frame_count == frame_count) {
+            if let Some(r) = self.current() {
                 *out = r;
                 return Ok(SITL_SHIM_OK);
             }
@@ -276,10 +423,12 @@ impl SitlShim {
 }
 
 /// Opens the shim for one SITL instance and stores it in `*out`. Returns `SITL_SHIM_OK` or an
-/// error code (`*out` is then null).
+/// error code (`*out` is then null). Reads `options->size` bytes of the options (see
+/// [`SitlShimOptions`]).
 ///
 /// # Safety
-/// `options` and `out` must be null or valid; `options->prefix` must be null or NUL-terminated.
+/// `options` and `out` must be null or valid, `options` for `options->size` bytes;
+/// `options->prefix` must be null or NUL-terminated.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_open(
     options: *const SitlShimOptions,
@@ -294,7 +443,15 @@ pub unsafe extern "C" fn sitl_shim_open(
         }
         unsafe { *out = std::ptr::null_mut() };
         set_log_level(LogLevel::Error);
-        let shim = SitlShim::open(unsafe { &*options })?;
+        let options = unsafe {
+            read_sized(
+                "sitl_shim_options",
+                options,
+                SitlShimOptions::FIRST_SIZE,
+                SitlShimOptions::new(),
+            )
+        }?;
+        let shim = SitlShim::open(&options)?;
         unsafe { *out = Box::into_raw(Box::new(shim)) };
         Ok(SITL_SHIM_OK)
     })
@@ -318,8 +475,9 @@ pub unsafe extern "C" fn sitl_shim_publish(shim: *mut SitlShim, frame: *const Fr
     })
 }
 
-/// Copies the newest residual received so far into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA`
-/// when none has arrived yet. Never blocks.
+/// Copies the newest residual received so far that answers one of this shim's publishes into
+/// `*out`: `SITL_SHIM_OK` if it answers the latest publish, `SITL_SHIM_STALE` if an earlier one,
+/// `SITL_SHIM_NO_DATA` when none has arrived yet. Never blocks.
 ///
 /// # Safety
 /// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
@@ -336,8 +494,11 @@ pub unsafe extern "C" fn sitl_shim_poll_residual(shim: *mut SitlShim, out: *mut 
     })
 }
 
-/// Waits at most `timeout_us` (0: the open timeout) for the residual of `frame_count` and copies it
-/// into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`.
+/// Waits at most `timeout_us` (0: the open timeout) for the answer to the latest publish and copies
+/// it into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`. The answer is matched by the publish's
+/// link and sequence (echoed in the residual), not by `frame_count`, so a resent or restarted
+/// count never returns an older answer; `frame_count` must be the latest publish's
+/// (`SITL_SHIM_ERR_INVALID` otherwise, as before anything is published).
 ///
 /// # Safety
 /// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
@@ -364,20 +525,39 @@ pub unsafe extern "C" fn sitl_shim_wait_residual(
     })
 }
 
-/// Copies the shim's counters into `*out`.
+/// Copies the shim's counters into `*out`, its first `out->size` bytes (see [`SitlShimStats`]).
 ///
 /// # Safety
-/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid for `out->size`
+/// bytes.
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlShimStats) -> i32 {
     guarded(|| {
-        let (Some(shim), Some(out)) = (unsafe { shim.as_ref() }, unsafe { out.as_mut() }) else {
+        let (Some(shim), false) = (unsafe { shim.as_ref() }, out.is_null()) else {
             return Err((
                 SITL_SHIM_ERR_NULL,
                 "sitl_shim_stats: shim and out must not be null".to_owned(),
             ));
         };
-        *out = shim.stats;
+        let size = unsafe { (out as *const SitlShimStats).cast::<u32>().read_unaligned() } as usize;
+        if size < SitlShimStats::FIRST_SIZE {
+            return Err((
+                SITL_SHIM_ERR_INVALID,
+                format!(
+                    "sitl_shim_stats.size is {size}: start from sitl_shim_stats_init() (the header sets size)"
+                ),
+            ));
+        }
+        let bytes = size.min(std::mem::size_of::<SitlShimStats>());
+        let mut stats = shim.stats;
+        stats.size = size as u32;
+        unsafe {
+            std::ptr::copy_nonoverlapping(
+                (&stats as *const SitlShimStats).cast::<u8>(),
+                (out as *mut SitlShimStats).cast::<u8>(),
+                bytes,
+            )
+        };
         Ok(SITL_SHIM_OK)
     })
 }

@@ -17,7 +17,15 @@ pub enum DesignError {
     Config(#[from] ConfigError),
     /// The poles cannot be placed for (A^T, C^T).
     #[error("observer poles cannot be placed: {0}")]
-    Place(#[from] PlaceError),
+    Place(PlaceError),
+}
+
+// by hand, not `#[from]`: that would also make the placement error a source, and a report of the
+// error chain would then say its message twice
+impl From<PlaceError> for DesignError {
+    fn from(e: PlaceError) -> Self {
+        DesignError::Place(e)
+    }
 }
 
 /// A designed observer: the linearisation, the selection C and the gain H with diagnostics.

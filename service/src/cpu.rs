@@ -15,9 +15,9 @@ pub enum CpuError {
         /// The CPUs allowed, as a list.
         allowed: String,
     },
-    /// The kernel refused.
+    /// The kernel refused (its reason in the message, not repeated as a source).
     #[error("cannot set the CPU affinity: {0}")]
-    Affinity(#[from] io::Error),
+    Affinity(io::Error),
 }
 
 /// The CPUs this thread may run on, in increasing order.
@@ -25,7 +25,7 @@ pub fn allowed() -> Result<Vec<usize>, CpuError> {
     let mut set = unsafe { std::mem::zeroed::<libc::cpu_set_t>() };
     let size = std::mem::size_of::<libc::cpu_set_t>();
     if unsafe { libc::sched_getaffinity(0, size, &mut set) } != 0 {
-        return Err(io::Error::last_os_error().into());
+        return Err(CpuError::Affinity(io::Error::last_os_error()));
     }
     Ok((0..libc::CPU_SETSIZE as usize)
         .filter(|&cpu| unsafe { libc::CPU_ISSET(cpu, &set) })
@@ -51,7 +51,7 @@ pub fn pin_current_thread(cpus: &[usize]) -> Result<(), CpuError> {
     }
     let size = std::mem::size_of::<libc::cpu_set_t>();
     if unsafe { libc::sched_setaffinity(0, size, &set) } != 0 {
-        return Err(io::Error::last_os_error().into());
+        return Err(CpuError::Affinity(io::Error::last_os_error()));
     }
     Ok(())
 }

@@ -4,10 +4,13 @@
 //! replay reads back exactly the values the service used.
 //!
 //! [`Recorder`] writes from its own thread: the frame path only moves the frame and its residual
-//! into a preallocated queue, and never waits for a disk.
+//! into a preallocated queue, and never waits for a disk. The files grow in whole rows, all five
+//! together: when a write fails (the disk is full, a size limit is reached) every file is cut back
+//! to the last rows they all hold, the recorder says why once and stops, and the service runs on;
+//! what was written stays a recording that `replay` reads.
 
 use std::fs::File;
-use std::io::{self, BufRead, BufWriter, Write};
+use std::io::{self, BufRead, Write};
 use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
@@ -280,16 +283,70 @@ impl<R: BufRead> Iterator for FramesReader<R> {
     }
 }
 
+/// One file of a recording, grown in whole rows: writes gather in memory until [`commit`], which
+/// writes them, or else cuts the file back to what the last commit left.
+///
+/// [`commit`]: RowFile::commit
+struct RowFile {
+    file: File,
+    rows: Vec<u8>,
+    committed: u64,
+}
+
+impl RowFile {
+    fn create(path: &Path) -> io::Result<Self> {
+        Ok(RowFile {
+            file: File::create(path)?,
+            rows: Vec::with_capacity(COMMIT_BYTES),
+            committed: 0,
+        })
+    }
+
+    /// Writes the gathered rows; on failure the file keeps only what earlier commits wrote.
+    fn commit(&mut self) -> io::Result<()> {
+        if let Err(e) = self.file.write_all(&self.rows) {
+            self.cut_back(self.committed);
+            return Err(e);
+        }
+        self.committed += self.rows.len() as u64;
+        self.rows.clear();
+        Ok(())
+    }
+
+    /// Cuts the file back to `length` bytes (best effort: the error being handled is the news).
+    fn cut_back(&mut self, length: u64) {
+        let _ = self.file.set_len(length);
+        self.committed = length;
+        self.rows.clear();
+    }
+}
+
+impl Write for RowFile {
+    fn write(&mut self, bytes: &[u8]) -> io::Result<usize> {
+        self.rows.extend_from_slice(bytes);
+        Ok(bytes.len())
+    }
+
+    /// Nothing: rows reach the file only through [`RowFile::commit`].
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+/// Bytes a file gathers before the rows are written, even while the queue is not empty: a write
+/// that fails loses at most this much of each file.
+const COMMIT_BYTES: usize = 64 << 10;
+
 /// The report's three logs: estimate, measurement, residual, one line per frame taken.
 struct ReportLogs {
-    observer: BufWriter<File>,
-    sensor: BufWriter<File>,
-    error: BufWriter<File>,
+    observer: RowFile,
+    sensor: RowFile,
+    error: RowFile,
 }
 
 impl ReportLogs {
     fn create(dir: &Path) -> io::Result<Self> {
-        let open = |name: &str| File::create(dir.join(name)).map(BufWriter::new);
+        let open = |name: &str| RowFile::create(&dir.join(name));
         Ok(ReportLogs {
             observer: open("Observer state.txt")?,
             sensor: open("Sensor state.txt")?,
@@ -312,45 +369,98 @@ impl ReportLogs {
         }
         Ok(())
     }
+}
 
-    fn flush(&mut self) -> io::Result<()> {
-        self.observer.flush()?;
-        self.sensor.flush()?;
-        self.error.flush()
+/// The five files of a recording, committed together.
+struct Files {
+    frames: FramesCsv<RowFile>,
+    residuals: ResidualsCsv<RowFile>,
+    logs: ReportLogs,
+}
+
+impl Files {
+    fn create(dir: &Path) -> io::Result<Self> {
+        let mut files = Files {
+            frames: FramesCsv::new(RowFile::create(&dir.join("frames.csv"))?)?,
+            residuals: ResidualsCsv::new(RowFile::create(&dir.join("residuals.csv"))?)?,
+            logs: ReportLogs::create(dir)?,
+        };
+        files.commit()?;
+        Ok(files)
+    }
+
+    fn all(&mut self) -> [&mut RowFile; 5] {
+        [
+            &mut self.frames.0,
+            &mut self.residuals.0,
+            &mut self.logs.observer,
+            &mut self.logs.sensor,
+            &mut self.logs.error,
+        ]
+    }
+
+    fn write(&mut self, frame: &Frame, processed: &Processed) -> io::Result<()> {
+        self.frames.write(frame, &processed.measurement)?;
+        self.residuals.write(&processed.residual)?;
+        self.logs.write(&processed.residual)
+    }
+
+    /// The most bytes any file has gathered since the last commit.
+    fn gathered(&mut self) -> usize {
+        self.all().iter().map(|f| f.rows.len()).max().unwrap_or(0)
+    }
+
+    /// Writes every file's gathered rows; if any write fails, cuts every file back to the rows
+    /// they held before, so that they stay whole and agree.
+    fn commit(&mut self) -> io::Result<()> {
+        let before = self.all().map(|f| f.committed);
+        let failed = self.all().into_iter().find_map(|f| f.commit().err());
+        match failed {
+            None => Ok(()),
+            Some(e) => {
+                for (file, length) in self.all().into_iter().zip(before) {
+                    file.cut_back(length);
+                }
+                Err(e)
+            }
+        }
     }
 }
 
 /// What a recording wrote.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RecordSummary {
-    /// Frames written (with their residuals).
+    /// Frames written (with their residuals), each as whole rows of every file.
     pub written: u64,
     /// Frames the frame path had to wait to queue, because the writer was a whole queue behind.
     pub stalls: u64,
-    /// Frames lost because the writer had stopped on an error.
+    /// Frames not recorded because the writer had stopped.
     pub dropped: u64,
+    /// Why the writer stopped before the end of the run, if it did.
+    pub stopped: Option<String>,
 }
+
+/// What the writer's thread ends with: the frames written, and the error that stopped it.
+type WriterEnd = (u64, Option<io::Error>);
 
 /// Records every frame and residual of a run into a directory, from its own thread.
 pub struct Recorder {
     queue: Option<SyncSender<(Frame, Processed)>>,
     stalls: u64,
     dropped: u64,
-    worker: Option<JoinHandle<io::Result<u64>>>,
+    worker: Option<JoinHandle<WriterEnd>>,
 }
 
 impl Recorder {
     /// Creates the directory and its five files (failing now, not later) and starts the writer.
     pub fn create(dir: &Path) -> io::Result<Recorder> {
         std::fs::create_dir_all(dir)?;
-        let open = |name: &str| File::create(dir.join(name)).map(BufWriter::new);
-        let frames = FramesCsv::new(open("frames.csv")?)?;
-        let residuals = ResidualsCsv::new(open("residuals.csv")?)?;
-        let logs = ReportLogs::create(dir)?;
+        let files = Files::create(dir)?;
         let (tx, rx) = sync_channel(QUEUE);
+        let shown = dir.display().to_string();
         let worker = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write_all(&rx, frames, residuals, logs))?;
+            .spawn(move || write_all(&rx, files, &shown))?;
         Ok(Recorder {
             queue: Some(tx),
             stalls: 0,
@@ -378,52 +488,55 @@ impl Recorder {
         }
     }
 
-    /// Writes what is queued, closes the files, and says what was written.
+    /// Writes what is queued, closes the files, and says what was written; an error only if the
+    /// writer's thread died.
     pub fn finish(mut self) -> io::Result<RecordSummary> {
         drop(self.queue.take());
-        let written = match self.worker.take().map(JoinHandle::join) {
-            Some(Ok(result)) => result?,
+        let (written, error) = match self.worker.take().map(JoinHandle::join) {
+            Some(Ok(end)) => end,
             Some(Err(_)) => return Err(io::Error::other("the recorder thread panicked")),
-            None => 0,
+            None => (0, None),
         };
         Ok(RecordSummary {
             written,
             stalls: self.stalls,
             dropped: self.dropped,
+            stopped: error.map(|e| e.to_string()),
         })
     }
 }
 
 /// The writer thread: polls the queue (a blocked receiver would make every send wake it), writes,
-/// and flushes whenever the queue is empty.
-fn write_all(
-    rx: &Receiver<(Frame, Processed)>,
-    mut frames: FramesCsv<BufWriter<File>>,
-    mut residuals: ResidualsCsv<BufWriter<File>>,
-    mut logs: ReportLogs,
-) -> io::Result<u64> {
-    let mut written = 0;
-    loop {
-        match rx.try_recv() {
-            Ok((frame, processed)) => {
-                frames.write(&frame, &processed.measurement)?;
-                residuals.write(&processed.residual)?;
-                logs.write(&processed.residual)?;
-                written += 1;
+/// and commits whenever the queue is empty or a file has gathered [`COMMIT_BYTES`]. On a failed
+/// write it says so once and stops, leaving the files whole.
+fn write_all(rx: &Receiver<(Frame, Processed)>, mut files: Files, dir: &str) -> WriterEnd {
+    let (mut written, mut gathered) = (0, 0);
+    let stopped = loop {
+        let next = rx.try_recv();
+        let commit = matches!(next, Err(_)) || files.gathered() >= COMMIT_BYTES;
+        if let Ok((frame, processed)) = &next {
+            if let Err(e) = files.write(frame, processed) {
+                break e;
             }
-            Err(TryRecvError::Empty) => {
-                frames.0.flush()?;
-                residuals.0.flush()?;
-                logs.flush()?;
-                std::thread::sleep(POLL);
-            }
-            Err(TryRecvError::Disconnected) => break,
+            gathered += 1;
         }
-    }
-    frames.finish()?;
-    residuals.finish()?;
-    logs.flush()?;
-    Ok(written)
+        if commit {
+            if let Err(e) = files.commit() {
+                break e;
+            }
+            written += std::mem::take(&mut gathered);
+        }
+        match next {
+            Err(TryRecvError::Empty) => std::thread::sleep(POLL),
+            Err(TryRecvError::Disconnected) => return (written, None),
+            Ok(_) => {}
+        }
+    };
+    tracing::error!(
+        "recording into {dir} stopped after {written} frame(s): {stopped}; the service runs on, \
+         and the files hold those frames whole"
+    );
+    (written, Some(stopped))
 }
 
 #[cfg(test)]

@@ -55,6 +55,7 @@ impl ShimLink {
             timeout_us: 2_000_000,
             prefix: prefix.as_ref().map_or(std::ptr::null(), |p| p.as_ptr()),
             spin_us,
+            ..SitlShimOptions::new()
         };
         let mut shim = std::ptr::null_mut();
         check("sitl_shim_open", unsafe {
@@ -72,7 +73,8 @@ impl ShimLink {
         Ok(self.stats()?.unobserved == before)
     }
 
-    /// The residual of `frame_count`, waiting at most `timeout_us`; None on a timeout.
+    /// The answer to the latest publish (whose count is `frame_count`), waiting at most
+    /// `timeout_us`; None on a timeout.
     pub fn wait(
         &mut self,
         frame_count: u32,

@@ -6,12 +6,11 @@ use service::pipeline::Pipeline;
 use service::recording::Recorder;
 use service::settings::Settings;
 use service::timing::Timing;
-
-mod common;
+use simulator::model_flight::turning_hover;
 
 #[test]
 fn the_frame_path_does_not_allocate() {
-    let mut frames = common::turning_hover(2.0, 833, 0.0, 0.03);
+    let mut frames = turning_hover(2.0, 833, 0.0, 0.03);
     // refused, re-initialising and gap frames, and a second frame period
     frames[100].attitude[0] = f64::NAN;
     frames[200].pwm[1] = 0;

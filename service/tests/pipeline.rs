@@ -1,13 +1,16 @@
-//! The service's per-frame pipeline in-process: every validation case, yaw scheduling through a
-//! whole turn, and frames of random bytes.
+//! The service's per-frame pipeline in-process: every validation case, and yaw scheduling through
+//! a whole turn. (Frames of random bytes are fuzzed in the system tests' `bad_input.rs`.)
 
-mod common;
-
-use rand::{Rng, RngExt, SeedableRng, rngs::StdRng};
 use service::pipeline::{Pipeline, Processed};
 use service::settings::Settings;
+use simulator::model_flight::turning_hover;
 use wire::frame::{VALID_POSITION, VALID_TRUE_STATE};
-use wire::{Frame, RejectReason, Status};
+use wire::{Frame, RejectReason, Residual, Status};
+
+/// A residual's values as bits, to compare runs exactly.
+fn bits(r: &Residual) -> Vec<u64> {
+    [r.xhat, r.y, r.r].concat().iter().map(|v| v.to_bits()).collect()
+}
 
 fn pipeline() -> Pipeline {
     Pipeline::new(&Settings::default()).unwrap()
@@ -19,7 +22,7 @@ fn verdict(p: &Processed) -> (Status, RejectReason) {
 
 /// Frames of a steady flight at 1200 Hz.
 fn frames() -> Vec<Frame> {
-    common::turning_hover(0.2, 833, 0.2, 0.02)
+    turning_hover(0.2, 833, 0.2, 0.02)
 }
 
 /// Feeds `frames` and returns what each gave.
@@ -67,7 +70,7 @@ fn assert_refused_without_effect(bad: Frame, at: usize, reason: RejectReason) {
     assert_eq!(out[at].residual.xhat, out[at - 1].residual.xhat);
     let reference = run(&mut pipeline(), &good);
     for (a, b) in out[at + 1..].iter().zip(&reference[at..]) {
-        assert_eq!(common::bits(&a.residual), common::bits(&b.residual));
+        assert_eq!(bits(&a.residual), bits(&b.residual));
         assert_eq!(a.residual.status, b.residual.status);
     }
 }
@@ -154,7 +157,7 @@ fn assert_restarts(frames: &[Frame], at: usize, reason: RejectReason) {
     assert!(out[at].residual.r.iter().all(|&r| r == 0.0));
     let fresh = run(&mut pipeline(), &frames[at..]);
     for (a, b) in out[at + 1..].iter().zip(&fresh[1..]) {
-        assert_eq!(common::bits(&a.residual), common::bits(&b.residual));
+        assert_eq!(bits(&a.residual), bits(&b.residual));
     }
 }
 
@@ -215,40 +218,6 @@ fn frame_count_wraps_without_a_restart() {
     );
 }
 
-#[test]
-fn random_bytes_never_panic_and_always_say_what_they_are() {
-    let mut rng = StdRng::seed_from_u64(7);
-    let mut p = pipeline();
-    let good = frames();
-    let mut seen = [0u64; 4];
-    for k in 0..20_000usize {
-        let mut frame = good[k % good.len()];
-        match rng.random_range(0..4) {
-            0 => {
-                // every byte random
-                let mut bytes = [0u8; std::mem::size_of::<Frame>()];
-                rng.fill_bytes(&mut bytes);
-                frame = unsafe { std::mem::transmute::<[u8; 264], Frame>(bytes) };
-            }
-            1 => frame.frame_count = rng.random(),
-            2 => frame.time_us = rng.random(),
-            _ => frame.pwm[rng.random_range(0..4)] = rng.random(),
-        }
-        let out = p.process(&frame);
-        p.relinearise_if_due();
-        let status = out.residual.status().expect("a known status");
-        seen[status as usize] += 1;
-        out.residual.reason().expect("a known reason");
-        if status == Status::Rejected {
-            assert!(out.residual.r.iter().all(|r| r.is_nan()));
-        }
-    }
-    assert!(
-        seen[Status::Rejected as usize] > 0 && seen[Status::Reinitialised as usize] > 0,
-        "{seen:?}"
-    );
-}
-
 /// The largest horizontal-velocity residual over the frames.
 fn worst_velocity_residual(out: &[Processed]) -> f64 {
     out.iter()
@@ -260,7 +229,7 @@ fn worst_velocity_residual(out: &[Processed]) -> f64 {
 #[test]
 fn yaw_scheduling_keeps_the_residual_small_through_a_whole_turn() {
     // one full turn in 24 s at 400 Hz with +-3 degree tilts
-    let frames = common::turning_hover(24.5, 2500, std::f64::consts::TAU / 24.0, 0.05);
+    let frames = turning_hover(24.5, 2500, std::f64::consts::TAU / 24.0, 0.05);
     let fixed_settings = Settings::from_toml_str("[observer]\nrelinearise_yaw_deg = 0\n").unwrap();
     let mut fixed = Pipeline::new(&fixed_settings).unwrap();
     let fixed_out = run(&mut fixed, &frames);

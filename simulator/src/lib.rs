@@ -7,12 +7,14 @@
 //! - [`controller`]: an ArduPilot-shaped cascade of loops, its mixer, and the mission;
 //! - [`simulation`]: all of it stepped at the SITL rate, one wire [`wire::Frame`] per step, and the
 //!   physics alone for ArduPilot's JSON backend;
-//! - [`json`]: SITL's JSON physics protocol.
+//! - [`json`]: SITL's JSON physics protocol;
+//! - [`model_flight`]: reference flights on the observer's own model, for tests and benchmarks.
 
 pub mod airframe;
 pub mod controller;
 pub mod estimator;
 pub mod json;
+pub mod model_flight;
 pub mod scenario;
 pub mod sensors;
 pub mod simulation;

@@ -81,15 +81,22 @@ pub struct Frame {
     pub baro_altitude: f64,
 }
 
-/// The iceoryx2 user header of every frame sample: when and on which CPU it was published. The
-/// shim stamps it, so C callers never fill it; the service measures its end-to-end latency from
-/// it, and counts the frames for which it ran on SITL's CPU.
+/// The iceoryx2 user header of every frame sample: which publish of which link it is, when and on
+/// which CPU it was published. The shim stamps it, so C callers never fill it. The service echoes
+/// `link` and `sequence` in the frame's [`Residual`](crate::Residual), so that the shim takes an
+/// answer only for the publish it answers; it measures its end-to-end latency from `published_ns`
+/// and counts the frames for which it ran on SITL's CPU.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("sitl_observer::FrameStamp@2")]
+#[type_name("sitl_observer::FrameStamp@3")]
 pub struct FrameStamp {
     /// [`crate::clock::monotonic_ns`] at publish.
     pub published_ns: u64,
+    /// The publishing link: a random number drawn when the shim opened (never 0), so that a
+    /// restarted SITL, whose frame counts start again, is another link.
+    pub link: u64,
+    /// The link's count of publishes: 1 for its first frame, one more for each after it.
+    pub sequence: u64,
     /// The CPU the publishing thread ran on, [`FrameStamp::UNKNOWN_CPU`] if not known.
     pub publisher_cpu: u32,
     /// Zero.
@@ -100,15 +107,32 @@ impl FrameStamp {
     /// `publisher_cpu` when the kernel did not tell.
     pub const UNKNOWN_CPU: u32 = u32::MAX;
 
-    /// A stamp of this moment and of the calling thread's CPU.
-    pub fn now() -> FrameStamp {
+    /// The stamp of publish `sequence` of `link`, at this moment, from the calling thread's CPU.
+    pub fn now(link: u64, sequence: u64) -> FrameStamp {
         // sched_getcpu reads the CPU without a system call where the kernel offers it (vDSO)
         let cpu = unsafe { libc::sched_getcpu() };
         FrameStamp {
             published_ns: crate::clock::monotonic_ns(),
+            link,
+            sequence,
             publisher_cpu: u32::try_from(cpu).unwrap_or(Self::UNKNOWN_CPU),
             reserved: 0,
         }
+    }
+}
+
+/// A new link's identity: random (the kernel's generator), never 0, so that two links, in one
+/// process or in two, or a process that reuses a dead one's pid, never share one.
+pub fn new_link_id() -> u64 {
+    let mut bytes = [0u8; 8];
+    // getrandom without flags blocks only before the kernel's pool is first seeded, at boot
+    let filled = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
+    let random = u64::from_ne_bytes(bytes);
+    if filled == 8 && random != 0 {
+        random
+    } else {
+        // no random bytes: the time and the pid still differ between any two links in practice
+        crate::clock::monotonic_ns() ^ (u64::from(std::process::id()) << 40) | 1
     }
 }
 
@@ -171,6 +195,17 @@ mod tests {
             unsafe { <Frame as iceoryx2::prelude::ZeroCopySend>::type_name() },
             "sitl_observer::Frame@1"
         );
+    }
+
+    #[test]
+    fn stamp_layout_is_pinned_and_links_differ() {
+        assert_eq!(size_of::<FrameStamp>(), 32);
+        assert_eq!(offset_of!(FrameStamp, link), 8);
+        assert_eq!(offset_of!(FrameStamp, sequence), 16);
+        assert_eq!(offset_of!(FrameStamp, publisher_cpu), 24);
+        let links: std::collections::HashSet<u64> = (0..1000).map(|_| new_link_id()).collect();
+        assert_eq!(links.len(), 1000);
+        assert!(!links.contains(&0));
     }
 
     #[test]

@@ -4,12 +4,14 @@
 //! - [`frame`]: one physics frame, published by SITL, and its publish stamp;
 //! - [`residual`]: the observer's answer to one frame, published by the service;
 //! - [`services`]: the service names per SITL instance, their sizes, and how both sides open them;
+//! - [`claim`]: one observer service per instance;
 //! - [`clock`]: the clock both sides stamp with.
 //!
 //! iceoryx2 checks a payload's type name, size and alignment when a port connects, not its field
 //! layout, so every type carries an explicit versioned type name, and its size and field offsets
 //! are pinned by tests here and by static assertions on the C side.
 
+pub mod claim;
 pub mod clock;
 pub mod frame;
 pub mod residual;

@@ -84,7 +84,7 @@ impl RejectReason {
 /// The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sitl_observer::Residual@1")]
+#[type_name("sitl_observer::Residual@2")]
 pub struct Residual {
     /// SITL instance the frame came from.
     pub instance: u32,
@@ -106,6 +106,10 @@ pub struct Residual {
     pub y: [f64; 12],
     /// Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
     pub r: [f64; 12],
+    /// The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
+    pub link: u64,
+    /// Which of that link's publishes it answers ([`FrameStamp::sequence`](crate::FrameStamp)).
+    pub sequence: u64,
 }
 
 impl Residual {
@@ -122,7 +126,15 @@ impl Residual {
             xhat: [f64::NAN; STATES],
             y: [f64::NAN; STATES],
             r: [f64::NAN; STATES],
+            link: 0,
+            sequence: 0,
         }
+    }
+
+    /// Marks this as the answer to the publish `stamp` stands for (its link and sequence).
+    pub fn answers(&mut self, stamp: &crate::FrameStamp) {
+        self.link = stamp.link;
+        self.sequence = stamp.sequence;
     }
 
     /// The status, if the raw value is a known one.
@@ -143,7 +155,7 @@ mod tests {
 
     #[test]
     fn layout_is_pinned() {
-        assert_eq!(size_of::<Residual>(), 328);
+        assert_eq!(size_of::<Residual>(), 344);
         assert_eq!(align_of::<Residual>(), 8);
         assert_eq!(offset_of!(Residual, instance), 0);
         assert_eq!(offset_of!(Residual, frame_count), 4);
@@ -155,9 +167,11 @@ mod tests {
         assert_eq!(offset_of!(Residual, xhat), 40);
         assert_eq!(offset_of!(Residual, y), 136);
         assert_eq!(offset_of!(Residual, r), 232);
+        assert_eq!(offset_of!(Residual, link), 328);
+        assert_eq!(offset_of!(Residual, sequence), 336);
         assert_eq!(
             unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "sitl_observer::Residual@1"
+            "sitl_observer::Residual@2"
         );
     }
 

@@ -17,6 +17,7 @@ use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 
+use crate::claim::{ClaimError, InstanceClaim};
 use crate::{Frame, FrameStamp, Residual};
 
 /// Subscribers a frame service admits: the observer service and a few recorders.
@@ -141,6 +142,17 @@ impl Transport {
             .create::<ipc::Service>()
             .map_err(|e| TransportError::Node(format!("{e:?}")))?;
         Ok(Transport { node })
+    }
+
+    /// Claims `instance` for this process's observer service: refused while another process holds
+    /// it (see [`crate::claim`]).
+    pub fn claim_instance(&self, instance: u32) -> Result<InstanceClaim, ClaimError> {
+        let global = &self.node.config().global;
+        InstanceClaim::take(
+            &global.root_path().to_string(),
+            &global.prefix.to_string(),
+            instance,
+        )
     }
 
     /// Removes what crashed processes left in shared memory; returns how many dead nodes were

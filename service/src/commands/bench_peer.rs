@@ -212,6 +212,7 @@ fn pong(prefix: &str, wait: WaitStrategy) -> Result<()> {
                 published_at(sample.user_header().published_ns).unwrap_or_else(Instant::now);
             let mut r = Residual::pending(sample.instance, sample.frame_count, sample.time_us);
             r.status = Status::Ok as u32;
+            r.answers(sample.user_header());
             let count = sample.frame_count;
             drop(sample);
             if let Ok(s) = residuals.loan_uninit() {

@@ -20,7 +20,8 @@ use super::Shm;
 /// Arguments of `serve`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Configuration file (TOML); see `service/observer.example.toml`. Flags override it.
+    /// Configuration file (TOML): every key with its default and meaning is in
+    /// `sitl-observer.example.toml` at the top of the repository. Flags override it.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
     /// SITL instance to observe (`-I N`) [config: service.instance, default 0].
@@ -126,6 +127,7 @@ pub fn run(args: &Args) -> Result<()> {
     let instance = settings.service.instance;
     let mut pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
     let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
+    let _claim = transport.claim_instance(instance)?;
     let cleaned = transport.clean_up_dead_peers();
     if cleaned > 0 {
         tracing::info!("removed what {cleaned} crashed process(es) left in shared memory");
@@ -176,6 +178,7 @@ pub fn run(args: &Args) -> Result<()> {
             let published_ns = stamp.published_ns;
             drop(sample);
             let mut processed = pipeline.process(&frame);
+            processed.residual.answers(&stamp);
             processed.residual.compute_ns = arrived.elapsed().as_nanos() as u64;
             if !ports.publish(&processed.residual) {
                 timing.publish_failures += 1;
@@ -247,6 +250,12 @@ pub fn run(args: &Args) -> Result<()> {
             summary.stalls,
             summary.dropped
         );
+        if let Some(reason) = summary.stopped {
+            println!(
+                "recording stopped early: {reason} (the files hold the first {} frame(s) whole)",
+                summary.written
+            );
+        }
     }
     Ok(())
 }

@@ -54,6 +54,7 @@ pub fn run(args: &Args) -> Result<()> {
     println!("{}", header());
     let (mut printed, mut window) = (0u64, Window::default());
     let mut next = Instant::now() + every;
+    let mut silence = Silence::new(args);
     while !stop.load(Ordering::Relaxed) && args.lines.is_none_or(|n| printed < n) {
         sleep_on(&ready, next.saturating_duration_since(Instant::now()))
             .context("cannot wait for residuals")?;
@@ -68,7 +69,9 @@ pub fn run(args: &Args) -> Result<()> {
                 _ => {}
             }
             window.latest = Some(*sample);
+            silence.heard();
         }
+        silence.check();
         if Instant::now() >= next {
             next += every;
             if let Some(latest) = window.latest {
@@ -79,6 +82,56 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// How long without a residual before `watch` says what it is waiting for.
+const SILENCE: Duration = Duration::from_secs(2);
+
+/// Says once, on stderr, when no residual came for [`SILENCE`], what `watch` waits for; and
+/// again when residuals come back.
+struct Silence {
+    since: Instant,
+    said: bool,
+    instance: u32,
+    hint: String,
+}
+
+impl Silence {
+    fn new(args: &Args) -> Silence {
+        let prefix = args
+            .shm
+            .iceoryx_prefix
+            .as_ref()
+            .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
+        Silence {
+            since: Instant::now(),
+            said: false,
+            instance: args.instance,
+            hint: format!(
+                "is `sitl-observer serve --instance {}{prefix}` running, and SITL publishing frames?",
+                args.instance
+            ),
+        }
+    }
+
+    fn heard(&mut self) {
+        if self.said {
+            tracing::info!("residuals of SITL instance {} are arriving again", self.instance);
+        }
+        (self.since, self.said) = (Instant::now(), false);
+    }
+
+    fn check(&mut self) {
+        if !self.said && self.since.elapsed() >= SILENCE {
+            self.said = true;
+            tracing::warn!(
+                "no residuals of SITL instance {} for {} s: {}",
+                self.instance,
+                SILENCE.as_secs(),
+                self.hint
+            );
+        }
+    }
 }
 
 fn header() -> String {

@@ -5,8 +5,6 @@
 
 use std::ffi::OsStr;
 
-mod common;
-
 #[test]
 fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly() {
     let dir = tempfile::tempdir().unwrap();
@@ -17,7 +15,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     )
     .unwrap();
     let record = dir.path().join("run");
-    let stdout = common::run_ok(&[
+    let stdout = system_tests::run_ok(&[
         OsStr::new("demo"),
         OsStr::new("--scenario"),
         scenario.as_os_str(),
@@ -62,7 +60,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     );
 
     // replaying the recording with the settings it ran under reproduces every residual
-    common::assert_replay_reproduces(&record);
+    system_tests::assert_replay_reproduces(&record);
     let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
     assert!(settings.contains("position = \"gps\""), "{settings}");
 }
@@ -77,10 +75,10 @@ fn a_bad_scenario_is_refused_with_one_line() {
     )
     .unwrap();
     for arg in [scenario.to_str().unwrap(), "lightning"] {
-        common::assert_refused(&common::run(&["demo", "--scenario", arg]), "scenario");
+        system_tests::assert_refused(&system_tests::run(&["demo", "--scenario", arg]), "scenario");
     }
-    common::assert_refused(
-        &common::run(&[
+    system_tests::assert_refused(
+        &system_tests::run(&[
             "demo",
             "--fault",
             "accel-bias",

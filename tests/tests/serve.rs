@@ -2,122 +2,16 @@
 //! SITL side: every frame answered, the answers equal to the in-process pipeline's and to a
 //! replay of the recording bit for bit, 16 subscribers at once, a killed service replaced.
 
-mod common;
-
 use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{ChildStdout, Stdio};
 use std::time::{Duration, Instant};
 
-use common::Sitl;
 use service::pipeline::Pipeline;
 use service::settings::Settings;
-use wire::{Frame, Residual, Status, Transport};
-
-const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
-
-/// A prefix of this test's own, and removal of its files at the end.
-struct Setup(String);
-
-impl Setup {
-    fn new(test: &str) -> Setup {
-        Setup(format!("svc{}{test}_", std::process::id()))
-    }
-}
-
-impl Drop for Setup {
-    fn drop(&mut self) {
-        wire::services::remove_setup_files(&self.0);
-    }
-}
-
-/// A running `serve`, ready once it logged that it waits for frames.
-struct Service {
-    child: Reaped,
-}
-
-impl Service {
-    fn start(setup: &Setup, extra: &[&str]) -> Service {
-        let mut child = Command::new(BIN)
-            .args(["serve", "--iceoryx-prefix", &setup.0])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("serve starts");
-        let stderr = child.stderr.take().unwrap();
-        let mut lines = BufReader::new(stderr).lines();
-        loop {
-            let line = lines.next().expect("serve logs that it is ready").unwrap();
-            if line.contains("waiting for frames") {
-                break;
-            }
-        }
-        // keep draining the log so that the service never blocks on a full pipe
-        std::thread::spawn(move || lines.for_each(drop));
-        Service {
-            child: Reaped(child),
-        }
-    }
-
-    fn signal(&self, signal: i32) {
-        assert_eq!(unsafe { libc::kill(self.child.0.id() as i32, signal) }, 0);
-    }
-
-    /// Stops it with SIGTERM and returns its final report.
-    fn stop(mut self) -> String {
-        self.signal(libc::SIGTERM);
-        let status = self.child.0.wait().unwrap();
-        assert!(status.success(), "serve exits cleanly on SIGTERM: {status}");
-        let mut report = String::new();
-        self.child
-            .0
-            .stdout
-            .take()
-            .unwrap()
-            .read_to_string(&mut report)
-            .unwrap();
-        report
-    }
-}
-
-/// Kills a child process that a failing test leaves behind.
-struct Reaped(Child);
-
-impl Drop for Reaped {
-    fn drop(&mut self) {
-        if let Ok(None) = self.0.try_wait() {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
-/// The number after `key: ` in a report.
-fn count(report: &str, key: &str) -> u64 {
-    report
-        .lines()
-        .find_map(|l| l.strip_prefix(&format!("{key}: ")))
-        .unwrap_or_else(|| panic!("no `{key}` in the report:\n{report}"))
-        .parse()
-        .unwrap()
-}
-
-/// Publishes each frame and waits for its residual, as SIM_JSON in lockstep.
-fn fly(sitl: &mut Sitl, frames: &[Frame]) -> Vec<Residual> {
-    frames
-        .iter()
-        .map(|f| {
-            assert!(
-                sitl.publish(f),
-                "frame {} reached the service",
-                f.frame_count
-            );
-            sitl.wait(f.frame_count, 2_000_000)
-                .unwrap_or_else(|| panic!("frame {} answered", f.frame_count))
-        })
-        .collect()
-}
+use simulator::model_flight::turning_hover;
+use system_tests::{Reaped, Service, Setup, Sitl, bits, count, sitl_observer};
+use wire::{Status, Transport};
 
 fn lines_of(path: &Path) -> usize {
     std::fs::read_to_string(path).unwrap().lines().count()
@@ -132,13 +26,13 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
     let mut sitl = Sitl::open(&setup.0);
 
     // a turning flight at 1200 Hz with a corrupt frame, three lost ones and a physics reset
-    let mut frames = common::turning_hover(3.0, 833, 0.4, 0.03);
+    let mut frames = turning_hover(3.0, 833, 0.4, 0.03);
     frames[1000].gyro[1] = f64::NAN;
     frames.drain(1500..1503);
     for f in &mut frames[2500..] {
         f.time_us -= 1_000_000;
     }
-    let answers = fly(&mut sitl, &frames);
+    let answers = sitl.fly(&frames);
 
     // the answers are the pipeline's, computed here in-process, bit for bit
     let mut local = Pipeline::new(&Settings::default()).unwrap();
@@ -153,8 +47,8 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
             f.frame_count
         );
         assert_eq!(
-            common::bits(a),
-            common::bits(&mine),
+            bits(a),
+            bits(&mine),
             "frame {}",
             f.frame_count
         );
@@ -184,7 +78,7 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
     }
 
     // replay with the settings the run used gives the same file, byte for byte
-    common::assert_replay_reproduces(&record);
+    system_tests::assert_replay_reproduces(&record);
 }
 
 /// The first line a `watch` prints (its header, once it is subscribed).
@@ -209,7 +103,7 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     );
     let mut watchers: Vec<(Reaped, BufReader<ChildStdout>)> = (0..15)
         .map(|_| {
-            let mut child = Command::new(BIN)
+            let mut child = sitl_observer()
                 .args(["watch", "--every", "0.1", "--iceoryx-prefix", &setup.0])
                 .stdout(Stdio::piped())
                 .stderr(Stdio::null())
@@ -225,9 +119,9 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     let _idle = transport.residual_subscriber(0).unwrap();
 
     let mut sitl = Sitl::open(&setup.0);
-    let frames = common::turning_hover(2.0, 833, 0.0, 0.02);
+    let frames = turning_hover(2.0, 833, 0.0, 0.02);
     let started = Instant::now();
-    let answers = fly(&mut sitl, &frames);
+    let answers = sitl.fly(&frames);
     let elapsed = started.elapsed();
     assert_eq!(answers.len(), frames.len());
     assert_eq!(sitl.stats().timeouts, 0);
@@ -251,17 +145,17 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
 #[test]
 fn a_killed_service_is_replaced_without_manual_clean_up() {
     let setup = Setup::new("kill");
-    let frames = common::turning_hover(0.5, 2500, 0.0, 0.02);
+    let frames = turning_hover(0.5, 2500, 0.0, 0.02);
     let (first, second) = frames.split_at(100);
     let mut sitl = Sitl::open(&setup.0);
     let service = Service::start(&setup, &[]);
-    fly(&mut sitl, first);
+    sitl.fly(first);
     service.signal(libc::SIGKILL);
     let mut service = service;
     service.child.0.wait().unwrap();
 
     let replacement = Service::start(&setup, &[]);
-    let answers = fly(&mut sitl, second);
+    let answers = sitl.fly(second);
     assert!(answers[1..].iter().all(|a| a.status() == Some(Status::Ok)));
     let report = replacement.stop();
     assert!(count(&report, "frames") >= second.len() as u64, "{report}");
@@ -270,7 +164,7 @@ fn a_killed_service_is_replaced_without_manual_clean_up() {
 #[test]
 fn the_report_counts_the_frames_read_on_sitls_cpu() {
     let cpus = service::cpu::allowed().unwrap();
-    let frames = common::turning_hover(0.25, 833, 0.0, 0.02);
+    let frames = turning_hover(0.25, 833, 0.0, 0.02);
     // SITL's thread on the first CPU; the service there too, then (given two) on the last
     let mut placements = vec![(cpus[0], frames.len() as u64)];
     if let [_, .., last] = cpus[..] {
@@ -282,7 +176,7 @@ fn the_report_counts_the_frames_read_on_sitls_cpu() {
         let (prefix, sitl_cpu, flown) = (setup.0.clone(), cpus[0], frames.clone());
         std::thread::spawn(move || {
             service::cpu::pin_current_thread(&[sitl_cpu]).unwrap();
-            fly(&mut Sitl::open(&prefix), &flown).len()
+            Sitl::open(&prefix).fly(&flown).len()
         })
         .join()
         .unwrap();

@@ -1,5 +1,6 @@
-/* A plain C client of the shim: publishes frames and reads each one's residual back.
- * Usage: roundtrip PREFIX FRAMES. Exits 0 when every frame was answered correctly. */
+/* A plain C client of the shim: publishes frames and reads each one's residual back from a service.
+ * Usage: roundtrip PREFIX FRAMES. Exits 0 when every frame was answered, and each answer is that
+ * publish's (its sequence and its measured north position). */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,7 +20,10 @@ int main(int argc, char **argv) {
     }
     sitl_shim_close(NULL);
 
-    SitlShimOptions options = {.instance = 0, .wait_for_residuals = 1, .timeout_us = 2000000, .prefix = argv[1]};
+    SitlShimOptions options = sitl_shim_options_init();
+    options.wait_for_residuals = 1;
+    options.timeout_us = 2000000;
+    options.prefix = argv[1];
     SitlShim *shim = NULL;
     if (sitl_shim_open(&options, &shim) != SITL_SHIM_OK) {
         fprintf(stderr, "open failed: %s\n", sitl_shim_last_error());
@@ -43,13 +47,14 @@ int main(int argc, char **argv) {
         }
         SitlResidual residual;
         int rc = sitl_shim_wait_residual(shim, k, 0, &residual);
-        if (rc != SITL_SHIM_OK || residual.frame_count != k || residual.status != SITL_STATUS_OK ||
-            residual.xhat[0] != (double)k) {
+        const uint32_t expected = k == 1 ? SITL_STATUS_INITIALISING : SITL_STATUS_OK;
+        if (rc != SITL_SHIM_OK || residual.frame_count != k || residual.sequence != k || residual.status != expected ||
+            residual.y[0] != (double)k) {
             fprintf(stderr, "frame %u: rc %d, answered %u\n", k, rc, residual.frame_count);
             return 1;
         }
     }
-    SitlShimStats stats;
+    SitlShimStats stats = sitl_shim_stats_init();
     sitl_shim_stats(shim, &stats);
     sitl_shim_close(shim);
     printf("c roundtrip ok: %llu published, %llu residuals\n", (unsigned long long)stats.published,

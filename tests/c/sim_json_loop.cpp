@@ -38,8 +38,7 @@ int main(int argc, char **argv) {
     const unsigned frames = static_cast<unsigned>(strtoul(argv[2], nullptr, 10));
     const long period_ns = 1000000000L / strtol(argv[3], nullptr, 10);
 
-    SitlShimOptions options;
-    memset(&options, 0, sizeof options);
+    SitlShimOptions options = sitl_shim_options_init();
     options.instance = 0;
     options.wait_for_residuals = 1;
     options.timeout_us = 2000000;

@@ -7,8 +7,6 @@
 use std::ffi::OsStr;
 use std::fmt::Write as _;
 
-mod common;
-
 type Vec12 = [f64; 12];
 type Mat12 = [[f64; 12]; 12];
 
@@ -149,7 +147,7 @@ fn replaying_an_independent_frames_file_matches_an_independent_integration_to_1e
     let dir = tempfile::tempdir().unwrap();
     let (frames, out) = (dir.path().join("frames.csv"), dir.path().join("out.csv"));
     std::fs::write(&frames, csv).unwrap();
-    common::run_ok(&[
+    system_tests::run_ok(&[
         OsStr::new("replay"),
         OsStr::new("--frames"),
         frames.as_os_str(),

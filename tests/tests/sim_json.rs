@@ -6,10 +6,9 @@
 
 use std::io::{BufRead, BufReader, Read};
 use std::net::{SocketAddr, UdpSocket};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::Duration;
 
-const BIN: &str = env!("CARGO_BIN_EXE_sitl-observer");
 const RATE: u16 = 1200;
 
 /// The backend as a child process, and the address it listens on.
@@ -20,7 +19,7 @@ struct Backend {
 
 impl Backend {
     fn start(extra: &[&str]) -> Backend {
-        let mut child = Command::new(BIN)
+        let mut child = system_tests::sitl_observer()
             .args(["sim", "--json", "--bind", "127.0.0.1:0"])
             .args(extra)
             .stdout(Stdio::piped())
@@ -270,4 +269,70 @@ fn with_publish_every_frame_reaches_the_observer_service() {
         assert_eq!(f.pwm[..4], [1500 + (count % 7) as u16; 4]);
         assert_eq!(f.pwm[4..16], [0; 12]);
     }
+}
+
+/// Whether SIM_JSON's backend must refuse `datagram` (its size, magic and frame rate).
+fn malformed(datagram: &[u8]) -> bool {
+    let magic = |m: u16| datagram[..2] == m.to_le_bytes();
+    let rate_zero = || datagram[2..4] == [0, 0];
+    match datagram.len() {
+        40 => !magic(18458) || rate_zero(),
+        72 => !magic(29569) || rate_zero(),
+        _ => true,
+    }
+}
+
+#[test]
+fn datagrams_of_any_shape_never_stop_the_backend_and_are_counted_exactly() {
+    use rand::{Rng, RngExt, SeedableRng};
+    let seed = system_tests::fuzz_seed(23);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let backend = Backend::start(&[]);
+    let sitl = Sitl::new(backend.address);
+    let (mut bad, mut good, mut next) = (0u64, 0u64, 1u32);
+    let cases = system_tests::fuzz_cases(3_000);
+    for case in 0..cases {
+        let mut datagram = packet(next, rng.random_range(900..2100), [16, 32][case % 2]);
+        match rng.random_range(0..6) {
+            // random bytes of any length
+            0 => {
+                datagram = vec![0; rng.random_range(0..200)];
+                rng.fill_bytes(&mut datagram);
+            }
+            // a packet cut or grown by a few bytes
+            1 => datagram.resize((datagram.len() as i64 + rng.random_range(-8..8)).max(0) as usize, 7),
+            // one byte flipped anywhere
+            2 => {
+                let at = rng.random_range(0..datagram.len());
+                datagram[at] ^= 1 << rng.random_range(0..8);
+            }
+            // a frame rate of any value, zero included
+            3 => datagram[2..4].copy_from_slice(&rng.random_range(0u16..3).to_le_bytes()),
+            // any frame count: a restart, a resend or a jump
+            4 => datagram[4..8].copy_from_slice(&rng.random::<u32>().to_le_bytes()),
+            _ => {}
+        }
+        // a good packet gets exactly one reply, a malformed one none (the next good one's reply
+        // shows that it was read: loopback keeps the order)
+        let reply = if malformed(&datagram) {
+            bad += 1;
+            sitl.socket.send_to(&datagram, backend.address).unwrap();
+            continue;
+        } else {
+            good += 1;
+            next = u32::from_le_bytes(datagram[4..8].try_into().unwrap()).wrapping_add(1);
+            sitl.send(&datagram)
+        };
+        let reply = reply.unwrap_or_else(|| panic!("seed {seed} case {case}: no reply"));
+        assert!(reply.starts_with(b"\n{\"timestamp\":"), "seed {seed} case {case}");
+    }
+    // nothing more came than one reply per good packet
+    sitl.socket.set_nonblocking(true).unwrap();
+    assert!(sitl.socket.recv_from(&mut [0u8; 2048]).is_err(), "seed {seed}: a stray reply");
+    let report = backend.stop();
+    assert!(
+        report.contains(&format!("bad packets {bad}")),
+        "seed {seed}: {bad} malformed of {} sent: {report}",
+        bad + good
+    );
 }

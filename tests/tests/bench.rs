@@ -3,11 +3,9 @@
 
 use serde_json::Value;
 
-mod common;
-
 #[test]
 fn bench_measures_every_transport_and_prints_one_json_line() {
-    let stdout = common::run_ok(&[
+    let stdout = system_tests::run_ok(&[
         "bench",
         "--frames",
         "300",
@@ -60,11 +58,11 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
 
 #[test]
 fn a_bad_rate_or_placement_is_refused_with_one_line() {
-    common::assert_refused(&common::run(&["bench", "--rate", "fast"]), "--rate");
-    common::assert_refused(
-        &common::run(&["bench", "--cpus", "0,1023"]),
+    system_tests::assert_refused(&system_tests::run(&["bench", "--rate", "fast"]), "--rate");
+    system_tests::assert_refused(
+        &system_tests::run(&["bench", "--cpus", "0,1023"]),
         "--cpus 0,1023: CPU 1023 is not available",
     );
-    common::assert_refused(&common::run(&["bench", "--cpus", "0"]), "two CPUs");
-    common::assert_refused(&common::run(&["bench", "--cpus", "first"]), "--cpus first");
+    system_tests::assert_refused(&system_tests::run(&["bench", "--cpus", "0"]), "two CPUs");
+    system_tests::assert_refused(&system_tests::run(&["bench", "--cpus", "first"]), "--cpus first");
 }

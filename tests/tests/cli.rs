@@ -4,17 +4,14 @@
 use std::path::Path;
 use std::process::Output;
 
-use common::assert_refused;
-
 use nalgebra::{Complex, DMatrix};
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde_json::{Value, json};
-
-mod common;
+use system_tests::assert_refused;
 
 fn sitl_observer(args: &[&str]) -> Output {
-    common::run(args)
+    system_tests::run(args)
 }
 
 fn place_file(dir: &Path, name: &str, problem: &Value) -> Output {

@@ -1,0 +1,345 @@
+//! What the system tests share: the `sitl-observer` binary and its `serve` as a process, the SITL
+//! side of the shim, the shim's static library and C and C++ clients built against it, and a
+//! setup of iceoryx2 files of each test's own.
+//!
+//! The suite runs under `cargo test --workspace`, which builds the binary (for the service's own
+//! tests) and the shim's static library (a dependency of this crate, built with every crate type)
+//! before any test starts, so nothing is compiled twice.
+
+use std::ffi::OsStr;
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+
+use service::shim_link::ShimLink;
+use wire::{Frame, Residual};
+
+/// The directory cargo builds into for this profile (`target/debug`), from this test's own path.
+pub fn build_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its path");
+    // target/debug/deps/link-HASH
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("tests run from cargo's target directory")
+        .to_path_buf()
+}
+
+/// The `sitl-observer` binary that `cargo test --workspace` built.
+pub fn binary() -> PathBuf {
+    let path = build_dir().join("sitl-observer");
+    assert!(
+        path.exists(),
+        "{} is missing: run the suite with `cargo test --workspace`, which builds it",
+        path.display()
+    );
+    path
+}
+
+/// A command of the binary.
+pub fn sitl_observer() -> Command {
+    Command::new(binary())
+}
+
+/// Runs `sitl-observer` with `args` to its end.
+pub fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
+    sitl_observer().args(args).output().expect("the binary runs")
+}
+
+/// Runs `sitl-observer` with `args`, checks that it succeeded, and returns its stdout.
+pub fn run_ok<S: AsRef<OsStr>>(args: &[S]) -> String {
+    let out = run(args);
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+/// Checks that a run refused: a failure, nothing on stdout, and exactly one line on stderr that
+/// contains `needle` (in any case).
+pub fn assert_refused(out: &Output, needle: &str) {
+    assert!(!out.status.success());
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(
+        stderr.to_lowercase().contains(&needle.to_lowercase()),
+        "{needle:?} not in {stderr:?}"
+    );
+}
+
+/// Replays a `serve --record` directory with the settings it ran under, and checks that the
+/// residuals come out byte for byte as recorded.
+pub fn assert_replay_reproduces(record: &Path) {
+    let replayed = record.join("replayed.csv");
+    let (frames, settings) = (record.join("frames.csv"), record.join("settings.toml"));
+    run_ok(&[
+        OsStr::new("replay"),
+        OsStr::new("--frames"),
+        frames.as_os_str(),
+        OsStr::new("--config"),
+        settings.as_os_str(),
+        OsStr::new("--out"),
+        replayed.as_os_str(),
+    ]);
+    let original = std::fs::read(record.join("residuals.csv")).unwrap();
+    assert!(
+        original == std::fs::read(&replayed).unwrap(),
+        "the replay differs from the run"
+    );
+}
+
+/// Cases of a fuzz test: `default` (what CI runs), or `SITL_FUZZ_CASES` for a long local run.
+pub fn fuzz_cases(default: usize) -> usize {
+    std::env::var("SITL_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The seed of a fuzz test: `default` (fixed, what CI runs), or `SITL_FUZZ_SEED` to explore.
+pub fn fuzz_seed(default: u64) -> u64 {
+    std::env::var("SITL_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// A residual's values as bits, to compare runs exactly.
+pub fn bits(r: &Residual) -> Vec<u64> {
+    [r.xhat, r.y, r.r].concat().iter().map(|v| v.to_bits()).collect()
+}
+
+/// An iceoryx2 prefix of this test's own; dropping it removes what iceoryx2 left under it.
+pub struct Setup(pub String);
+
+impl Setup {
+    /// The prefix for `test` in this process.
+    pub fn new(test: &str) -> Setup {
+        iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+        Setup(format!("sys{}{test}_", std::process::id()))
+    }
+
+    /// The files iceoryx2 (and the instance claims) keep for this setup, by path.
+    pub fn files(&self) -> Vec<PathBuf> {
+        let mut found = Vec::new();
+        for dir in [
+            "/dev/shm",
+            "/tmp/iceoryx2",
+            "/tmp/iceoryx2/nodes",
+            "/tmp/iceoryx2/services",
+        ] {
+            let Ok(entries) = std::fs::read_dir(dir) else {
+                continue;
+            };
+            found.extend(
+                entries
+                    .flatten()
+                    .filter(|e| e.file_name().to_string_lossy().starts_with(&self.0))
+                    .map(|e| e.path()),
+            );
+        }
+        found
+    }
+}
+
+impl Drop for Setup {
+    fn drop(&mut self) {
+        wire::services::remove_setup_files(&self.0);
+    }
+}
+
+/// A child process that is killed if a failing test leaves it behind.
+pub struct Reaped(pub Child);
+
+impl Reaped {
+    /// Sends `signal` to it.
+    pub fn signal(&self, signal: i32) {
+        assert_eq!(unsafe { libc::kill(self.0.id() as i32, signal) }, 0);
+    }
+}
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if let Ok(None) = self.0.try_wait() {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
+/// A running `serve`, ready once it logged that it waits for frames.
+pub struct Service {
+    /// The process.
+    pub child: Reaped,
+    log: std::thread::JoinHandle<String>,
+}
+
+impl Service {
+    /// Starts `serve` on `setup` with `extra` arguments, and waits until it is ready.
+    pub fn start(setup: &Setup, extra: &[&str]) -> Service {
+        Self::start_with(setup, extra, |_| {})
+    }
+
+    /// As [`start`](Self::start), after `prepare` has adjusted the command.
+    pub fn start_with(setup: &Setup, extra: &[&str], prepare: impl FnOnce(&mut Command)) -> Service {
+        let mut command = sitl_observer();
+        command
+            .args(["serve", "--iceoryx-prefix", &setup.0])
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        prepare(&mut command);
+        let mut child = command.spawn().expect("serve starts");
+        let stderr = child.stderr.take().unwrap();
+        let mut lines = BufReader::new(stderr).lines();
+        let mut log = String::new();
+        loop {
+            let Some(Ok(line)) = lines.next() else {
+                let _ = child.kill();
+                panic!("serve ended before it was ready:\n{log}");
+            };
+            log += &line;
+            log += "\n";
+            if line.contains("waiting for frames") {
+                break;
+            }
+        }
+        // keep reading the log, so that the service never blocks on a full pipe
+        let log = std::thread::spawn(move || {
+            lines.map_while(Result::ok).fold(log, |log, line| log + &line + "\n")
+        });
+        Service {
+            child: Reaped(child),
+            log,
+        }
+    }
+
+    /// Sends `signal` to it.
+    pub fn signal(&self, signal: i32) {
+        self.child.signal(signal);
+    }
+
+    /// Stops it with SIGTERM and returns its final report.
+    pub fn stop(self) -> String {
+        self.stop_with_log().0
+    }
+
+    /// Stops it with SIGTERM and returns its final report and all it logged.
+    pub fn stop_with_log(mut self) -> (String, String) {
+        self.signal(libc::SIGTERM);
+        let status = self.child.0.wait().unwrap();
+        assert!(status.success(), "serve exits cleanly on SIGTERM: {status}");
+        let mut report = String::new();
+        self.child
+            .0
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_string(&mut report)
+            .unwrap();
+        (report, self.log.join().expect("the log reader ends with the log"))
+    }
+}
+
+/// The number after `key: ` in a report.
+pub fn count(report: &str, key: &str) -> u64 {
+    report
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{key}: ")))
+        .unwrap_or_else(|| panic!("no `{key}` in the report:\n{report}"))
+        .parse()
+        .unwrap()
+}
+
+/// The SITL side: the shim's C API, as SIM_JSON calls it.
+pub struct Sitl(pub ShimLink);
+
+impl Sitl {
+    /// Opens the shim for `instance` of `prefix`, reading residuals back.
+    pub fn open_instance(prefix: &str, instance: u32) -> Sitl {
+        Sitl(ShimLink::open(instance, Some(prefix), true, 0).expect("sitl_shim_open"))
+    }
+
+    /// Opens the shim for instance 0 of `prefix`, reading residuals back.
+    pub fn open(prefix: &str) -> Sitl {
+        Self::open_instance(prefix, 0)
+    }
+
+    /// Publishes a frame; whether a service received it.
+    pub fn publish(&mut self, frame: &Frame) -> bool {
+        self.0.publish(frame).expect("sitl_shim_publish")
+    }
+
+    /// The answer to the latest publish (of `frame_count`), waiting at most `timeout_us`.
+    pub fn wait(&mut self, frame_count: u32, timeout_us: u64) -> Option<Residual> {
+        self.0
+            .wait(frame_count, timeout_us)
+            .expect("sitl_shim_wait_residual")
+    }
+
+    /// The shim's counters.
+    pub fn stats(&self) -> sitl_shim::SitlShimStats {
+        self.0.stats().expect("sitl_shim_stats")
+    }
+
+    /// Publishes each frame and waits for its residual, as SIM_JSON in lockstep.
+    pub fn fly(&mut self, frames: &[Frame]) -> Vec<Residual> {
+        frames
+            .iter()
+            .map(|f| {
+                assert!(self.publish(f), "frame {} reached the service", f.frame_count);
+                self.wait(f.frame_count, 2_000_000)
+                    .unwrap_or_else(|| panic!("frame {} answered", f.frame_count))
+            })
+            .collect()
+    }
+}
+
+/// `libsitl_shim.a`, as SITL links it: cargo builds it beside the rlib, with every crate type of
+/// the shim, because this crate depends on the shim.
+pub fn static_library() -> PathBuf {
+    let library = build_dir().join("deps").join("libsitl_shim.a");
+    assert!(
+        library.exists(),
+        "{} is missing: cargo builds it with this crate's dependencies",
+        library.display()
+    );
+    library
+}
+
+/// ArduPilot's C++ flags for SITL code.
+pub const ARDUPILOT_CXX: [&str; 4] = ["-std=gnu++11", "-fno-exceptions", "-Wall", "-Werror"];
+/// The flags of the plain C clients.
+pub const C_FLAGS: [&str; 3] = ["-std=gnu11", "-Wall", "-Werror"];
+
+/// Compiles and links one client program of `tests/c/` against the static library, with the
+/// shim's header and the ArduPilot adapter on the include path; returns its path.
+pub fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let shim = root.join("../client-sitl-shim");
+    let out = std::env::temp_dir().join(format!(
+        "sitl-shim-{}-{}",
+        std::process::id(),
+        source.replace(['/', '.'], "-")
+    ));
+    let status = Command::new(compiler)
+        .args(flags)
+        .arg(format!("-I{}", shim.join("include").display()))
+        .arg(format!("-I{}", shim.join("ardupilot").display()))
+        .arg(root.join("c").join(source))
+        .arg("-o")
+        .arg(&out)
+        .arg(static_library())
+        .args(["-lpthread", "-ldl", "-lrt", "-lm"])
+        .status()
+        .expect("the system compiler runs");
+    assert!(status.success(), "{compiler} failed on {source}");
+    out
+}

@@ -1,0 +1,284 @@
+//! The system the way it fails in a lab, each fault a test: a service stopped for 2 s under a SITL
+//! at 1200 Hz, fifty `kill -9`s of either side, SITL restarted mid-flight, a recording that fills
+//! its disk, subscribers that never read or die, and four instances side by side.
+
+use std::os::unix::process::CommandExt;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use simulator::model_flight::turning_hover;
+use system_tests::{C_FLAGS, Reaped, Service, Setup, Sitl, build_client, count, sitl_observer};
+use wire::{RejectReason, Status};
+
+/// SITL's frame period at 1200 Hz.
+const PERIOD: Duration = Duration::from_nanos(833_333);
+
+#[test]
+fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_what_it_missed() {
+    let setup = Setup::new("stop");
+    let service = Service::start(&setup, &[]);
+    let mut sitl = Sitl::open(&setup.0);
+    let flight = turning_hover(5.0, 833, 0.0, 0.01);
+    let timeout_us = PERIOD.as_micros() as u64;
+    let (mut longest, mut answered) = (Duration::ZERO, Vec::with_capacity(flight.len()));
+    let started = Instant::now();
+    let (stop_at, resume_at) = (1200, 3600);
+    for (k, f) in flight.iter().enumerate() {
+        if k == stop_at {
+            service.signal(libc::SIGSTOP);
+        }
+        if k == resume_at {
+            service.signal(libc::SIGCONT);
+        }
+        sitl.publish(f);
+        // the last frame waits long: the service has then read everything before the report
+        let timeout = if k + 1 == flight.len() { 2_000_000 } else { timeout_us };
+        let asked = Instant::now();
+        let answer = sitl.wait(f.frame_count, timeout);
+        if k + 1 < flight.len() {
+            longest = longest.max(asked.elapsed());
+        }
+        answered.push(answer.is_some());
+        // real time: the next frame one period after this one was due
+        let due = started + PERIOD * (k as u32 + 1);
+        std::thread::sleep(due.saturating_duration_since(Instant::now()));
+    }
+    let stalled = resume_at - stop_at;
+    // every wait returned within its timeout (with room for the scheduler of a shared machine)
+    assert!(
+        longest < Duration::from_micros(timeout_us) + Duration::from_millis(50),
+        "a wait took {longest:?}"
+    );
+    let missed = |range: std::ops::Range<usize>| answered[range].iter().filter(|a| !**a).count();
+    assert!(
+        missed(stop_at + 100..resume_at) == resume_at - stop_at - 100,
+        "nothing is answered while the service is stopped"
+    );
+    // and it answers again: the last second almost wholly within one period
+    let last_second = flight.len() - 1200..flight.len();
+    assert!(
+        missed(last_second.clone()) < 60,
+        "{} of the last 1200 frames missed",
+        missed(last_second)
+    );
+    let report = service.stop();
+    let (frames, lost) = (count(&report, "frames"), count(&report, "lost"));
+    // each frame was read or counted lost, none twice; what waited in the buffer was bounded by it
+    assert_eq!(frames + lost, flight.len() as u64, "{report}");
+    let buffer = wire::services::SUBSCRIBER_BUFFER as u64;
+    assert!(
+        lost + buffer + 10 >= stalled as u64,
+        "lost {lost} of a {stalled}-frame stall: the service read more than its buffer held\n{report}"
+    );
+    assert!(sitl.stats().timeouts as usize >= stalled - 100);
+}
+
+/// Runs the C client for `frames` lockstep frames and checks that every answer came.
+fn round_trips(program: &std::path::Path, setup: &Setup, frames: &str) {
+    let out = Command::new(program)
+        .args([&setup.0, frames])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn fifty_kill_9_restarts_of_either_side_need_no_clean_up_and_leave_no_files_behind() {
+    let setup = Setup::new("kill50");
+    let program = build_client("roundtrip.c", "cc", &C_FLAGS);
+    let mut files_after = Vec::new();
+    for cycle in 0..50 {
+        let service = Service::start(&setup, &[]);
+        // a new SITL side works at once against the new service, whatever the last cycle left
+        round_trips(&program, &setup, "20");
+        // a SITL side dies in mid-flight, holding its ports and a frame in flight
+        let doomed = Reaped(
+            Command::new(&program)
+                .args([&setup.0, "100000000"])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        );
+        std::thread::sleep(Duration::from_millis(20));
+        doomed.signal(libc::SIGKILL);
+        // and the service dies too
+        service.signal(libc::SIGKILL);
+        drop((doomed, service));
+        files_after.push(setup.files().len());
+        if cycle == 0 {
+            eprintln!("files after one cycle: {:?}", setup.files());
+        }
+    }
+    let (first, last) = (files_after[1], files_after[49]);
+    assert!(
+        last <= first,
+        "iceoryx2's files grew from {first} to {last} over 48 kill -9 cycles: {files_after:?}"
+    );
+}
+
+#[test]
+fn sitl_restarted_mid_flight_reinitialises_and_takes_no_answer_of_the_old_run() {
+    let setup = Setup::new("rerun");
+    let service = Service::start(&setup, &[]);
+    let flight = turning_hover(0.5, 833, 0.0, 0.01);
+    let old = Sitl::open(&setup.0).fly(&flight);
+    // SITL restarts: counts and time start again, and its shim is a new link
+    let mut sitl = Sitl::open(&setup.0);
+    let mut again = flight.clone();
+    for f in &mut again {
+        f.position_ned[1] += 5.0;
+    }
+    let new = sitl.fly(&again[..300]);
+    assert_eq!(
+        (new[0].status(), new[0].reason()),
+        (
+            Some(Status::Reinitialised),
+            Some(RejectReason::FrameCountDecreased)
+        )
+    );
+    assert!(new[1..].iter().all(|a| a.status() == Some(Status::Ok)));
+    for (k, (a, f)) in new.iter().zip(&again).enumerate() {
+        assert_ne!(a.link, old[0].link);
+        assert_eq!((a.sequence, a.y[1]), (k as u64 + 1, f.position_ned[1]));
+    }
+    let report = service.stop();
+    assert_eq!(count(&report, "reinitialised"), 1, "{report}");
+}
+
+#[test]
+fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_replays() {
+    let setup = Setup::new("full");
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("run");
+    // a size limit on every file the service writes (RLIMIT_FSIZE): a write past it fails with
+    // EFBIG, as one on a full disk fails with ENOSPC (1 MiB: above its shared-memory segments)
+    let limit = 1 << 20;
+    let service = Service::start_with(&setup, &["--record", record.to_str().unwrap()], |c| unsafe {
+        c.pre_exec(move || {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            let rlimit = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &rlimit) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    });
+    let flight = turning_hover(3.0, 833, 0.0, 0.01);
+    let answers = Sitl::open(&setup.0).fly(&flight);
+    assert!(answers[1..].iter().all(|a| a.status() == Some(Status::Ok)));
+    let (report, log) = service.stop_with_log();
+    assert_eq!(count(&report, "frames"), flight.len() as u64, "{report}");
+    let said = log.matches("recording into").count();
+    assert_eq!(said, 1, "said once: {log}");
+    assert!(log.contains("File too large"), "{log}");
+    let written: usize = report
+        .split("recorded ")
+        .nth(1)
+        .and_then(|s| s.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{report}"));
+    assert!(written > 0 && written < flight.len(), "{report}");
+    assert!(
+        report.contains("recording stopped early: File too large"),
+        "{report}"
+    );
+    // whole rows, the same number in every file, and a replay of them equal to what was recorded
+    let lines = |name: &str| {
+        let text = std::fs::read_to_string(record.join(name)).unwrap();
+        assert!(text.ends_with('\n'), "{name} ends on a whole row");
+        text.lines().count()
+    };
+    assert_eq!(lines("frames.csv"), written + 1);
+    assert_eq!(lines("residuals.csv"), written + 1);
+    assert!(std::fs::metadata(record.join("residuals.csv")).unwrap().len() <= limit);
+    system_tests::assert_replay_reproduces(&record);
+}
+
+#[test]
+fn a_subscriber_killed_mid_flight_costs_sitl_and_the_other_subscribers_nothing() {
+    let setup = Setup::new("subkill");
+    let service = Service::start(&setup, &[]);
+    let watch = || {
+        Reaped(
+            sitl_observer()
+                .args(["watch", "--every", "0.05", "--iceoryx-prefix", &setup.0])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        )
+    };
+    let (doomed, mut survivor) = (watch(), watch());
+    let mut sitl = Sitl::open(&setup.0);
+    let flight = turning_hover(2.0, 833, 0.0, 0.01);
+    let (first, second) = flight.split_at(flight.len() / 2);
+    sitl.fly(first);
+    doomed.signal(libc::SIGKILL);
+    drop(doomed);
+    let answers = sitl.fly(second);
+    assert_eq!(answers.len(), second.len());
+    assert_eq!(sitl.stats().timeouts, 0);
+    std::thread::sleep(Duration::from_millis(200));
+    survivor.signal(libc::SIGTERM);
+    let out = stdout_of(&mut survivor.0);
+    // the survivor printed residuals after the other died: the last frame's among them
+    let last = second.last().unwrap().frame_count.to_string();
+    assert!(
+        out.lines().any(|l| l.split_whitespace().next() == Some(&last)),
+        "{out}"
+    );
+    let report = service.stop();
+    assert_eq!(count(&report, "frames"), flight.len() as u64, "{report}");
+}
+
+/// Waits for a child and returns what it printed on stdout.
+fn stdout_of(child: &mut std::process::Child) -> String {
+    use std::io::Read;
+    let mut out = String::new();
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child.wait().unwrap();
+    out
+}
+
+#[test]
+fn four_instances_side_by_side_have_no_crosstalk() {
+    let setup = Setup::new("four");
+    let services: Vec<Service> = (0..4)
+        .map(|i| Service::start(&setup, &["--instance", &i.to_string()]))
+        .collect();
+    let flight = turning_hover(1.0, 833, 0.0, 0.01);
+    let flights: Vec<_> = (0..4u32)
+        .map(|i| {
+            let (prefix, mut mine) = (setup.0.clone(), flight.clone());
+            std::thread::spawn(move || {
+                for f in &mut mine {
+                    f.instance = i;
+                    f.position_ned[0] += 100.0 * f64::from(i);
+                }
+                let answers = Sitl::open_instance(&prefix, i).fly(&mine);
+                for (a, f) in answers.iter().zip(&mine) {
+                    assert_eq!((a.instance, a.frame_count), (i, f.frame_count));
+                    assert_eq!(a.y[0], f.position_ned[0], "instance {i}");
+                }
+                answers.len()
+            })
+        })
+        .collect();
+    for handle in flights {
+        assert_eq!(handle.join().unwrap(), flight.len());
+    }
+    for service in services {
+        let report = service.stop();
+        assert_eq!(count(&report, "frames"), flight.len() as u64, "{report}");
+        assert_eq!(count(&report, "rejected"), 0, "{report}");
+    }
+}

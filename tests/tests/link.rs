@@ -1,0 +1,384 @@
+//! The link between SITL and the service through the shim's C ABI, across processes: every answer
+//! belongs to its publish (equal counts, a restarted publisher, a second service refused), callers
+//! built against older headers, and the C and C++ clients compiled with the system compiler and
+//! ArduPilot's flags and linked against the static library, as SITL links it, against a real
+//! `serve`.
+
+use std::ffi::{CStr, CString};
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use simulator::model_flight::turning_hover;
+use sitl_shim::*;
+use system_tests::{
+    ARDUPILOT_CXX, C_FLAGS, Service, Setup, Sitl, assert_refused, build_client, count, run,
+};
+use wire::services::ServiceNames;
+use wire::{Frame, RejectReason, Residual};
+
+const INSTANCE: u32 = 0;
+
+fn options(prefix: &CString, timeout_us: u64) -> SitlShimOptions {
+    SitlShimOptions {
+        instance: INSTANCE,
+        wait_for_residuals: 1,
+        timeout_us,
+        prefix: prefix.as_ptr(),
+        ..SitlShimOptions::new()
+    }
+}
+
+fn open(options: &SitlShimOptions) -> Result<*mut SitlShim, (i32, String)> {
+    let mut shim = std::ptr::null_mut();
+    let rc = unsafe { sitl_shim_open(options, &mut shim) };
+    if rc == SITL_SHIM_OK {
+        Ok(shim)
+    } else {
+        Err((rc, last_error()))
+    }
+}
+
+fn last_error() -> String {
+    unsafe { CStr::from_ptr(sitl_shim_last_error()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn frame(k: u32) -> Frame {
+    Frame {
+        frame_count: k,
+        time_us: 1_000_000 + u64::from(k) * 833,
+        pwm_count: 16,
+        position_ned: [f64::from(k), 0.0, -100.0],
+        ..Frame::EMPTY
+    }
+}
+
+/// Runs a client program with `args`; checks that it succeeded and returns its stdout.
+fn run_client(program: &std::path::Path, args: &[&str]) -> String {
+    let out = std::process::Command::new(program)
+        .args(args)
+        .output()
+        .expect("the client runs");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+#[test]
+fn an_answer_belongs_to_its_publish_even_when_counts_repeat() {
+    let setup = Setup::new("same");
+    let service = Service::start(&setup, &[]);
+    let mut sitl = Sitl::open(&setup.0);
+    let flight = turning_hover(0.1, 833, 0.0, 0.01);
+    let mut publishes = 0;
+    for f in &flight {
+        // SITL's resend of a frame, and a publish of equal count but other content: each publish
+        // gets its own answer, which shows the content it was sent
+        for (copy, north) in [0.0, 0.25, 0.5].into_iter().enumerate() {
+            let mut sent = *f;
+            sent.position_ned[0] += north;
+            assert!(sitl.publish(&sent));
+            publishes += 1;
+            let answer = sitl
+                .wait(f.frame_count, 2_000_000)
+                .unwrap_or_else(|| panic!("publish {publishes} answered"));
+            assert_eq!(answer.frame_count, f.frame_count);
+            assert_eq!(answer.sequence, publishes, "the answer to publish {publishes}");
+            assert_eq!(
+                answer.y[0], sent.position_ned[0],
+                "frame {} copy {copy}: the answer shows what was sent",
+                f.frame_count
+            );
+            if copy > 0 {
+                assert_eq!(answer.reason(), Some(RejectReason::Repeated));
+            }
+        }
+    }
+    assert_eq!(sitl.stats().residuals, publishes);
+    let report = service.stop();
+    assert_eq!(count(&report, "frames"), publishes, "{report}");
+}
+
+#[test]
+fn a_restarted_publisher_never_takes_the_previous_runs_answers() {
+    let setup = Setup::new("restart");
+    let service = Service::start(&setup, &[]);
+    let flight = turning_hover(0.2, 833, 0.0, 0.01);
+    let (first, second) = flight.split_at(100);
+    let mut old = Sitl::open(&setup.0);
+    let answers = old.fly(first);
+    let last = *answers.last().unwrap();
+    drop(old);
+    // the new run starts where the old one stopped, at the same count, with other content; it is
+    // handed the old run's last answer (the service's history) and must not take it
+    let mut new = Sitl::open(&setup.0);
+    let mut restart = first[first.len() - 1];
+    restart.position_ned[0] += 3.0;
+    assert!(new.publish(&restart));
+    let answer = new.wait(restart.frame_count, 2_000_000).expect("answered");
+    assert_ne!(answer.link, last.link, "the new run is another link");
+    assert_eq!((answer.sequence, answer.y[0]), (1, restart.position_ned[0]));
+    for (k, f) in second.iter().enumerate() {
+        let mut moved = *f;
+        moved.position_ned[0] += 3.0;
+        assert!(new.publish(&moved));
+        let answer = new.wait(f.frame_count, 2_000_000).expect("answered");
+        assert_eq!((answer.sequence, answer.y[0]), (k as u64 + 2, moved.position_ned[0]));
+    }
+    assert!(new.stats().foreign >= 1, "{:?}", new.stats());
+    service.stop();
+}
+
+#[test]
+fn one_service_per_instance_a_second_refuses_and_names_the_first() {
+    let setup = Setup::new("two");
+    let first = Service::start(&setup, &[]);
+    let pid = first.child.0.id();
+    let second = run(&["serve", "--iceoryx-prefix", &setup.0]);
+    assert_refused(&second, "already observed by process");
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        stderr.contains(&format!("process {pid} (")) && stderr.contains("serve"),
+        "{stderr}"
+    );
+    // another instance of the same setup is free
+    let other = Service::start(&setup, &["--instance", "1"]);
+    other.stop();
+    // the claim goes with its holder, however it ends
+    first.signal(libc::SIGKILL);
+    let mut first = first;
+    first.child.0.wait().unwrap();
+    Service::start(&setup, &[]).stop();
+}
+
+#[test]
+fn callers_of_older_layouts_work_and_unsized_ones_are_refused() {
+    let setup = Setup::new("layout");
+    let service = Service::start(&setup, &[]);
+    let program = build_client("old_layout.c", "cc", &C_FLAGS);
+    let stdout = run_client(&program, &[&setup.0]);
+    assert_eq!(stdout.trim(), "old layouts ok", "{stdout}");
+    service.stop();
+}
+
+#[test]
+fn c_client_round_trips_through_serve() {
+    let setup = Setup::new("c");
+    let service = Service::start(&setup, &[]);
+    let program = build_client("roundtrip.c", "cc", &C_FLAGS);
+    let stdout = run_client(&program, &[&setup.0, "300"]);
+    assert!(stdout.contains("300 published, 300 residuals"), "{stdout}");
+    assert_eq!(count(&service.stop(), "frames"), 300);
+}
+
+#[test]
+fn cpp_sim_json_loop_at_1200_hz_against_serve() {
+    let setup = Setup::new("cpp");
+    let service = Service::start(&setup, &[]);
+    let program = build_client("sim_json_loop.cpp", "c++", &ARDUPILOT_CXX);
+    let stdout = run_client(&program, &[&setup.0, "2400", "1200"]);
+    // every 50th step is a resend: 2400 steps publish 2352 frames
+    assert!(stdout.contains("2400 steps, 2352 published"), "{stdout}");
+    assert_eq!(count(&service.stop(), "frames"), 2352);
+}
+
+#[test]
+fn ardupilot_adapter_fills_frames_and_publishes() {
+    let setup = Setup::new("adapter");
+    let program = build_client("adapter.cpp", "c++", &ARDUPILOT_CXX);
+    let out = std::process::Command::new(&program)
+        .env("SITL_SHIM_PREFIX", &setup.0)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "adapter ok");
+}
+
+#[test]
+fn publishing_without_a_service_returns_at_once_and_counts() {
+    let setup = Setup::new("alone");
+    let p = CString::new(setup.0.clone()).unwrap();
+    let shim = open(&options(&p, 20_000)).unwrap();
+    let start = Instant::now();
+    for k in 1..=1000 {
+        assert_eq!(unsafe { sitl_shim_publish(shim, &frame(k)) }, SITL_SHIM_OK);
+    }
+    assert!(
+        start.elapsed() < Duration::from_secs(1),
+        "1000 publishes took {:?}",
+        start.elapsed()
+    );
+    let mut r = Residual::pending(0, 0, 0);
+    assert_eq!(
+        unsafe { sitl_shim_poll_residual(shim, &mut r) },
+        SITL_SHIM_NO_DATA
+    );
+    let start = Instant::now();
+    assert_eq!(
+        unsafe { sitl_shim_wait_residual(shim, 1000, 0, &mut r) },
+        SITL_SHIM_TIMEOUT
+    );
+    let waited = start.elapsed();
+    assert!(
+        waited >= Duration::from_millis(20) && waited < Duration::from_millis(500),
+        "waited {waited:?}"
+    );
+    // the shortest timeouts return too: a socket timeout rounded down to zero would never return
+    struct Shim(*mut SitlShim);
+    unsafe impl Send for Shim {}
+    let (done, finished) = std::sync::mpsc::channel();
+    let moved = Shim(shim);
+    std::thread::spawn(move || {
+        let moved = moved;
+        let mut r = Residual::pending(0, 0, 0);
+        let all = (0..2000).all(
+            |_| unsafe { sitl_shim_wait_residual(moved.0, 1000, 1, &mut r) } == SITL_SHIM_TIMEOUT,
+        );
+        let _ = done.send(all);
+    });
+    assert_eq!(
+        finished.recv_timeout(Duration::from_secs(20)),
+        Ok(true),
+        "2000 waits of 1 us each returned SITL_SHIM_TIMEOUT"
+    );
+    let mut stats = SitlShimStats::default();
+    assert_eq!(unsafe { sitl_shim_stats(shim, &mut stats) }, SITL_SHIM_OK);
+    assert_eq!(
+        stats,
+        SitlShimStats {
+            published: 1000,
+            unobserved: 1000,
+            residuals: 0,
+            timeouts: 2001,
+            ..SitlShimStats::default()
+        }
+    );
+    unsafe { sitl_shim_close(shim) };
+}
+
+#[test]
+fn bad_arguments_are_refused_with_a_reason() {
+    let mut r = Residual::pending(0, 0, 0);
+    let mut stats = SitlShimStats::default();
+    unsafe {
+        assert_eq!(
+            sitl_shim_open(std::ptr::null(), std::ptr::null_mut()),
+            SITL_SHIM_ERR_NULL
+        );
+        assert_eq!(
+            sitl_shim_publish(std::ptr::null_mut(), &frame(1)),
+            SITL_SHIM_ERR_NULL
+        );
+        assert_eq!(
+            sitl_shim_poll_residual(std::ptr::null_mut(), &mut r),
+            SITL_SHIM_ERR_NULL
+        );
+        assert_eq!(
+            sitl_shim_wait_residual(std::ptr::null_mut(), 1, 1, &mut r),
+            SITL_SHIM_ERR_NULL
+        );
+        assert_eq!(
+            sitl_shim_stats(std::ptr::null(), &mut stats),
+            SITL_SHIM_ERR_NULL
+        );
+        sitl_shim_close(std::ptr::null_mut());
+    }
+    assert!(last_error().contains("must not be null"));
+    let setup = Setup::new("bad");
+    let p = CString::new(setup.0.clone()).unwrap();
+    let shim = open(&options(&p, 20_000)).unwrap();
+    assert_eq!(
+        unsafe { sitl_shim_wait_residual(shim, 1, 1, &mut r) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(last_error().contains("nothing was published"), "{}", last_error());
+    assert_eq!(unsafe { sitl_shim_publish(shim, &frame(5)) }, SITL_SHIM_OK);
+    assert_eq!(
+        unsafe { sitl_shim_wait_residual(shim, 4, 1, &mut r) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(
+        last_error().contains("frame_count 4 is not the latest publish's (5)"),
+        "{}",
+        last_error()
+    );
+    let mut unsized_stats = SitlShimStats {
+        size: 0,
+        ..SitlShimStats::default()
+    };
+    assert_eq!(
+        unsafe { sitl_shim_stats(shim, &mut unsized_stats) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(last_error().contains("sitl_shim_stats_init"), "{}", last_error());
+    let too_many = Frame {
+        pwm_count: 33,
+        ..frame(1)
+    };
+    assert_eq!(
+        unsafe { sitl_shim_publish(shim, &too_many) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(last_error().contains("pwm_count 33"), "{}", last_error());
+    unsafe { sitl_shim_close(shim) };
+    let publish_only = SitlShimOptions {
+        wait_for_residuals: 0,
+        ..options(&p, 20_000)
+    };
+    let shim = open(&publish_only).unwrap();
+    assert_eq!(unsafe { sitl_shim_publish(shim, &frame(1)) }, SITL_SHIM_OK);
+    assert_eq!(
+        unsafe { sitl_shim_poll_residual(shim, &mut r) },
+        SITL_SHIM_ERR_INVALID
+    );
+    assert!(
+        last_error().contains("without wait_for_residuals"),
+        "{}",
+        last_error()
+    );
+    unsafe { sitl_shim_close(shim) };
+    let not_a_name = CString::new("no/slashes/allowed").unwrap();
+    let (rc, message) = open(&options(&not_a_name, 20_000)).unwrap_err();
+    assert_eq!(rc, SITL_SHIM_ERR_INVALID);
+    assert!(message.contains("no/slashes/allowed"), "{message}");
+}
+
+#[test]
+fn peer_of_another_type_version_is_refused() {
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("sitl_observer::Residual@0")]
+    struct OldResidual {
+        bytes: [u64; 41],
+    }
+    let setup = Setup::new("ver");
+    let p = setup.0.clone();
+    let mut config = Config::global_config().clone();
+    config.global.prefix = FileName::new(p.as_bytes()).unwrap();
+    let node = NodeBuilder::new()
+        .config(&config)
+        .create::<ipc::Service>()
+        .unwrap();
+    let name = ServiceName::new(&ServiceNames::for_instance(INSTANCE).residuals).unwrap();
+    let _old = node
+        .service_builder(&name)
+        .publish_subscribe::<OldResidual>()
+        .open_or_create()
+        .unwrap();
+    let p = CString::new(p).unwrap();
+    let (rc, message) = open(&options(&p, 20_000)).unwrap_err();
+    assert_eq!(rc, SITL_SHIM_ERR_INCOMPATIBLE);
+    assert!(
+        message.contains("sitl_observer::Residual@2") && message.contains("another version"),
+        "{message}"
+    );
+}
