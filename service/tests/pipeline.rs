@@ -9,7 +9,11 @@ use wire::{Frame, RejectReason, Residual, Status};
 
 /// A residual's values as bits, to compare runs exactly.
 fn bits(r: &Residual) -> Vec<u64> {
-    [r.xhat, r.y, r.r].concat().iter().map(|v| v.to_bits()).collect()
+    [r.xhat, r.y, r.r]
+        .concat()
+        .iter()
+        .map(|v| v.to_bits())
+        .collect()
 }
 
 fn pipeline() -> Pipeline {

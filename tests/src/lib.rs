@@ -24,15 +24,58 @@ pub fn build_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// The `sitl-observer` binary that `cargo test --workspace` built.
+/// The `sitl-observer` binary that `cargo test --workspace` built, checked once to be newer than
+/// every source it is built from: a run filtered to some test targets (`--test link`) does not
+/// rebuild it, and would otherwise test an old binary without a word.
 pub fn binary() -> PathBuf {
-    let path = build_dir().join("sitl-observer");
-    assert!(
-        path.exists(),
-        "{} is missing: run the suite with `cargo test --workspace`, which builds it",
-        path.display()
-    );
-    path
+    static CHECKED: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    CHECKED
+        .get_or_init(|| {
+            let path = build_dir().join("sitl-observer");
+            let built = std::fs::metadata(&path)
+                .and_then(|m| m.modified())
+                .unwrap_or_else(|_| {
+                    panic!(
+                        "{} is missing: run the suite with `cargo test --workspace`, which builds it",
+                        path.display()
+                    )
+                });
+            let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+            let crates = ["observer", "wire", "simulator", "client-sitl-shim", "service"];
+            if let Some(newer) = crates
+                .iter()
+                .flat_map(|c| files_below(&root.join(c).join("src")))
+                .chain([root.join("Cargo.lock")])
+                .find(|f| std::fs::metadata(f).and_then(|m| m.modified()).is_ok_and(|t| t > built))
+            {
+                panic!(
+                    "{} is older than {}: build it first (`cargo test --workspace --no-run`, \
+                     then any filtered run), or run the whole suite",
+                    path.display(),
+                    newer.display()
+                );
+            }
+            path
+        })
+        .clone()
+}
+
+/// Every file below `dir`.
+fn files_below(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .flat_map(|e| {
+            let path = e.path();
+            if path.is_dir() {
+                files_below(&path)
+            } else {
+                vec![path]
+            }
+        })
+        .collect()
 }
 
 /// A command of the binary.
@@ -42,7 +85,10 @@ pub fn sitl_observer() -> Command {
 
 /// Runs `sitl-observer` with `args` to its end.
 pub fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
-    sitl_observer().args(args).output().expect("the binary runs")
+    sitl_observer()
+        .args(args)
+        .output()
+        .expect("the binary runs")
 }
 
 /// Runs `sitl-observer` with `args`, checks that it succeeded, and returns its stdout.
@@ -113,7 +159,11 @@ pub fn fuzz_seed(default: u64) -> u64 {
 
 /// A residual's values as bits, to compare runs exactly.
 pub fn bits(r: &Residual) -> Vec<u64> {
-    [r.xhat, r.y, r.r].concat().iter().map(|v| v.to_bits()).collect()
+    [r.xhat, r.y, r.r]
+        .concat()
+        .iter()
+        .map(|v| v.to_bits())
+        .collect()
 }
 
 /// An iceoryx2 prefix of this test's own; dropping it removes what iceoryx2 left under it.
@@ -188,7 +238,11 @@ impl Service {
     }
 
     /// As [`start`](Self::start), after `prepare` has adjusted the command.
-    pub fn start_with(setup: &Setup, extra: &[&str], prepare: impl FnOnce(&mut Command)) -> Service {
+    pub fn start_with(
+        setup: &Setup,
+        extra: &[&str],
+        prepare: impl FnOnce(&mut Command),
+    ) -> Service {
         let mut command = sitl_observer();
         command
             .args(["serve", "--iceoryx-prefix", &setup.0])
@@ -213,7 +267,9 @@ impl Service {
         }
         // keep reading the log, so that the service never blocks on a full pipe
         let log = std::thread::spawn(move || {
-            lines.map_while(Result::ok).fold(log, |log, line| log + &line + "\n")
+            lines
+                .map_while(Result::ok)
+                .fold(log, |log, line| log + &line + "\n")
         });
         Service {
             child: Reaped(child),
@@ -244,7 +300,10 @@ impl Service {
             .unwrap()
             .read_to_string(&mut report)
             .unwrap();
-        (report, self.log.join().expect("the log reader ends with the log"))
+        (
+            report,
+            self.log.join().expect("the log reader ends with the log"),
+        )
     }
 }
 
@@ -294,7 +353,11 @@ impl Sitl {
         frames
             .iter()
             .map(|f| {
-                assert!(self.publish(f), "frame {} reached the service", f.frame_count);
+                assert!(
+                    self.publish(f),
+                    "frame {} reached the service",
+                    f.frame_count
+                );
                 self.wait(f.frame_count, 2_000_000)
                     .unwrap_or_else(|| panic!("frame {} answered", f.frame_count))
             })

@@ -126,7 +126,10 @@ fn mutated_frames_files_are_read_or_refused_naming_the_line() {
         match FramesReader::new(text.as_bytes()) {
             Err(e) => {
                 let message = e.to_string();
-                assert!(message.starts_with("header") || message.starts_with("cannot read"), "{context}: {message}");
+                assert!(
+                    message.starts_with("header") || message.starts_with("cannot read"),
+                    "{context}: {message}"
+                );
                 refused += 1;
             }
             Ok(reader) => {
@@ -170,7 +173,11 @@ fn mutated_frames_files_are_read_or_refused_naming_the_line() {
             out.to_str().unwrap(),
         ]);
         if !result.status.success() {
-            assert_eq!(result.status.code(), Some(1), "seed {seed} case {case}: not a panic");
+            assert_eq!(
+                result.status.code(),
+                Some(1),
+                "seed {seed} case {case}: not a panic"
+            );
             assert_refused(&result, "frames.csv");
         }
     }
@@ -178,7 +185,17 @@ fn mutated_frames_files_are_read_or_refused_naming_the_line() {
 
 /// Random TOML values of every type, to put where a key's value was.
 const VALUES: [&str; 12] = [
-    "\"text\"", "-1", "0", "1e400", "nan", "-inf", "true", "[]", "[1, \"a\"]", "{}", "1979-05-27",
+    "\"text\"",
+    "-1",
+    "0",
+    "1e400",
+    "nan",
+    "-inf",
+    "true",
+    "[]",
+    "[1, \"a\"]",
+    "{}",
+    "1979-05-27",
     "18446744073709551616",
 ];
 
@@ -208,7 +225,10 @@ fn assert_one_line_naming(message: &str, key: Option<&str>, context: &str) {
         "{context}: {message:?}"
     );
     if let Some(key) = key {
-        assert!(message.contains(key), "{context}: {message:?} does not name {key}");
+        assert!(
+            message.contains(key),
+            "{context}: {message:?} does not name {key}"
+        );
     }
 }
 
@@ -285,10 +305,16 @@ const CODES: [i32; 9] = [
 /// Checks a C ABI return: a documented code, never a caught panic, a reason with every error.
 fn assert_code(code: i32, call: &str, context: &str) {
     assert!(CODES.contains(&code), "{context}: {call} returned {code}");
-    assert_ne!(code, SITL_SHIM_ERR_INTERNAL, "{context}: {call} panicked inside");
+    assert_ne!(
+        code, SITL_SHIM_ERR_INTERNAL,
+        "{context}: {call} panicked inside"
+    );
     if code < 0 {
         let reason = unsafe { CStr::from_ptr(sitl_shim_last_error()) };
-        assert!(!reason.is_empty(), "{context}: {call} failed without a reason");
+        assert!(
+            !reason.is_empty(),
+            "{context}: {call} failed without a reason"
+        );
     }
 }
 
@@ -311,7 +337,11 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
         // a buffer of options: any size, any bytes after the known fields, a prefix from the list
         let prefix = &prefixes[rng.random_range(0..prefixes.len())];
         // the setup's own prefix most of the time, so that most shims open and are exercised
-        let prefix = if rng.random_range(0..3) == 0 { prefix } else { &prefixes[1] };
+        let prefix = if rng.random_range(0..3) == 0 {
+            prefix
+        } else {
+            &prefixes[1]
+        };
         let mut bytes = [0u8; 64];
         let options = SitlShimOptions {
             size: [0, 4, 24, 32, 40, 48, 64][rng.random_range(0..7)],
@@ -350,7 +380,12 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
                 0 => unsafe { sitl_shim_publish(shim, &frame) },
                 1 => unsafe { sitl_shim_poll_residual(shim, &mut out) },
                 2 => unsafe {
-                    sitl_shim_wait_residual(shim, frame.frame_count, rng.random_range(1..200), &mut out)
+                    sitl_shim_wait_residual(
+                        shim,
+                        frame.frame_count,
+                        rng.random_range(1..200),
+                        &mut out,
+                    )
                 },
                 _ => {
                     let mut stats = SitlShimStats {

@@ -57,6 +57,40 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
 }
 
 #[test]
+fn a_soak_sums_up_every_window_with_the_services_rss() {
+    let stdout = system_tests::run_ok(&[
+        "bench",
+        "--duration",
+        "3s",
+        "--window",
+        "1",
+        "--subscribers",
+        "2",
+        "--json",
+    ]);
+    let v: Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(
+        (v["duration_s"].as_f64(), v["frames"].as_u64()),
+        (Some(3.0), Some(3600))
+    );
+    let transports = v["transports"].as_object().unwrap();
+    assert_eq!(transports.keys().collect::<Vec<_>>(), ["shm"], "{v}");
+    let windows = v["windows"].as_array().unwrap();
+    assert_eq!(windows.len(), 3, "{v}");
+    for (k, w) in windows.iter().enumerate() {
+        assert_eq!(w["start_s"].as_f64(), Some(k as f64), "{w}");
+        let p50 = w["p50_us"].as_f64().unwrap();
+        assert!(p50 > 0.0 && p50 <= w["max_us"].as_f64().unwrap(), "{w}");
+    }
+    // the windows' lost frames add up to the run's
+    let lost: u64 = windows.iter().map(|w| w["lost"].as_u64().unwrap()).sum();
+    assert_eq!(lost, v["transports"]["shm"]["lost"].as_u64().unwrap());
+    let service = &v["service"];
+    assert!(service["rss_start_mb"].as_f64().unwrap() > 1.0, "{service}");
+    assert!(windows[0]["rss_mb"].as_f64().unwrap() > 1.0, "{v}");
+}
+
+#[test]
 fn a_bad_rate_or_placement_is_refused_with_one_line() {
     system_tests::assert_refused(&system_tests::run(&["bench", "--rate", "fast"]), "--rate");
     system_tests::assert_refused(
@@ -64,5 +98,16 @@ fn a_bad_rate_or_placement_is_refused_with_one_line() {
         "--cpus 0,1023: CPU 1023 is not available",
     );
     system_tests::assert_refused(&system_tests::run(&["bench", "--cpus", "0"]), "two CPUs");
-    system_tests::assert_refused(&system_tests::run(&["bench", "--cpus", "first"]), "--cpus first");
+    system_tests::assert_refused(
+        &system_tests::run(&["bench", "--cpus", "first"]),
+        "--cpus first",
+    );
+    system_tests::assert_refused(
+        &system_tests::run(&["bench", "--duration", "soon"]),
+        "--duration soon",
+    );
+    system_tests::assert_refused(
+        &system_tests::run(&["bench", "--duration", "1s", "--rate", "max"]),
+        "not `max`",
+    );
 }

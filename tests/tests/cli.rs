@@ -263,6 +263,12 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
         std::fs::write(&config, text).unwrap();
         assert_refused(&serve(&[]), needle);
     }
+    // a design error says its cause once
+    std::fs::write(&config, "[observer]\npoles = [-1.0, -2.0]\n").unwrap();
+    let out = serve(&[]);
+    assert_refused(&out, "2 poles given for 12 states");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(said.matches("2 poles given").count(), 1, "{said}");
     std::fs::write(&config, "").unwrap();
     assert_refused(&serve(&["--relinearise-yaw", "200"]), "relinearise_yaw_deg");
     assert_refused(&serve(&["--summary-every=-1"]), "summary_interval_s");
@@ -293,4 +299,19 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
 
     assert_refused(&sitl_observer(&["watch", "--every", "0"]), "--every");
     wire::services::remove_setup_files(&prefix);
+}
+
+#[test]
+fn help_names_files_that_exist() {
+    let help = system_tests::run_ok(&["serve", "--help"]);
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for word in help.split(|c: char| c.is_whitespace() || c == '`') {
+        if word.ends_with(".toml") && !word.contains("FILE") {
+            assert!(
+                root.join(word).exists(),
+                "serve --help names {word}, which does not exist"
+            );
+        }
+    }
+    assert!(help.contains("sitl-observer.example.toml"), "{help}");
 }

@@ -32,7 +32,11 @@ fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_wha
         }
         sitl.publish(f);
         // the last frame waits long: the service has then read everything before the report
-        let timeout = if k + 1 == flight.len() { 2_000_000 } else { timeout_us };
+        let timeout = if k + 1 == flight.len() {
+            2_000_000
+        } else {
+            timeout_us
+        };
         let asked = Instant::now();
         let answer = sitl.wait(f.frame_count, timeout);
         if k + 1 < flight.len() {
@@ -159,19 +163,23 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
     // a size limit on every file the service writes (RLIMIT_FSIZE): a write past it fails with
     // EFBIG, as one on a full disk fails with ENOSPC (1 MiB: above its shared-memory segments)
     let limit = 1 << 20;
-    let service = Service::start_with(&setup, &["--record", record.to_str().unwrap()], |c| unsafe {
-        c.pre_exec(move || {
-            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
-            let rlimit = libc::rlimit {
-                rlim_cur: limit,
-                rlim_max: limit,
-            };
-            if libc::setrlimit(libc::RLIMIT_FSIZE, &rlimit) != 0 {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    });
+    let service = Service::start_with(
+        &setup,
+        &["--record", record.to_str().unwrap()],
+        |c| unsafe {
+            c.pre_exec(move || {
+                libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+                let rlimit = libc::rlimit {
+                    rlim_cur: limit,
+                    rlim_max: limit,
+                };
+                if libc::setrlimit(libc::RLIMIT_FSIZE, &rlimit) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        },
+    );
     let flight = turning_hover(3.0, 833, 0.0, 0.01);
     let answers = Sitl::open(&setup.0).fly(&flight);
     assert!(answers[1..].iter().all(|a| a.status() == Some(Status::Ok)));
@@ -199,7 +207,12 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
     };
     assert_eq!(lines("frames.csv"), written + 1);
     assert_eq!(lines("residuals.csv"), written + 1);
-    assert!(std::fs::metadata(record.join("residuals.csv")).unwrap().len() <= limit);
+    assert!(
+        std::fs::metadata(record.join("residuals.csv"))
+            .unwrap()
+            .len()
+            <= limit
+    );
     system_tests::assert_replay_reproduces(&record);
 }
 
@@ -233,7 +246,8 @@ fn a_subscriber_killed_mid_flight_costs_sitl_and_the_other_subscribers_nothing()
     // the survivor printed residuals after the other died: the last frame's among them
     let last = second.last().unwrap().frame_count.to_string();
     assert!(
-        out.lines().any(|l| l.split_whitespace().next() == Some(&last)),
+        out.lines()
+            .any(|l| l.split_whitespace().next() == Some(&last)),
         "{out}"
     );
     let report = service.stop();
@@ -244,7 +258,12 @@ fn a_subscriber_killed_mid_flight_costs_sitl_and_the_other_subscribers_nothing()
 fn stdout_of(child: &mut std::process::Child) -> String {
     use std::io::Read;
     let mut out = String::new();
-    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
     child.wait().unwrap();
     out
 }

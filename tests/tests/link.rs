@@ -88,7 +88,10 @@ fn an_answer_belongs_to_its_publish_even_when_counts_repeat() {
                 .wait(f.frame_count, 2_000_000)
                 .unwrap_or_else(|| panic!("publish {publishes} answered"));
             assert_eq!(answer.frame_count, f.frame_count);
-            assert_eq!(answer.sequence, publishes, "the answer to publish {publishes}");
+            assert_eq!(
+                answer.sequence, publishes,
+                "the answer to publish {publishes}"
+            );
             assert_eq!(
                 answer.y[0], sent.position_ned[0],
                 "frame {} copy {copy}: the answer shows what was sent",
@@ -128,7 +131,10 @@ fn a_restarted_publisher_never_takes_the_previous_runs_answers() {
         moved.position_ned[0] += 3.0;
         assert!(new.publish(&moved));
         let answer = new.wait(f.frame_count, 2_000_000).expect("answered");
-        assert_eq!((answer.sequence, answer.y[0]), (k as u64 + 2, moved.position_ned[0]));
+        assert_eq!(
+            (answer.sequence, answer.y[0]),
+            (k as u64 + 2, moved.position_ned[0])
+        );
     }
     assert!(new.stats().foreign >= 1, "{:?}", new.stats());
     service.stop();
@@ -139,7 +145,8 @@ fn one_service_per_instance_a_second_refuses_and_names_the_first() {
     let setup = Setup::new("two");
     let first = Service::start(&setup, &[]);
     let pid = first.child.0.id();
-    let second = run(&["serve", "--iceoryx-prefix", &setup.0]);
+    // (`--frames 0`: were it to start, it would stop at once rather than hang the test)
+    let second = run(&["serve", "--iceoryx-prefix", &setup.0, "--frames", "0"]);
     assert_refused(&second, "already observed by process");
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert!(
@@ -300,7 +307,11 @@ fn bad_arguments_are_refused_with_a_reason() {
         unsafe { sitl_shim_wait_residual(shim, 1, 1, &mut r) },
         SITL_SHIM_ERR_INVALID
     );
-    assert!(last_error().contains("nothing was published"), "{}", last_error());
+    assert!(
+        last_error().contains("nothing was published"),
+        "{}",
+        last_error()
+    );
     assert_eq!(unsafe { sitl_shim_publish(shim, &frame(5)) }, SITL_SHIM_OK);
     assert_eq!(
         unsafe { sitl_shim_wait_residual(shim, 4, 1, &mut r) },
@@ -319,7 +330,11 @@ fn bad_arguments_are_refused_with_a_reason() {
         unsafe { sitl_shim_stats(shim, &mut unsized_stats) },
         SITL_SHIM_ERR_INVALID
     );
-    assert!(last_error().contains("sitl_shim_stats_init"), "{}", last_error());
+    assert!(
+        last_error().contains("sitl_shim_stats_init"),
+        "{}",
+        last_error()
+    );
     let too_many = Frame {
         pwm_count: 33,
         ..frame(1)

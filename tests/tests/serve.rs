@@ -46,12 +46,7 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
             "frame {}",
             f.frame_count
         );
-        assert_eq!(
-            bits(a),
-            bits(&mine),
-            "frame {}",
-            f.frame_count
-        );
+        assert_eq!(bits(a), bits(&mine), "frame {}", f.frame_count);
         assert!(a.compute_ns > 0);
     }
     let status = |s: Status| answers.iter().filter(|a| a.status() == Some(s)).count() as u64;
@@ -189,4 +184,32 @@ fn the_report_counts_the_frames_read_on_sitls_cpu() {
             sitl_cpu = cpus[0]
         );
     }
+}
+
+#[test]
+fn watch_without_a_service_says_what_it_waits_for_and_sees_it_come() {
+    let setup = Setup::new("silent");
+    let mut watch = Reaped(
+        sitl_observer()
+            .args(["watch", "--every", "0.1", "--iceoryx-prefix", &setup.0])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    let mut stderr = BufReader::new(watch.0.stderr.take().unwrap()).lines();
+    let waiting = stderr.next().expect("a line within its silence").unwrap();
+    assert!(
+        waiting.contains("no residuals of SITL instance 0 for 2 s")
+            && waiting.contains(&format!(
+                "sitl-observer serve --instance 0 --iceoryx-prefix {}",
+                setup.0
+            )),
+        "{waiting}"
+    );
+    let service = Service::start(&setup, &[]);
+    Sitl::open(&setup.0).fly(&turning_hover(0.2, 833, 0.0, 0.01));
+    let back = stderr.next().expect("a line when residuals come").unwrap();
+    assert!(back.contains("arriving again"), "{back}");
+    service.stop();
 }

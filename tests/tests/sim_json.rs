@@ -300,7 +300,10 @@ fn datagrams_of_any_shape_never_stop_the_backend_and_are_counted_exactly() {
                 rng.fill_bytes(&mut datagram);
             }
             // a packet cut or grown by a few bytes
-            1 => datagram.resize((datagram.len() as i64 + rng.random_range(-8..8)).max(0) as usize, 7),
+            1 => datagram.resize(
+                (datagram.len() as i64 + rng.random_range(-8..8)).max(0) as usize,
+                7,
+            ),
             // one byte flipped anywhere
             2 => {
                 let at = rng.random_range(0..datagram.len());
@@ -324,11 +327,17 @@ fn datagrams_of_any_shape_never_stop_the_backend_and_are_counted_exactly() {
             sitl.send(&datagram)
         };
         let reply = reply.unwrap_or_else(|| panic!("seed {seed} case {case}: no reply"));
-        assert!(reply.starts_with(b"\n{\"timestamp\":"), "seed {seed} case {case}");
+        assert!(
+            reply.starts_with(b"\n{\"timestamp\":"),
+            "seed {seed} case {case}"
+        );
     }
     // nothing more came than one reply per good packet
     sitl.socket.set_nonblocking(true).unwrap();
-    assert!(sitl.socket.recv_from(&mut [0u8; 2048]).is_err(), "seed {seed}: a stray reply");
+    assert!(
+        sitl.socket.recv_from(&mut [0u8; 2048]).is_err(),
+        "seed {seed}: a stray reply"
+    );
     let report = backend.stop();
     assert!(
         report.contains(&format!("bad packets {bad}")),

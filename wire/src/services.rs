@@ -141,6 +141,7 @@ impl Transport {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| TransportError::Node(format!("{e:?}")))?;
+        restrict_management_files(&config.global.prefix.to_string());
         Ok(Transport { node })
     }
 
@@ -298,6 +299,33 @@ pub fn sleep_on(
     match woken {
         Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
         Err(e) => Err(TransportError::Wait(format!("{e:?}"))),
+    }
+}
+
+/// Closes the setup's global management files that this user owns to other users (mode 0600, as
+/// iceoryx2 makes its other files). iceoryx2 0.10 creates them world-writable (`*.global_mgmt` in /dev/shm, 16 bytes: the
+/// counter that node ids are drawn from), so any local user could overwrite one and make every
+/// later node of the setup fail with `UnableToGenerateUniqueNodeId`. SITL and the service run as
+/// one user (README, Who may talk to the service), so nobody else needs to write them.
+fn restrict_management_files(prefix: &str) {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let Ok(entries) = std::fs::read_dir("/dev/shm") else {
+        return;
+    };
+    let me = unsafe { libc::geteuid() };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        if !(name.starts_with(prefix) && name.ends_with(".global_mgmt")) {
+            continue;
+        }
+        if let Ok(meta) = entry.metadata() {
+            let mode = meta.permissions().mode();
+            if meta.uid() == me && mode & 0o077 != 0 {
+                let tightened = std::fs::Permissions::from_mode(mode & !0o077);
+                let _ = std::fs::set_permissions(entry.path(), tightened);
+            }
+        }
     }
 }
 

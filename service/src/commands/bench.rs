@@ -7,6 +7,9 @@
 //!   the same wait strategy and no observer: what the transport costs alone.
 //! - `udp`: a frame-sized datagram and a residual-sized answer over loopback, both sides blocking
 //!   in recv, as SIM_JSON receives; `udp_spin`: both sides polling non-blocking sockets.
+//!
+//! With `--duration`, a soak instead: `shm` alone for that long, summed up per window (a minute by
+//! default) with the service's RSS, to show that nothing is lost and nothing grows.
 
 use std::fmt::Write as _;
 use std::io::{BufRead, BufReader};
@@ -19,10 +22,10 @@ use serde_json::json;
 use service::wait::WaitStrategy;
 
 use super::Peer;
-use super::bench_peer::Measured;
+use super::bench_peer::{Measured, Report};
 
 /// Arguments of `bench`.
-#[derive(Debug, clap::Args)]
+#[derive(Debug, Clone, clap::Args)]
 pub struct Args {
     /// Frames to time per transport (after 200 untimed ones).
     #[arg(long, default_value_t = 12_000)]
@@ -40,6 +43,13 @@ pub struct Args {
     /// and the last this process may use (when there are two); `none`: the kernel's choice.
     #[arg(long, default_value = "auto", value_name = "A,B|auto|none")]
     cpus: String,
+    /// Soak: run only `shm` (through the service) this long, e.g. `10m`, `90s` (frames and
+    /// `max` rate do not apply), and sum it up per `--window`.
+    #[arg(long, value_name = "DURATION")]
+    duration: Option<String>,
+    /// A soak's window, seconds.
+    #[arg(long, value_name = "SECONDS", default_value_t = 60.0)]
+    window: f64,
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     json: bool,
@@ -63,11 +73,16 @@ impl Placement {
 }
 
 /// The service's resource use over the timed run.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Usage {
     cpu_share: f64,
+    /// RSS as the timed run started, MB.
+    rss_start_mb: f64,
+    /// RSS at its end, MB.
     rss_mb: f64,
     peak_rss_mb: f64,
+    /// RSS at the end of each soak window, MB.
+    window_rss_mb: Vec<f64>,
 }
 
 /// CPU seconds (user + system) of a process so far.
@@ -122,7 +137,7 @@ fn wait_for(stream: impl std::io::Read + Send + 'static, needle: &str) -> Result
 }
 
 /// Runs a measuring peer to its end and reads its JSON line.
-fn measure(exe: &Path, args: &[&str]) -> Result<Measured> {
+fn measure(exe: &Path, args: &[&str]) -> Result<Report> {
     let out = Command::new(exe)
         .args(args)
         .output()
@@ -173,6 +188,28 @@ impl Args {
         }
     }
 
+    /// A soak's length, if `--duration` asks for one.
+    fn soak(&self) -> Result<Option<std::time::Duration>> {
+        let Some(text) = &self.duration else {
+            return Ok(None);
+        };
+        let (number, unit) = match text.strip_suffix(['s', 'm', 'h']) {
+            Some(number) => (number, &text[number.len()..]),
+            None => (text.as_str(), "s"),
+        };
+        let scale = match unit {
+            "m" => 60.0,
+            "h" => 3600.0,
+            _ => 1.0,
+        };
+        match number.parse::<f64>() {
+            Ok(n) if n.is_finite() && n > 0.0 => {
+                Ok(Some(std::time::Duration::from_secs_f64(n * scale)))
+            }
+            _ => bail!("--duration {text}: expected a time such as 10m, 90s or 600"),
+        }
+    }
+
     /// The rate as `bench-peer` takes it (0: as fast as possible).
     fn rate_hz(&self) -> Result<f64> {
         if self.rate == "max" {
@@ -194,7 +231,7 @@ fn through_service(
     args: &Args,
     placement: Option<Placement>,
     load: &[String],
-) -> Result<(Measured, Usage)> {
+) -> Result<(Report, Usage)> {
     let prefix = format!("bench{}s_", std::process::id());
     let wait = args.wait.name();
     let cpus = Placement::flag(placement, false);
@@ -225,17 +262,49 @@ fn through_service(
     }
     let pid = service.0.id();
     let (cpu_before, started) = (cpu_seconds(pid)?, Instant::now());
+    let rss_start_mb = memory_mb(pid, "VmRSS:")?;
+    let sampler = args
+        .soak()?
+        .map(|_| RssSampler::start(pid, std::time::Duration::from_secs_f64(args.window)));
     let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
     publisher.extend(load.iter().map(String::as_str));
     let measured = measure(exe, &publisher)?;
     let usage = Usage {
         cpu_share: (cpu_seconds(pid)? - cpu_before) / started.elapsed().as_secs_f64(),
+        rss_start_mb,
         rss_mb: memory_mb(pid, "VmRSS:")?,
         peak_rss_mb: memory_mb(pid, "VmHWM:")?,
+        window_rss_mb: sampler.map_or_else(Vec::new, RssSampler::finish),
     };
     drop((watchers, service));
     wire::services::remove_setup_files(&prefix);
     Ok((measured, usage))
+}
+
+/// Reads a process's RSS once per period from a thread of its own, until finished.
+struct RssSampler {
+    stop: std::sync::mpsc::Sender<()>,
+    thread: std::thread::JoinHandle<Vec<f64>>,
+}
+
+impl RssSampler {
+    fn start(pid: u32, period: std::time::Duration) -> RssSampler {
+        let (stop, stopped) = std::sync::mpsc::channel();
+        let thread = std::thread::spawn(move || {
+            let mut samples = Vec::new();
+            while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = stopped.recv_timeout(period)
+            {
+                samples.extend(memory_mb(pid, "VmRSS:").ok());
+            }
+            samples
+        });
+        RssSampler { stop, thread }
+    }
+
+    fn finish(self) -> Vec<f64> {
+        let _ = self.stop.send(());
+        self.thread.join().unwrap_or_default()
+    }
 }
 
 fn raw_iceoryx2(
@@ -243,7 +312,7 @@ fn raw_iceoryx2(
     args: &Args,
     placement: Option<Placement>,
     load: &[String],
-) -> Result<Measured> {
+) -> Result<Report> {
     let prefix = format!("bench{}r_", std::process::id());
     let cpus = Placement::flag(placement, false);
     let mut pong = vec![
@@ -265,7 +334,7 @@ fn raw_iceoryx2(
     measured
 }
 
-fn udp(exe: &Path, spin: bool, placement: Option<Placement>, load: &[String]) -> Result<Measured> {
+fn udp(exe: &Path, spin: bool, placement: Option<Placement>, load: &[String]) -> Result<Report> {
     let cpus = Placement::flag(placement, false);
     let mut echo_args = vec!["bench-peer", "udp-echo"];
     echo_args.extend(cpus.iter().map(String::as_str));
@@ -290,6 +359,9 @@ pub fn run(args: &Args) -> Result<()> {
     let rate = args.rate_hz()?;
     let placement = args.placement()?;
     let exe: PathBuf = std::env::current_exe().context("cannot find the sitl-observer binary")?;
+    if let Some(duration) = args.soak()? {
+        return soak(&exe, args, placement, rate, duration);
+    }
     // what the SITL side of every transport is given
     let mut load = vec![
         "--frames".to_owned(),
@@ -303,10 +375,10 @@ pub fn run(args: &Args) -> Result<()> {
     let blocking = udp(&exe, false, placement, &load)?;
     let spinning = udp(&exe, true, placement, &load)?;
     let rows = [
-        ("shm", shm),
-        ("udp", blocking),
-        ("udp_spin", spinning),
-        ("iceoryx2_raw", raw),
+        ("shm", shm.total),
+        ("udp", blocking.total),
+        ("udp_spin", spinning.total),
+        ("iceoryx2_raw", raw.total),
     ];
     if args.json {
         let transports: serde_json::Map<String, serde_json::Value> = rows
@@ -318,29 +390,166 @@ pub fn run(args: &Args) -> Result<()> {
                 )
             })
             .collect();
-        let rate_hz = if rate > 0.0 {
-            json!(rate)
-        } else {
-            json!("max")
-        };
-        let out = json!({
-            "rate_hz": rate_hz,
-            "frames": args.frames,
-            "subscribers": args.subscribers,
-            "wait": args.wait.name(),
-            "cpus": placement.map(|p| json!({"sitl": p.sitl, "service": p.service})),
-            "transports": transports,
-            "service": {
-                "cpu_share": usage.cpu_share,
-                "rss_mb": usage.rss_mb,
-                "peak_rss_mb": usage.peak_rss_mb,
-            },
-        });
-        println!("{out}");
+        println!(
+            "{}",
+            summary_json(args, placement, rate, transports, &usage)
+        );
     } else {
         print!("{}", table(args, placement, &rows, &usage));
     }
     Ok(())
+}
+
+/// The JSON line's fields that every run has.
+fn summary_json(
+    args: &Args,
+    placement: Option<Placement>,
+    rate: f64,
+    transports: serde_json::Map<String, serde_json::Value>,
+    usage: &Usage,
+) -> serde_json::Value {
+    let rate_hz = if rate > 0.0 {
+        json!(rate)
+    } else {
+        json!("max")
+    };
+    json!({
+        "rate_hz": rate_hz,
+        "frames": args.frames,
+        "subscribers": args.subscribers,
+        "wait": args.wait.name(),
+        "cpus": placement.map(|p| json!({"sitl": p.sitl, "service": p.service})),
+        "transports": transports,
+        "service": {
+            "cpu_share": usage.cpu_share,
+            "rss_mb": usage.rss_mb,
+            "peak_rss_mb": usage.peak_rss_mb,
+            "rss_start_mb": usage.rss_start_mb,
+        },
+    })
+}
+
+/// `bench --duration`: the service alone at the rate for that long, per window.
+fn soak(
+    exe: &Path,
+    args: &Args,
+    placement: Option<Placement>,
+    rate: f64,
+    duration: std::time::Duration,
+) -> Result<()> {
+    if rate == 0.0 {
+        bail!("--duration needs a rate in frames per second, not `max`");
+    }
+    if !(args.window.is_finite() && args.window > 0.0) {
+        bail!(
+            "--window {} must be a positive number of seconds",
+            args.window
+        );
+    }
+    let frames = (duration.as_secs_f64() * rate).round().max(1.0) as u64;
+    let window = (args.window * rate).round().max(1.0) as u64;
+    let mut load = vec![
+        "--frames".to_owned(),
+        frames.to_string(),
+        "--rate".to_owned(),
+        rate.to_string(),
+        "--window".to_owned(),
+        window.to_string(),
+    ];
+    load.extend(Placement::flag(placement, true));
+    let (shm, usage) = through_service(exe, args, placement, &load)?;
+    let rows: Vec<(f64, &Measured, Option<f64>)> = shm
+        .windows
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            (
+                i as f64 * args.window,
+                m,
+                usage.window_rss_mb.get(i).copied(),
+            )
+        })
+        .collect();
+    if args.json {
+        let mut out = summary_json(
+            &Args {
+                frames,
+                ..args.clone()
+            },
+            placement,
+            rate,
+            [("shm".to_owned(), serde_json::to_value(shm.total)?)]
+                .into_iter()
+                .collect(),
+            &usage,
+        );
+        out["duration_s"] = json!(duration.as_secs_f64());
+        out["windows"] = rows
+            .iter()
+            .map(|(start_s, m, rss)| {
+                let mut w = serde_json::to_value(m).expect("plain numbers");
+                w["start_s"] = json!(start_s);
+                w["rss_mb"] = json!(rss);
+                w
+            })
+            .collect();
+        println!("{out}");
+        return Ok(());
+    }
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "soak: {frames} frames at {rate} Hz ({:.0} s), {} extra subscriber(s), {} wait, {}:",
+        duration.as_secs_f64(),
+        args.subscribers,
+        args.wait.name(),
+        placed(placement)
+    );
+    let _ = writeln!(
+        s,
+        "  {:<14} {:>9} {:>9} {:>9} {:>10} {:>6} {:>16} {:>15}",
+        "from s",
+        "p50 us",
+        "p99 us",
+        "p99.9 us",
+        "max us",
+        "lost",
+        "deadline misses",
+        "service RSS MB"
+    );
+    let total = ("all".to_owned(), &shm.total, Some(usage.rss_mb));
+    for (from, m, rss) in rows
+        .iter()
+        .map(|(start_s, m, rss)| (format!("{start_s:.0}"), *m, *rss))
+        .chain(std::iter::once(total))
+    {
+        let rss = rss.map_or("-".to_owned(), |r| format!("{r:.1}"));
+        let _ = writeln!(
+            s,
+            "  {:<14} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>6} {:>16} {:>15}",
+            from, m.p50_us, m.p99_us, m.p999_us, m.max_us, m.lost, m.deadline_misses, rss
+        );
+    }
+    let _ = writeln!(
+        s,
+        "service: {:.1} % of a core, RSS {:.1} MB at the start, {:.1} MB at the end (peak {:.1} MB)",
+        usage.cpu_share * 100.0,
+        usage.rss_start_mb,
+        usage.rss_mb,
+        usage.peak_rss_mb
+    );
+    print!("{s}");
+    Ok(())
+}
+
+/// Where the two sides ran, in words.
+fn placed(placement: Option<Placement>) -> String {
+    placement.map_or("placed by the kernel".to_owned(), |p| {
+        format!(
+            "SITL side on CPU {}, service side on CPU {}",
+            p.sitl, p.service
+        )
+    })
 }
 
 fn table(
@@ -350,19 +559,14 @@ fn table(
     usage: &Usage,
 ) -> String {
     let mut s = String::new();
-    let placed = placement.map_or("placed by the kernel".to_owned(), |p| {
-        format!(
-            "SITL side on CPU {}, service side on CPU {}",
-            p.sitl, p.service
-        )
-    });
     let _ = writeln!(
         s,
-        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait, {placed}:",
+        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait, {}:",
         args.frames,
         args.rate,
         args.subscribers,
-        args.wait.name()
+        args.wait.name(),
+        placed(placement)
     );
     let _ = writeln!(
         s,

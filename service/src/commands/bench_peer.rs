@@ -67,6 +67,9 @@ pub struct Load {
     /// Frames per second; 0: as fast as the answers come.
     #[arg(long)]
     pub rate: f64,
+    /// Also sum up every window of this many timed frames (0: none), for a soak's rows.
+    #[arg(long, default_value_t = 0)]
+    pub window: u64,
 }
 
 /// What one transport measured, as `bench` reports it.
@@ -86,6 +89,31 @@ pub struct Measured {
     pub deadline_misses: u64,
 }
 
+/// What a measuring peer prints: the whole run, and each window of it when asked.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    /// All timed frames.
+    #[serde(flatten)]
+    pub total: Measured,
+    /// Each `--window` frames in turn (the last may be shorter).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub windows: Vec<Measured>,
+}
+
+/// A sum-up of a timing and its lost frames.
+fn measured(timing: &Timing, lost: u64) -> Measured {
+    let q = timing.latency();
+    let us = |ns: u64| ns as f64 / 1e3;
+    Measured {
+        p50_us: us(q.p50),
+        p99_us: us(q.p99),
+        p999_us: us(q.p999),
+        max_us: us(q.max),
+        lost,
+        deadline_misses: timing.deadline_misses,
+    }
+}
+
 const WARM_UP: u64 = 200;
 
 impl Load {
@@ -100,10 +128,10 @@ impl Load {
     }
 
     /// Runs `round_trip(k)` (Some(rtt) or None for lost) for the warm-up and the timed frames, at
-    /// the rate, and sums up the timed ones.
-    fn run(&self, mut round_trip: impl FnMut(u32) -> Result<Option<Duration>>) -> Result<Measured> {
-        let mut timing = Timing::default();
-        let mut lost = 0;
+    /// the rate, and sums up the timed ones, in all and per window.
+    fn run(&self, mut round_trip: impl FnMut(u32) -> Result<Option<Duration>>) -> Result<Report> {
+        let (mut timing, mut window) = (Timing::default(), Timing::default());
+        let (mut lost, mut window_lost, mut windows) = (0, 0, Vec::new());
         let period = self.period();
         let start = Instant::now();
         for k in 1..=(WARM_UP + self.frames) {
@@ -115,22 +143,25 @@ impl Load {
                 continue;
             }
             match answer {
-                Some(rtt) => timing.record_latency(
-                    rtt.as_nanos() as u64,
-                    period.map_or(0, |p| p.as_nanos() as u64),
-                ),
-                None => lost += 1,
+                Some(rtt) => {
+                    let (rtt, deadline) = (
+                        rtt.as_nanos() as u64,
+                        period.map_or(0, |p| p.as_nanos() as u64),
+                    );
+                    timing.record_latency(rtt, deadline);
+                    window.record_latency(rtt, deadline);
+                }
+                None => (lost, window_lost) = (lost + 1, window_lost + 1),
+            }
+            let timed = k - WARM_UP;
+            if self.window > 0 && (timed % self.window == 0 || timed == self.frames) {
+                windows.push(measured(&window, window_lost));
+                (window, window_lost) = (Timing::default(), 0);
             }
         }
-        let q = timing.latency();
-        let us = |ns: u64| ns as f64 / 1e3;
-        Ok(Measured {
-            p50_us: us(q.p50),
-            p99_us: us(q.p99),
-            p999_us: us(q.p999),
-            max_us: us(q.max),
-            lost,
-            deadline_misses: timing.deadline_misses,
+        Ok(Report {
+            total: measured(&timing, lost),
+            windows,
         })
     }
 }

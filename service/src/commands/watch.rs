@@ -116,7 +116,10 @@ impl Silence {
 
     fn heard(&mut self) {
         if self.said {
-            tracing::info!("residuals of SITL instance {} are arriving again", self.instance);
+            tracing::info!(
+                "residuals of SITL instance {} are arriving again",
+                self.instance
+            );
         }
         (self.since, self.said) = (Instant::now(), false);
     }
