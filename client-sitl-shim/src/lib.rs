@@ -539,7 +539,7 @@ pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlSh
                 "sitl_shim_stats: shim and out must not be null".to_owned(),
             ));
         };
-        let size = unsafe { (out as *const SitlShimStats).cast::<u32>().read_unaligned() } as usize;
+        let size = unsafe { out.cast::<u32>().read_unaligned() } as usize;
         if size < SitlShimStats::FIRST_SIZE {
             return Err((
                 SITL_SHIM_ERR_INVALID,
@@ -554,7 +554,7 @@ pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlSh
         unsafe {
             std::ptr::copy_nonoverlapping(
                 (&stats as *const SitlShimStats).cast::<u8>(),
-                (out as *mut SitlShimStats).cast::<u8>(),
+                out.cast::<u8>(),
                 bytes,
             )
         };

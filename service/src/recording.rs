@@ -513,7 +513,7 @@ fn write_all(rx: &Receiver<(Frame, Processed)>, mut files: Files, dir: &str) -> 
     let (mut written, mut gathered) = (0, 0);
     let stopped = loop {
         let next = rx.try_recv();
-        let commit = matches!(next, Err(_)) || files.gathered() >= COMMIT_BYTES;
+        let commit = next.is_err() || files.gathered() >= COMMIT_BYTES;
         if let Ok((frame, processed)) = &next {
             if let Err(e) = files.write(frame, processed) {
                 break e;

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "sitl_shim.h"
+#include "test_frame.h"
 
 struct OptionsV1 {
     uint32_t size, instance, wait_for_residuals, reserved;
@@ -56,19 +57,6 @@ static void *against_a_guard_page(size_t size) {
     return two + page - size;
 }
 
-static SitlFrame frame(uint32_t k) {
-    SitlFrame f;
-    memset(&f, 0, sizeof f);
-    f.frame_count = k;
-    f.time_us = 1000000u + 833u * k;
-    f.pwm_count = 16;
-    for (int i = 0; i < 4; i++) f.pwm[i] = 1500;
-    f.valid = SITL_VALIDITY_POSITION | SITL_VALIDITY_VELOCITY | SITL_VALIDITY_GYRO | SITL_VALIDITY_ACCEL |
-              SITL_VALIDITY_ATTITUDE;
-    f.accel_body[2] = -9.81;
-    return f;
-}
-
 int main(int argc, char **argv) {
     if (argc != 2) {
         fprintf(stderr, "usage: old_layout PREFIX\n");
@@ -84,7 +72,7 @@ int main(int argc, char **argv) {
     SitlShim *shim = NULL;
     check(sitl_shim_open((const SitlShimOptions *)v1, &shim) == SITL_SHIM_OK, "open with first-layout options");
     for (uint32_t k = 1; shim != NULL && k <= 20; k++) {
-        SitlFrame f = frame(k);
+        SitlFrame f = test_frame(k);
         SitlResidual r;
         check(sitl_shim_publish(shim, &f) == SITL_SHIM_OK, "publish");
         check(sitl_shim_wait_residual(shim, k, 0, &r) == SITL_SHIM_OK && r.frame_count == k, "answer");

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "sitl_shim.h"
+#include "test_frame.h"
 
 int main(int argc, char **argv) {
     if (argc != 3) {
@@ -31,27 +32,25 @@ int main(int argc, char **argv) {
     }
     unsigned frames = (unsigned)strtoul(argv[2], NULL, 10);
     for (unsigned k = 1; k <= frames; k++) {
-        SitlFrame frame;
-        memset(&frame, 0, sizeof frame);
-        frame.frame_count = k;
-        frame.time_us = 1000000u + 833u * k;
-        frame.pwm_count = 16;
-        for (int i = 0; i < 4; i++) frame.pwm[i] = 1500;
-        frame.valid = SITL_VALIDITY_POSITION | SITL_VALIDITY_VELOCITY | SITL_VALIDITY_GYRO | SITL_VALIDITY_ACCEL |
-                      SITL_VALIDITY_ATTITUDE;
-        frame.position_ned[0] = (double)k;
-        frame.accel_body[2] = -9.81;
+        SitlFrame frame = test_frame(k);
         if (sitl_shim_publish(shim, &frame) != SITL_SHIM_OK) {
             fprintf(stderr, "publish %u failed: %s\n", k, sitl_shim_last_error());
             return 1;
         }
         SitlResidual residual;
         int rc = sitl_shim_wait_residual(shim, k, 0, &residual);
-        const uint32_t expected = k == 1 ? SITL_STATUS_INITIALISING : SITL_STATUS_OK;
-        if (rc != SITL_SHIM_OK || residual.frame_count != k || residual.sequence != k || residual.status != expected ||
+        /* the first frame starts the observer, or starts it again after an earlier client's run */
+        const int status_ok = k == 1 ? residual.status == SITL_STATUS_INITIALISING || residual.status == SITL_STATUS_REINITIALISED
+                                     : residual.status == SITL_STATUS_OK;
+        if (rc != SITL_SHIM_OK || residual.frame_count != k || residual.sequence != k || !status_ok ||
             residual.y[0] != (double)k) {
             fprintf(stderr, "frame %u: rc %d, answered %u\n", k, rc, residual.frame_count);
             return 1;
+        }
+        if (k == 1) {
+            /* for a test that kills this client in mid-flight, not while it starts */
+            printf("flying\n");
+            fflush(stdout);
         }
     }
     SitlShimStats stats = sitl_shim_stats_init();

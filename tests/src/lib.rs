@@ -93,7 +93,12 @@ pub fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
 
 /// Runs `sitl-observer` with `args`, checks that it succeeded, and returns its stdout.
 pub fn run_ok<S: AsRef<OsStr>>(args: &[S]) -> String {
-    let out = run(args);
+    output_ok(sitl_observer().args(args))
+}
+
+/// Runs `command` to its end, checks that it succeeded, and returns its stdout.
+pub fn output_ok(command: &mut Command) -> String {
+    let out = command.output().expect("the program runs");
     let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
     assert!(
         out.status.success(),
@@ -178,24 +183,7 @@ impl Setup {
 
     /// The files iceoryx2 (and the instance claims) keep for this setup, by path.
     pub fn files(&self) -> Vec<PathBuf> {
-        let mut found = Vec::new();
-        for dir in [
-            "/dev/shm",
-            "/tmp/iceoryx2",
-            "/tmp/iceoryx2/nodes",
-            "/tmp/iceoryx2/services",
-        ] {
-            let Ok(entries) = std::fs::read_dir(dir) else {
-                continue;
-            };
-            found.extend(
-                entries
-                    .flatten()
-                    .filter(|e| e.file_name().to_string_lossy().starts_with(&self.0))
-                    .map(|e| e.path()),
-            );
-        }
-        found
+        wire::services::setup_files(&self.0)
     }
 }
 

@@ -2,12 +2,15 @@
 //! at 1200 Hz, fifty `kill -9`s of either side, SITL restarted mid-flight, a recording that fills
 //! its disk, subscribers that never read or die, and four instances side by side.
 
+use std::io::{BufRead, BufReader};
 use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use simulator::model_flight::turning_hover;
-use system_tests::{C_FLAGS, Reaped, Service, Setup, Sitl, build_client, count, sitl_observer};
+use system_tests::{
+    C_FLAGS, Reaped, Service, Setup, Sitl, build_client, count, output_ok, sitl_observer,
+};
 use wire::{RejectReason, Status};
 
 /// SITL's frame period at 1200 Hz.
@@ -77,52 +80,42 @@ fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_wha
     assert!(sitl.stats().timeouts as usize >= stalled - 100);
 }
 
-/// Runs the C client for `frames` lockstep frames and checks that every answer came.
-fn round_trips(program: &std::path::Path, setup: &Setup, frames: &str) {
-    let out = Command::new(program)
-        .args([&setup.0, frames])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 #[test]
 fn fifty_kill_9_restarts_of_either_side_need_no_clean_up_and_leave_no_files_behind() {
     let setup = Setup::new("kill50");
     let program = build_client("roundtrip.c", "cc", &C_FLAGS);
     let mut files_after = Vec::new();
-    for cycle in 0..50 {
+    for _ in 0..50 {
         let service = Service::start(&setup, &[]);
         // a new SITL side works at once against the new service, whatever the last cycle left
-        round_trips(&program, &setup, "20");
-        // a SITL side dies in mid-flight, holding its ports and a frame in flight
-        let doomed = Reaped(
+        output_ok(Command::new(&program).args([&setup.0, "20"]));
+        // a SITL side dies in mid-flight (once its first frame was answered), holding its ports
+        // and a frame in flight
+        let mut doomed = Reaped(
             Command::new(&program)
                 .args([&setup.0, "100000000"])
-                .stdout(Stdio::null())
+                .stdout(Stdio::piped())
                 .stderr(Stdio::null())
                 .spawn()
                 .unwrap(),
         );
-        std::thread::sleep(Duration::from_millis(20));
+        let mut flying = String::new();
+        BufReader::new(doomed.0.stdout.take().unwrap())
+            .read_line(&mut flying)
+            .unwrap();
+        assert_eq!(flying.trim(), "flying");
+        std::thread::sleep(Duration::from_millis(5));
         doomed.signal(libc::SIGKILL);
         // and the service dies too
         service.signal(libc::SIGKILL);
         drop((doomed, service));
         files_after.push(setup.files().len());
-        if cycle == 0 {
-            eprintln!("files after one cycle: {:?}", setup.files());
-        }
     }
-    let (first, last) = (files_after[1], files_after[49]);
+    let (first, most) = (files_after[1], files_after[1..].iter().max().unwrap());
     assert!(
-        last <= first,
-        "iceoryx2's files grew from {first} to {last} over 48 kill -9 cycles: {files_after:?}"
+        *most <= first,
+        "iceoryx2's files grew from {first} to {most} over 48 kill -9 cycles: {files_after:?}\n{:#?}",
+        setup.files()
     );
 }
 

@@ -11,7 +11,8 @@ use iceoryx2::prelude::*;
 use simulator::model_flight::turning_hover;
 use sitl_shim::*;
 use system_tests::{
-    ARDUPILOT_CXX, C_FLAGS, Service, Setup, Sitl, assert_refused, build_client, count, run,
+    ARDUPILOT_CXX, C_FLAGS, Service, Setup, Sitl, assert_refused, build_client, count, output_ok,
+    run,
 };
 use wire::services::ServiceNames;
 use wire::{Frame, RejectReason, Residual};
@@ -56,17 +57,7 @@ fn frame(k: u32) -> Frame {
 
 /// Runs a client program with `args`; checks that it succeeded and returns its stdout.
 fn run_client(program: &std::path::Path, args: &[&str]) -> String {
-    let out = std::process::Command::new(program)
-        .args(args)
-        .output()
-        .expect("the client runs");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
+    output_ok(std::process::Command::new(program).args(args))
 }
 
 #[test]

@@ -329,10 +329,10 @@ fn restrict_management_files(prefix: &str) {
     }
 }
 
-/// Removes the files a throwaway setup under `prefix` left in iceoryx2's directories (its global
-/// management segments outlive the nodes by design). For tools and tests that create such setups;
-/// call it only when no process uses the prefix any more.
-pub fn remove_setup_files(prefix: &str) {
+/// The files a setup under `prefix` has in iceoryx2's directories (its shared memory, its nodes'
+/// and services' entries, the instance claims).
+pub fn setup_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let mut found = Vec::new();
     for dir in [
         "/dev/shm",
         "/tmp/iceoryx2",
@@ -342,16 +342,26 @@ pub fn remove_setup_files(prefix: &str) {
         let Ok(entries) = std::fs::read_dir(dir) else {
             continue;
         };
-        for entry in entries.flatten() {
-            if entry.file_name().to_string_lossy().starts_with(prefix) {
-                let path = entry.path();
-                let _ = if path.is_dir() {
-                    std::fs::remove_dir_all(&path)
-                } else {
-                    std::fs::remove_file(&path)
-                };
-            }
-        }
+        found.extend(
+            entries
+                .flatten()
+                .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+                .map(|e| e.path()),
+        );
+    }
+    found
+}
+
+/// Removes the files a throwaway setup under `prefix` left in iceoryx2's directories (its global
+/// management segments outlive the nodes by design). For tools and tests that create such setups;
+/// call it only when no process uses the prefix any more.
+pub fn remove_setup_files(prefix: &str) {
+    for path in setup_files(prefix) {
+        let _ = if path.is_dir() {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
     }
 }
 

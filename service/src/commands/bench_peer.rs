@@ -154,7 +154,7 @@ impl Load {
                 None => (lost, window_lost) = (lost + 1, window_lost + 1),
             }
             let timed = k - WARM_UP;
-            if self.window > 0 && (timed % self.window == 0 || timed == self.frames) {
+            if self.window > 0 && (timed.is_multiple_of(self.window) || timed == self.frames) {
                 windows.push(measured(&window, window_lost));
                 (window, window_lost) = (Timing::default(), 0);
             }
