@@ -323,8 +323,8 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
     let seed = fuzz_seed(19);
     let mut rng = StdRng::seed_from_u64(seed);
     let setup = Setup::new("abi");
+    // (never the default setup: a user's own SITL and service may be running in it)
     let prefixes: Vec<Option<CString>> = vec![
-        None,
         Some(CString::new(setup.0.clone()).unwrap()),
         Some(CString::new("").unwrap()),
         Some(CString::new("a/b").unwrap()),

@@ -330,8 +330,10 @@ fn restrict_management_files(prefix: &str) {
 }
 
 /// The files a setup under `prefix` has in iceoryx2's directories (its shared memory, its nodes'
-/// and services' entries, the instance claims).
+/// and services' entries, the instance claims), and the directories of its nodes' details (named
+/// by node id, with the setup's files inside).
 pub fn setup_files(prefix: &str) -> Vec<std::path::PathBuf> {
+    let ours = |entry: &std::fs::DirEntry| entry.file_name().to_string_lossy().starts_with(prefix);
     let mut found = Vec::new();
     for dir in [
         "/dev/shm",
@@ -345,7 +347,12 @@ pub fn setup_files(prefix: &str) -> Vec<std::path::PathBuf> {
         found.extend(
             entries
                 .flatten()
-                .filter(|e| e.file_name().to_string_lossy().starts_with(prefix))
+                .filter(|e| {
+                    ours(e)
+                        || (dir.ends_with("nodes")
+                            && std::fs::read_dir(e.path())
+                                .is_ok_and(|inside| inside.flatten().any(|f| ours(&f))))
+                })
                 .map(|e| e.path()),
         );
     }
