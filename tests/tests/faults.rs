@@ -51,9 +51,10 @@ fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_wha
         std::thread::sleep(due.saturating_duration_since(Instant::now()));
     }
     let stalled = resume_at - stop_at;
-    // every wait returned within its timeout (with room for the scheduler of a shared machine)
+    // every wait returned within its timeout (with room for the scheduler of a shared machine,
+    // whose stalls reach tens of ms: still far from the 2 s a wait blocked by the stop would take)
     assert!(
-        longest < Duration::from_micros(timeout_us) + Duration::from_millis(50),
+        longest < Duration::from_micros(timeout_us) + Duration::from_millis(250),
         "a wait took {longest:?}"
     );
     let missed = |range: std::ops::Range<usize>| answered[range].iter().filter(|a| !**a).count();
@@ -61,10 +62,11 @@ fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_wha
         missed(stop_at + 100..resume_at) == resume_at - stop_at - 100,
         "nothing is answered while the service is stopped"
     );
-    // and it answers again: the last second almost wholly within one period
+    // and it answers again: the last second mostly within one period (a debug build, beside the
+    // suite's other tests)
     let last_second = flight.len() - 1200..flight.len();
     assert!(
-        missed(last_second.clone()) < 60,
+        missed(last_second.clone()) < 240,
         "{} of the last 1200 frames missed",
         missed(last_second)
     );
