@@ -283,10 +283,8 @@ impl<R: BufRead> Iterator for FramesReader<R> {
     }
 }
 
-/// One file of a recording, grown in whole rows: writes gather in memory until [`commit`], which
-/// writes them, or else cuts the file back to what the last commit left.
-///
-/// [`commit`]: RowFile::commit
+/// One file of a recording, grown in whole rows: writes gather in memory until
+/// [`RowFile::commit`] writes them; [`Files::commit`] cuts every file back when one fails.
 struct RowFile {
     file: File,
     rows: Vec<u8>,
@@ -302,12 +300,9 @@ impl RowFile {
         })
     }
 
-    /// Writes the gathered rows; on failure the file keeps only what earlier commits wrote.
+    /// Writes the gathered rows.
     fn commit(&mut self) -> io::Result<()> {
-        if let Err(e) = self.file.write_all(&self.rows) {
-            self.cut_back(self.committed);
-            return Err(e);
-        }
+        self.file.write_all(&self.rows)?;
         self.committed += self.rows.len() as u64;
         self.rows.clear();
         Ok(())

@@ -132,7 +132,7 @@ pub fn new_link_id() -> u64 {
         random
     } else {
         // no random bytes: the time and the pid still differ between any two links in practice
-        crate::clock::monotonic_ns() ^ (u64::from(std::process::id()) << 40) | 1
+        (crate::clock::monotonic_ns() ^ (u64::from(std::process::id()) << 40)) | 1
     }
 }
 

@@ -303,9 +303,9 @@ pub fn sleep_on(
 }
 
 /// Closes the setup's global management files that this user owns to other users (mode 0600, as
-/// iceoryx2 makes its other files). iceoryx2 0.10 creates them world-writable (`*.global_mgmt` in /dev/shm, 16 bytes: the
-/// counter that node ids are drawn from), so any local user could overwrite one and make every
-/// later node of the setup fail with `UnableToGenerateUniqueNodeId`. SITL and the service run as
+/// iceoryx2 makes its other files). iceoryx2 0.10 creates them world-writable (`*.global_mgmt` in
+/// /dev/shm, 16 bytes: the counter that node ids are drawn from), so any local user could
+/// overwrite one and make every later node of the setup fail with `UnableToGenerateUniqueNodeId`. SITL and the service run as
 /// one user (README, Who may talk to the service), so nobody else needs to write them.
 fn restrict_management_files(prefix: &str) {
     use std::os::unix::fs::{MetadataExt, PermissionsExt};

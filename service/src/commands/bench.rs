@@ -25,7 +25,7 @@ use super::Peer;
 use super::bench_peer::{Measured, Report};
 
 /// Arguments of `bench`.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, clap::Args)]
 pub struct Args {
     /// Frames to time per transport (after 200 untimed ones).
     #[arg(long, default_value_t = 12_000)]
@@ -225,12 +225,14 @@ impl Args {
     }
 }
 
-/// The service with K watchers, and the publisher: the `shm` row and the service's usage.
+/// The service with K watchers, and the publisher: the `shm` row and the service's usage, its RSS
+/// also read every `rss_every` (a soak's windows).
 fn through_service(
     exe: &Path,
     args: &Args,
     placement: Option<Placement>,
     load: &[String],
+    rss_every: Option<std::time::Duration>,
 ) -> Result<(Report, Usage)> {
     let prefix = format!("bench{}s_", std::process::id());
     let wait = args.wait.name();
@@ -263,9 +265,7 @@ fn through_service(
     let pid = service.0.id();
     let (cpu_before, started) = (cpu_seconds(pid)?, Instant::now());
     let rss_start_mb = memory_mb(pid, "VmRSS:")?;
-    let sampler = args
-        .soak()?
-        .map(|_| RssSampler::start(pid, std::time::Duration::from_secs_f64(args.window)));
+    let sampler = rss_every.map(|period| RssSampler::start(pid, period));
     let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
     publisher.extend(load.iter().map(String::as_str));
     let measured = measure(exe, &publisher)?;
@@ -370,7 +370,7 @@ pub fn run(args: &Args) -> Result<()> {
         rate.to_string(),
     ];
     load.extend(Placement::flag(placement, true));
-    let (shm, usage) = through_service(&exe, args, placement, &load)?;
+    let (shm, usage) = through_service(&exe, args, placement, &load, None)?;
     let raw = raw_iceoryx2(&exe, args, placement, &load)?;
     let blocking = udp(&exe, false, placement, &load)?;
     let spinning = udp(&exe, true, placement, &load)?;
@@ -392,7 +392,7 @@ pub fn run(args: &Args) -> Result<()> {
             .collect();
         println!(
             "{}",
-            summary_json(args, placement, rate, transports, &usage)
+            summary_json(args, args.frames, placement, rate, transports, &usage)
         );
     } else {
         print!("{}", table(args, placement, &rows, &usage));
@@ -400,9 +400,10 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The JSON line's fields that every run has.
+/// The JSON line's fields that every run has (`frames`: those timed per transport).
 fn summary_json(
     args: &Args,
+    frames: u64,
     placement: Option<Placement>,
     rate: f64,
     transports: serde_json::Map<String, serde_json::Value>,
@@ -415,7 +416,7 @@ fn summary_json(
     };
     json!({
         "rate_hz": rate_hz,
-        "frames": args.frames,
+        "frames": frames,
         "subscribers": args.subscribers,
         "wait": args.wait.name(),
         "cpus": placement.map(|p| json!({"sitl": p.sitl, "service": p.service})),
@@ -457,7 +458,8 @@ fn soak(
         window.to_string(),
     ];
     load.extend(Placement::flag(placement, true));
-    let (shm, usage) = through_service(exe, args, placement, &load)?;
+    let every = std::time::Duration::from_secs_f64(args.window);
+    let (shm, usage) = through_service(exe, args, placement, &load, Some(every))?;
     let rows: Vec<(f64, &Measured, Option<f64>)> = shm
         .windows
         .iter()
@@ -472,10 +474,8 @@ fn soak(
         .collect();
     if args.json {
         let mut out = summary_json(
-            &Args {
-                frames,
-                ..args.clone()
-            },
+            args,
+            frames,
             placement,
             rate,
             [("shm".to_owned(), serde_json::to_value(shm.total)?)]
