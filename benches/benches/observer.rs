@@ -10,8 +10,9 @@ use faer::{Mat, c64};
 use observer::config::Config;
 use observer::design::Design;
 use observer::discrete::discretise;
-use observer::model::{StateVector, hover_input};
+use observer::model::{StateVector, hover_input, hover_state};
 use observer::observer::Observer;
+use observer::output::outputs;
 use observer::place::place;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
@@ -77,7 +78,8 @@ fn observer_step(bencher: Bencher) {
     let design = Design::new(&Config::default()).unwrap();
     let ue = hover_input(&design.params);
     let mut obs = Observer::new(&design);
-    let (y, _) = frame_inputs();
+    let (x, _) = frame_inputs();
+    let y = outputs(&design.params, &(hover_state([0.0; 3], 0.0) + x), &ue);
     let mut time = 0u64;
     obs.step(time, &ue, &y).unwrap();
     bencher.bench_local(|| {

@@ -1,7 +1,8 @@
 //! The service's cost per frame and per re-linearisation. Run with
 //! `cargo bench -p benchmarks --bench service`.
 //!
-//! - `frame_pipeline`: validate, map PWM, step the observer, fill the residual;
+//! - `frame_pipeline`: validate, map PWM, step the observer, fill the residual, measuring the 16
+//!   sensor channels (the default) or the report's 12 true states;
 //! - `frame_whole`: that, plus the timing histograms and the residual's publish and wake-up over
 //!   iceoryx2 (to one subscriber), i.e. everything `serve` does per frame but receive;
 //! - `relinearise`: placing H at a new yaw and recomputing the discretisations in use (1 or 4
@@ -14,7 +15,7 @@ use observer::observer::Observer;
 use service::pipeline::Pipeline;
 use service::settings::Settings;
 use service::timing::Timing;
-use wire::frame::VALID_TRUE_STATE;
+use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE, gps_status};
 use wire::services::ServiceNames;
 use wire::{Frame, Transport};
 
@@ -23,20 +24,31 @@ fn main() {
     divan::main();
 }
 
-/// A hover frame at 1200 Hz; `next` advances it by one frame.
+/// A hover frame at 1200 Hz, the true state and the sensors; `next` advances it by one frame.
 struct Frames(Frame);
 
 impl Frames {
     fn new() -> Frames {
+        let (position, velocity) = ([1.0, -2.0, -100.0], [0.1, 0.05, -0.02]);
+        let (gyro, attitude) = ([0.01, -0.02, 0.005], [0.02, -0.01, 0.1]);
+        let accel = [0.01, -0.02, -9.8];
         let mut f = Frame {
             frame_count: 1,
             time_us: 1_000_000,
             pwm_count: 16,
-            valid: VALID_TRUE_STATE,
-            position_ned: [1.0, -2.0, -100.0],
-            velocity_ned: [0.1, 0.05, -0.02],
-            gyro: [0.01, -0.02, 0.005],
-            attitude: [0.02, -0.01, 0.1],
+            valid: VALID_TRUE_STATE | VALID_SENSORS,
+            position_ned: position,
+            velocity_ned: velocity,
+            gyro,
+            accel_body: accel,
+            attitude,
+            imu_gyro: [gyro; 2],
+            imu_accel: [accel; 2],
+            gps_position_ned: position,
+            gps_velocity_ned: velocity,
+            gps_status: gps_status::FIX_3D,
+            baro_altitude: 100.0,
+            ahrs_attitude: attitude,
             ..Frame::EMPTY
         };
         f.pwm[..4].copy_from_slice(&[1540, 1545, 1538, 1542]);
@@ -51,9 +63,13 @@ impl Frames {
     }
 }
 
-/// A pipeline that has taken a few frames of `frames` (its frame period is cached).
-fn pipeline(frames: &mut Frames) -> Pipeline {
-    let settings = Settings::from_toml_str("[observer]\nrelinearise_yaw_deg = 0\n").unwrap();
+/// A pipeline measuring the `measured` preset that has taken a few frames of `frames` (its frame
+/// period is cached).
+fn pipeline(frames: &mut Frames, measured: &str) -> Pipeline {
+    let settings = Settings::from_toml_str(&format!(
+        "[observer]\nrelinearise_yaw_deg = 0\nmeasured = \"{measured}\"\n"
+    ))
+    .unwrap();
     let mut p = Pipeline::new(&settings).unwrap();
     for _ in 0..3 {
         p.process(frames.next());
@@ -61,11 +77,15 @@ fn pipeline(frames: &mut Frames) -> Pipeline {
     p
 }
 
-#[divan::bench(sample_count = 1000, sample_size = 100)]
-fn frame_pipeline(bencher: Bencher) {
+#[divan::bench(sample_count = 1000, sample_size = 100, args = ["sensors", "truth"])]
+fn frame_pipeline(bencher: Bencher, measured: &str) {
     let mut frames = Frames::new();
-    let mut p = pipeline(&mut frames);
-    bencher.bench_local(|| black_box(p.process(black_box(frames.next()))));
+    let mut p = pipeline(&mut frames, measured);
+    bencher.bench_local(|| {
+        let out = p.process(black_box(frames.next()));
+        debug_assert_eq!(out.residual.status(), Some(wire::Status::Ok));
+        black_box(out)
+    });
 }
 
 #[divan::bench(sample_count = 1000, sample_size = 100)]
@@ -78,7 +98,7 @@ fn frame_whole(bencher: Bencher) {
     let subscriber = transport.residual_subscriber(0).unwrap();
     let _listener = transport.listener(&names.residuals_ready).unwrap();
     let mut frames = Frames::new();
-    let mut p = pipeline(&mut frames);
+    let mut p = pipeline(&mut frames, "sensors");
     let mut timing = Timing::default();
     let mut k = 0u32;
     bencher.bench_local(|| {
@@ -110,7 +130,7 @@ fn relinearise(bencher: Bencher, periods: u64) {
     let mut observer = Observer::new(&Design::new(&config).unwrap());
     let (u, y) = (
         Design::new(&config).unwrap().hover_input(),
-        observer::model::StateVector::zeros(),
+        observer::output::OutputVector::zeros(),
     );
     let mut t = 1_000_000;
     for k in 0..=periods {

@@ -159,27 +159,42 @@ pub fn fixed_size_rhs<'a>(
 pub struct ReportRhs {
     a: DMatrix<f64>,
     b: DMatrix<f64>,
+    c: DMatrix<f64>,
+    d: DMatrix<f64>,
     h: DMatrix<f64>,
     du: DVector<f64>,
     dy: DVector<f64>,
 }
 
 impl ReportRhs {
-    /// From the design's A, B and H (full measurement) and the frame's held du and dy.
+    /// From the design's A, B, H and the measured rows of C and D, and the frame's held du and
+    /// dy (the measured channels in the design's order).
     pub fn new(design: &Design, w: &Drive) -> Self {
+        let rows: Vec<usize> = design.measured.iter().map(|c| c.index()).collect();
+        let p = rows.len();
         let a = DMatrix::from_fn(N_STATES, N_STATES, |i, j| design.a[(i, j)]);
         let b = DMatrix::from_fn(N_STATES, N_INPUTS, |i, j| design.b[(i, j)]);
-        let hp = design.h_padded();
-        let h = DMatrix::from_fn(N_STATES, N_STATES, |i, j| hp[(i, j)]);
+        let c = DMatrix::from_fn(p, N_STATES, |k, j| design.c[(rows[k], j)]);
+        let d = DMatrix::from_fn(p, N_INPUTS, |k, j| design.d[(rows[k], j)]);
+        let h = DMatrix::from_fn(N_STATES, p, |i, k| design.h[(i, k)]);
         let du = DVector::from_fn(N_INPUTS, |i, _| w[i]);
-        let dy = DVector::from_fn(N_STATES, |i, _| w[N_INPUTS + i]);
-        ReportRhs { a, b, h, du, dy }
+        let dy = DVector::from_fn(p, |k, _| w[N_INPUTS + k]);
+        ReportRhs {
+            a,
+            b,
+            c,
+            d,
+            h,
+            du,
+            dy,
+        }
     }
 
     /// Evaluates the right-hand side, allocating as uBLAS temporaries do.
     pub fn eval(&self, x: &StateVector) -> StateVector {
         let xd = DVector::from_column_slice(x.as_slice());
-        let d = &self.a * &xd + &self.b * &self.du + &self.h * (&self.dy - &xd);
+        let innovation = &self.dy - &self.c * &xd - &self.d * &self.du;
+        let d = &self.a * &xd + &self.b * &self.du + &self.h * innovation;
         StateVector::from_column_slice(d.as_slice())
     }
 }

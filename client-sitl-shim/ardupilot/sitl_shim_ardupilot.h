@@ -1,15 +1,19 @@
-// sitl_shim_ardupilot.h: fills a SitlFrame from SIM_JSON's Aircraft members and publishes it.
+// sitl_shim_ardupilot.h: fills a SitlFrame from SIM_JSON's Aircraft members and from what the
+// autopilot's own sensor libraries read, and publishes it.
 //
 // Header-only, C++11, no exceptions: include it in libraries/SITL/SIM_JSON.cpp and call it from
 // JSON::update() as client-sitl-shim/ardupilot/README.md shows. It needs no ArduPilot header: the
-// vector and matrix types are template parameters (ArduPilot's Vector3 has public x, y, z; its
-// Matrix3 has to_euler(float*, float*, float*)).
+// types are template parameters (ArduPilot's Vector3 has public x, y, z; its Matrix3 has
+// to_euler(float*, float*, float*); the sensor libraries are passed as AP::ins(), AP::baro(),
+// AP::gps(), AP::ahrs(), and the origin as a Location).
 #pragma once
 
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include <type_traits>
 
 #include "sitl_shim.h"
 
@@ -42,6 +46,59 @@ inline void fill_frame(SitlFrame &frame, uint32_t instance, uint32_t frame_count
     frame.attitude[2] = yaw;
     frame.valid = SITL_VALIDITY_POSITION | SITL_VALIDITY_VELOCITY | SITL_VALIDITY_GYRO | SITL_VALIDITY_ACCEL |
                   SITL_VALIDITY_ATTITUDE;
+}
+
+// ArduPilot's AP_GPS::GPS_OK_FIX_3D: the least fix the frame's GPS group stands for.
+const int GPS_FIX_3D = 3;
+
+template <typename Vector3>
+inline void copy3(double *out, const Vector3 &v) {
+    out[0] = double(v.x);
+    out[1] = double(v.y);
+    out[2] = double(v.z);
+}
+
+// What the autopilot's libraries read this loop, faults included (SIM_ACC*_BIAS, SIM_GYR*_RND,
+// SIM_GPS1_GLTCH_*, SIM_BARO_DRIFT), into the frame's sensor groups, each marked valid only when
+// its library has it: both IMUs (get_gyro(i), get_accel(i)), the GPS fix as NED metres from
+// `origin` with its velocity and status, the barometric altitude, the AHRS attitude, and the
+// EKF's innovation test ratios (get_variances). Call it after fill_frame.
+template <typename Ins, typename Baro, typename Gps, typename Ahrs, typename Location>
+inline void fill_sensors(SitlFrame &frame, const Ins &ins, const Baro &baro, const Gps &gps, const Ahrs &ahrs,
+                         const Location &origin) {
+    for (uint8_t i = 0; i < 2; i++) {
+        if (i < ins.get_gyro_count() && i < ins.get_accel_count()) {
+            copy3(frame.imu_gyro[i], ins.get_gyro(i));
+            copy3(frame.imu_accel[i], ins.get_accel(i));
+            frame.valid |= i == 0 ? SITL_VALIDITY_IMU1 : SITL_VALIDITY_IMU2;
+        }
+    }
+    frame.gps_status = uint32_t(gps.status());
+    if (int(gps.status()) >= GPS_FIX_3D) {
+        copy3(frame.gps_position_ned, origin.get_distance_NED_double(gps.location()));
+        copy3(frame.gps_velocity_ned, gps.velocity());
+        frame.valid |= SITL_VALIDITY_GPS;
+    }
+    if (baro.healthy()) {
+        frame.baro_altitude = double(baro.get_altitude());
+        frame.valid |= SITL_VALIDITY_BARO;
+    }
+    frame.ahrs_attitude[0] = double(ahrs.get_roll_rad());
+    frame.ahrs_attitude[1] = double(ahrs.get_pitch_rad());
+    frame.ahrs_attitude[2] = double(ahrs.get_yaw_rad());
+    frame.valid |= SITL_VALIDITY_AHRS;
+    float vel = 0.0f, pos = 0.0f, hgt = 0.0f, tas = 0.0f;
+    // get_variances takes ArduPilot's Vector3f: the type the IMU's accessors return
+    typename std::decay<decltype(ins.get_gyro(0))>::type mag;
+    mag.x = mag.y = mag.z = 0.0f;
+    if (ahrs.get_variances(vel, pos, hgt, mag, tas)) {
+        frame.ekf_velocity_ratio = vel;
+        frame.ekf_position_ratio = pos;
+        frame.ekf_height_ratio = hgt;
+        copy3(frame.ekf_magnetometer_ratio, mag);
+        frame.ekf_airspeed_ratio = tas;
+        frame.valid |= SITL_VALIDITY_EKF;
+    }
 }
 
 // The process's link to the observer: opened on first use, for SITL instance $SITL_SHIM_INSTANCE

@@ -133,6 +133,10 @@ enum SitlRejectReason
    * The frame repeats the previous frame's `frame_count` (published twice).
    */
   SITL_REJECT_REASON_REPEATED = 7,
+  /**
+   * A measured channel's sensor group is not marked valid in the frame (no GPS fix yet, say).
+   */
+  SITL_REJECT_REASON_SENSOR_MISSING = 8,
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -143,7 +147,8 @@ typedef uint32_t SitlRejectReason;
 #endif // __cplusplus
 
 /**
- * The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`.
+ * The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`. The first five are
+ * the true state (SIM_JSON's `Aircraft`); the rest are what the autopilot reads.
  */
 enum SitlValidity
 #if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
@@ -151,33 +156,49 @@ enum SitlValidity
 #endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
  {
   /**
-   * `position_ned` holds a value.
+   * `position_ned` holds the true position.
    */
   SITL_VALIDITY_POSITION = (1 << 0),
   /**
-   * `velocity_ned` holds a value.
+   * `velocity_ned` holds the true velocity.
    */
   SITL_VALIDITY_VELOCITY = (1 << 1),
   /**
-   * `gyro` holds a value.
+   * `gyro` holds the true body rates.
    */
   SITL_VALIDITY_GYRO = (1 << 2),
   /**
-   * `accel_body` holds a value.
+   * `accel_body` holds the true specific force.
    */
   SITL_VALIDITY_ACCEL = (1 << 3),
   /**
-   * `attitude` holds a value.
+   * `attitude` holds the true attitude.
    */
   SITL_VALIDITY_ATTITUDE = (1 << 4),
   /**
-   * `gps_position_ned` and `gps_velocity_ned` hold a fix.
+   * `gps_position_ned` and `gps_velocity_ned` hold a 3D fix (`gps_status` says which kind).
    */
   SITL_VALIDITY_GPS = (1 << 5),
   /**
    * `baro_altitude` holds a reading.
    */
   SITL_VALIDITY_BARO = (1 << 6),
+  /**
+   * `imu_gyro[0]` and `imu_accel[0]` hold the primary IMU's readings.
+   */
+  SITL_VALIDITY_IMU1 = (1 << 7),
+  /**
+   * `imu_gyro[1]` and `imu_accel[1]` hold the second IMU's readings.
+   */
+  SITL_VALIDITY_IMU2 = (1 << 8),
+  /**
+   * `ahrs_attitude` holds the autopilot's attitude estimate.
+   */
+  SITL_VALIDITY_AHRS = (1 << 9),
+  /**
+   * The `ekf_*_ratio` fields hold the autopilot estimator's innovation test ratios.
+   */
+  SITL_VALIDITY_EKF = (1 << 10),
 };
 #ifndef __cplusplus
 #if __STDC_VERSION__ >= 202311L
@@ -264,37 +285,77 @@ typedef struct SitlFrame {
    */
   uint32_t valid;
   /**
-   * Position, NED, m from the origin (`Aircraft::position`).
+   * True position, NED, m from the origin (`Aircraft::position`).
    */
   double position_ned[3];
   /**
-   * Velocity, NED, m/s (`Aircraft::velocity_ef`).
+   * True velocity, NED, m/s (`Aircraft::velocity_ef`).
    */
   double velocity_ned[3];
   /**
-   * Angular rate, body FRD, rad/s (`Aircraft::gyro`).
+   * True angular rate, body FRD, rad/s (`Aircraft::gyro`).
    */
   double gyro[3];
   /**
-   * Specific force, body FRD, m/s^2 (`Aircraft::accel_body`; about [0, 0, -9.81] at rest).
+   * True specific force, body FRD, m/s^2 (`Aircraft::accel_body`; about [0, 0, -9.81] at rest).
    */
   double accel_body[3];
   /**
-   * Roll, pitch, yaw (ZYX Euler angles of the body-to-earth rotation), rad.
+   * True roll, pitch, yaw (ZYX Euler angles of the body-to-earth rotation), rad.
    */
   double attitude[3];
   /**
-   * Position the GPS reports, NED, m from the origin.
+   * Angular rate each IMU reads, body FRD, rad/s (`AP::ins().get_gyro(i)`; faults included).
+   */
+  double imu_gyro[2][3];
+  /**
+   * Specific force each IMU reads, body FRD, m/s^2 (`AP::ins().get_accel(i)`).
+   */
+  double imu_accel[2][3];
+  /**
+   * Position the GPS reports, NED, m from the origin (`AP::gps().location()`).
    */
   double gps_position_ned[3];
   /**
-   * Velocity the GPS reports, NED, m/s.
+   * Velocity the GPS reports, NED, m/s (`AP::gps().velocity()`).
    */
   double gps_velocity_ned[3];
   /**
-   * Barometric altitude, m above the origin (up positive).
+   * Barometric altitude, m above the origin, up positive (`AP::baro().get_altitude()`).
    */
   double baro_altitude;
+  /**
+   * The autopilot's attitude estimate: roll, pitch, yaw, rad (`AP::ahrs()`).
+   */
+  double ahrs_attitude[3];
+  /**
+   * The estimator's velocity innovation test ratio (0 consistent, 1 the gate).
+   */
+  double ekf_velocity_ratio;
+  /**
+   * The estimator's horizontal position innovation test ratio.
+   */
+  double ekf_position_ratio;
+  /**
+   * The estimator's height innovation test ratio.
+   */
+  double ekf_height_ratio;
+  /**
+   * The estimator's magnetometer innovation test ratio per axis.
+   */
+  double ekf_magnetometer_ratio[3];
+  /**
+   * The estimator's airspeed innovation test ratio (0 without an airspeed sensor).
+   */
+  double ekf_airspeed_ratio;
+  /**
+   * The GPS's fix kind (`AP::gps().status()`, see [`gps_status`]).
+   */
+  uint32_t gps_status;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
 } SitlFrame;
 
 /**
@@ -334,13 +395,14 @@ typedef struct SitlResidual {
    */
   double xhat[12];
   /**
-   * Measurement y in state order (NaN where a state is not measured).
+   * Measurement y per output channel ([`OUTPUTS`] order; NaN where a channel is not measured).
    */
-  double y[12];
+  double y[28];
   /**
-   * Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
+   * Residual `C xhat + D du - dy` per output channel, angles wrapped (NaN where not measured):
+   * what the model expected the channel to read, minus what it read.
    */
-  double r[12];
+  double r[28];
   /**
    * The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
    */
@@ -473,19 +535,25 @@ void sitl_shim_close(struct SitlShim *shim);
 #else
 #define SITL_SHIM_STATIC_ASSERT(cond, msg) _Static_assert(cond, msg)
 #endif
-SITL_SHIM_STATIC_ASSERT(sizeof(SitlFrame) == 264, "SitlFrame is 264 bytes");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlFrame) == 448, "SitlFrame is 448 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, time_us) == 8, "SitlFrame.time_us at 8");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, pwm) == 16, "SitlFrame.pwm at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, pwm_count) == 80, "SitlFrame.pwm_count at 80");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, position_ned) == 88, "SitlFrame.position_ned at 88");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, attitude) == 184, "SitlFrame.attitude at 184");
-SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, baro_altitude) == 256, "SitlFrame.baro_altitude at 256");
-SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 344, "SitlResidual is 344 bytes");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, imu_gyro) == 208, "SitlFrame.imu_gyro at 208");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, gps_position_ned) == 304, "SitlFrame.gps_position_ned at 304");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, baro_altitude) == 352, "SitlFrame.baro_altitude at 352");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, ahrs_attitude) == 360, "SitlFrame.ahrs_attitude at 360");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, ekf_velocity_ratio) == 384, "SitlFrame.ekf_velocity_ratio at 384");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, gps_status) == 440, "SitlFrame.gps_status at 440");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 600, "SitlResidual is 600 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, status) == 16, "SitlResidual.status at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, compute_ns) == 32, "SitlResidual.compute_ns at 32");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, xhat) == 40, "SitlResidual.xhat at 40");
-SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 232, "SitlResidual.r at 232");
-SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 336, "SitlResidual.sequence at 336");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, y) == 136, "SitlResidual.y at 136");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 360, "SitlResidual.r at 360");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 592, "SitlResidual.sequence at 592");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimOptions, timeout_us) == 16, "SitlShimOptions.timeout_us at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimStats, published) == 8, "SitlShimStats.published at 8");
 

@@ -1,14 +1,14 @@
-//! Configuration of the observer: the vehicle, the poles, the measured channels and psi0.
+//! Configuration of the observer: the vehicle, the poles, the measured output channels and psi0.
 //!
-//! Every key has a default (the report's values), so an empty file is a valid configuration;
-//! an unknown key or a bad value is an error that names it.
+//! Every key has a default (the report's values, measuring the sensors), so an empty file is a
+//! valid configuration; an unknown key or a bad value is an error that names it.
 
 use faer::c64;
 use serde::{Deserialize, Serialize};
 
+use crate::output::{N_OUTPUTS, Output};
 use crate::params::{Params, ParamsError};
 use crate::place::Method;
-use crate::state::{Channel, N_STATES};
 
 /// A pole: a real number, or `[re, im]` for one member of a complex pair.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -36,8 +36,11 @@ impl Pole {
 pub struct ObserverSettings {
     /// Eigenvalues of A - H C, one per state (1/s).
     pub poles: Vec<Pole>,
-    /// The states the sensors measure (the rows of C), in any order.
-    pub measured: Vec<Channel>,
+    /// The output channels the observer takes (the rows of C and D), in any order: a list of
+    /// channel names, or a preset, `"sensors"` (the default: what the autopilot reads) or
+    /// `"truth"` (the 12 true states, as the report measured them).
+    #[serde(with = "measured_channels")]
+    pub measured: Vec<Output>,
     /// Yaw of the linearisation point, rad.
     pub psi0: f64,
     /// Eigenvector choice of the pole placement.
@@ -51,7 +54,7 @@ impl Default for ObserverSettings {
     fn default() -> Self {
         ObserverSettings {
             poles: (12..=23).rev().map(|p| Pole::Real(-(p as f64))).collect(),
-            measured: Channel::ALL.to_vec(),
+            measured: Output::SENSORS.to_vec(),
             psi0: 0.0,
             method: Method::TitsYang,
             relinearise_yaw_deg: 10.0,
@@ -79,11 +82,23 @@ pub enum ConfigError {
     #[error(transparent)]
     Vehicle(#[from] ParamsError),
     /// No channel is measured.
-    #[error("observer.measured is empty: at least one state must be measured")]
+    #[error("observer.measured is empty: at least one channel must be measured")]
     NothingMeasured,
     /// A channel is listed twice.
     #[error("observer.measured lists `{0}` twice")]
-    DuplicateChannel(Channel),
+    DuplicateChannel(Output),
+    /// A pole is not in the open left half-plane: the estimation error would not decay.
+    #[error(
+        "observer.poles[{index}] = {re}{im} is not in the left half-plane: the estimation error would grow instead of decaying (every pole needs a negative real part)",
+        re = pole.re,
+        im = if pole.im == 0.0 { String::new() } else { format!(" {:+}i", pole.im) }
+    )]
+    UnstablePole {
+        /// 0-based position in the list.
+        index: usize,
+        /// The pole.
+        pole: c64,
+    },
     /// psi0 is not finite.
     #[error("observer.psi0 = {0} is not finite")]
     NonFinitePsi0(f64),
@@ -107,11 +122,19 @@ impl Config {
         if measured.is_empty() {
             return Err(ConfigError::NothingMeasured);
         }
-        let mut seen = [false; N_STATES];
+        let mut seen = [false; N_OUTPUTS];
         for c in measured {
             if std::mem::replace(&mut seen[c.index()], true) {
                 return Err(ConfigError::DuplicateChannel(*c));
             }
+        }
+        if let Some((index, pole)) = self
+            .poles()
+            .into_iter()
+            .enumerate()
+            .find(|(_, p)| p.re >= 0.0)
+        {
+            return Err(ConfigError::UnstablePole { index, pole });
         }
         if !self.observer.psi0.is_finite() {
             return Err(ConfigError::NonFinitePsi0(self.observer.psi0));
@@ -126,6 +149,41 @@ impl Config {
     /// The poles as complex numbers.
     pub fn poles(&self) -> Vec<c64> {
         self.observer.poles.iter().map(|p| p.value()).collect()
+    }
+}
+
+/// `observer.measured` in TOML: a preset name or a list of channel names.
+mod measured_channels {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    use crate::output::Output;
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Written {
+        Preset(String),
+        List(Vec<String>),
+    }
+
+    pub fn serialize<S: Serializer>(channels: &[Output], s: S) -> Result<S::Ok, S::Error> {
+        channels.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Output>, D::Error> {
+        use serde::de::Error;
+        match Written::deserialize(d).map_err(|_| {
+            D::Error::custom("expected a preset (\"sensors\" or \"truth\") or a list of channel names")
+        })? {
+            Written::Preset(name) => Output::preset(&name).map(<[Output]>::to_vec).ok_or_else(|| {
+                D::Error::custom(format!(
+                    "unknown preset `{name}` (\"sensors\" or \"truth\", or a list of channel names)"
+                ))
+            }),
+            Written::List(names) => names
+                .iter()
+                .map(|n| n.parse::<Output>().map_err(D::Error::custom))
+                .collect(),
+        }
     }
 }
 
@@ -159,18 +217,24 @@ mod tests {
         assert_eq!(c, Config::default());
         assert_eq!(c.poles()[0], c64::new(-23.0, 0.0));
         assert_eq!(c.poles()[11], c64::new(-12.0, 0.0));
-        assert_eq!(c.observer.measured.len(), 12);
+        assert_eq!(c.observer.measured, Output::SENSORS);
     }
 
     #[test]
     fn keys_parse_and_errors_name_the_key() {
         let c = Config::from_toml_str(
-            "[vehicle]\nmass = 2.0\nframe = \"quad-plus\"\n[observer]\npoles = [-1, [-2, 3], [-2, -3]]\nmeasured = [\"n\", \"yaw\"]\nmethod = \"knv0\"\n",
+            "[vehicle]\nmass = 2.0\nframe = \"quad-plus\"\n[observer]\npoles = [-1, [-2, 3], [-2, -3]]\nmeasured = [\"n\", \"ahrs_yaw\"]\nmethod = \"knv0\"\n",
         )
         .unwrap();
         assert_eq!(c.vehicle.mass, 2.0);
         assert_eq!(c.poles()[1], c64::new(-2.0, 3.0));
-        assert_eq!(c.observer.measured, vec![Channel::N, Channel::Yaw]);
+        assert_eq!(c.observer.measured, vec![Output::N, Output::AhrsYaw]);
+        let truth = Config::from_toml_str("[observer]\nmeasured = \"truth\"\n").unwrap();
+        assert_eq!(truth.observer.measured, Output::TRUTH);
+        let err = Config::from_toml_str("[observer]\nmeasured = \"all\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown preset `all`"), "{err}");
 
         let err = Config::from_toml_str("[vehicle]\nmas = 2.0\n")
             .unwrap_err()
@@ -185,7 +249,14 @@ mod tests {
             .to_string();
         assert!(err.contains("mass"), "{err}");
         let err = Config::from_toml_str("[observer]\nmeasured = [\"n\", \"n\"]\n").unwrap_err();
-        assert_eq!(err, ConfigError::DuplicateChannel(Channel::N));
+        assert_eq!(err, ConfigError::DuplicateChannel(Output::N));
+        let unstable =
+            "[observer]\npoles = [-23, -22, -21, -20, -19, -18, -17, -16, -15, -14, -13, 0.5]\n";
+        let err = Config::from_toml_str(unstable).unwrap_err().to_string();
+        assert!(
+            err.contains("observer.poles[11] = 0.5 is not in the left half-plane"),
+            "{err}"
+        );
         assert_eq!(
             Config::from_toml_str("[observer]\nmeasured = []\n").unwrap_err(),
             ConfigError::NothingMeasured

@@ -1,8 +1,11 @@
 //! The exact zero-order-hold discretisation of the continuous observer, cached per frame period.
 //!
-//! With u and y held over a frame, `d/dt xhat = F xhat + G w` (F = A - H C, G = [B, H], w = [du, dy])
-//! is linear time-invariant, so over dt
-//! `exp([[F, G], [0, 0]] dt) = [[Ad, Gd], [0, I]]` gives `xhat+ = Ad xhat + Gd w` exactly.
+//! With u and y held over a frame, `d/dt xhat = F xhat + G w` (F = A - H C, G = [B - H D, H],
+//! w = [du, dy]) is linear time-invariant, so over dt `xhat+ = Ad xhat + Gd w` exactly, with
+//! `Ad = exp(F dt)` and `Gd = Phi G`, `Phi = int_0^dt exp(F s) ds`. Both come from one exponential
+//! of the 24 x 24 `[[F, I], [0, 0]] dt` (whose upper blocks are `Ad` and `Phi`; Van Loan, "Computing
+//! integrals involving the matrix exponential", IEEE TAC 23(3), 1978), whatever the number of
+//! output channels.
 //! Frame times are whole microseconds, so the periods a run sees are few (SITL at 1200 Hz
 //! alternates 833 and 834 us): each is computed once and kept in a small cache.
 
@@ -10,15 +13,16 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::expm::expm;
 use crate::model::{StateMatrix, StateVector};
+use crate::output::N_OUTPUTS;
 use crate::state::{N_INPUTS, N_STATES};
 
-/// Width of the held input w = [du (4), dy padded to the 12 states].
-pub const DRIVE: usize = N_INPUTS + N_STATES;
-/// Size of the augmented system `[[F, G], [0, 0]]`.
+/// Width of the held input w = [du (4), dy of the measured channels (at most 28)].
+pub const DRIVE: usize = N_INPUTS + N_OUTPUTS;
+/// Width of a frame's update `[Ad, Gd]`.
 pub const AUGMENTED: usize = N_STATES + DRIVE;
 
-/// The input matrix G = [B, H] of the continuous observer, H padded with zero columns for the
-/// channels that are not measured.
+/// The input matrix G = [B - H D, H] of the continuous observer: H's columns are the measured
+/// channels in their order, then zero columns up to every channel.
 pub type DriveMatrix = SMatrix<f64, N_STATES, DRIVE>;
 
 /// The held input w = [du, dy] of one frame.
@@ -32,18 +36,21 @@ pub struct Discretisation {
     /// `[Ad, Gd]`: the state transition exp(F dt) beside the held-input gain (the integral of
     /// exp(F s) G over the period), so that a frame is one product with `[xhat; w]`.
     pub update: SMatrix<f64, N_STATES, AUGMENTED>,
+    /// Columns of `update` that are not all zero: the state's and the inputs' and measured
+    /// channels' (the rest multiply nothing).
+    pub used: usize,
 }
 
 impl Discretisation {
-    /// `Ad xhat + Gd w`, as one product with `[xhat; w]`: column by column into a 12-wide
-    /// accumulator that stays in registers.
+    /// `Ad xhat + Gd w`, as one product with `[xhat; w]` over the columns in use: column by column
+    /// into a 12-wide accumulator that stays in registers.
     pub fn advance(&self, xhat: &StateVector, w: &DriveVector) -> StateVector {
         let mut z = [0.0; AUGMENTED];
         z[..N_STATES].copy_from_slice(xhat.as_slice());
         z[N_STATES..].copy_from_slice(w.as_slice());
         let columns: &[[f64; N_STATES]; AUGMENTED] = &self.update.data.0;
         let mut acc = [0.0; N_STATES];
-        for (column, zj) in columns.iter().zip(z) {
+        for (column, zj) in columns[..self.used].iter().zip(z) {
             for i in 0..N_STATES {
                 acc[i] += column[i] * zj;
             }
@@ -55,15 +62,34 @@ impl Discretisation {
 /// Discretises `(F, G)` over `dt_us` microseconds; None if the matrices are not finite.
 pub fn discretise(f: &StateMatrix, g: &DriveMatrix, dt_us: u64) -> Option<Discretisation> {
     let dt = dt_us as f64 * 1e-6;
-    let mut m = SMatrix::<f64, AUGMENTED, AUGMENTED>::zeros();
+    let mut m = SMatrix::<f64, { 2 * N_STATES }, { 2 * N_STATES }>::zeros();
     m.fixed_view_mut::<N_STATES, N_STATES>(0, 0)
         .copy_from(&(f * dt));
-    m.fixed_view_mut::<N_STATES, DRIVE>(0, N_STATES)
-        .copy_from(&(g * dt));
+    m.fixed_view_mut::<N_STATES, N_STATES>(0, N_STATES)
+        .fill_with_identity();
+    m.fixed_view_mut::<N_STATES, N_STATES>(0, N_STATES)
+        .scale_mut(dt);
+    if !g.iter().all(|v| v.is_finite()) {
+        return None;
+    }
     let e = expm(&m)?;
+    let phi = e.fixed_view::<N_STATES, N_STATES>(0, N_STATES);
+    let mut update = SMatrix::<f64, N_STATES, AUGMENTED>::zeros();
+    update
+        .fixed_view_mut::<N_STATES, N_STATES>(0, 0)
+        .copy_from(&e.fixed_view::<N_STATES, N_STATES>(0, 0));
+    update
+        .fixed_view_mut::<N_STATES, DRIVE>(0, N_STATES)
+        .copy_from(&(phi * g));
+    let used = N_STATES
+        + (0..DRIVE)
+            .rev()
+            .find(|&j| g.column(j).iter().any(|v| *v != 0.0))
+            .map_or(0, |j| j + 1);
     Some(Discretisation {
         dt_us,
-        update: e.fixed_view::<N_STATES, AUGMENTED>(0, 0).into_owned(),
+        update,
+        used,
     })
 }
 
@@ -92,6 +118,7 @@ impl DiscretisationCache {
         let empty = Discretisation {
             dt_us: 0,
             update: SMatrix::zeros(),
+            used: 0,
         };
         DiscretisationCache {
             f,

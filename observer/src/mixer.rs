@@ -1,7 +1,9 @@
 //! From motor PWM to the virtual inputs `[uf, up, uq, ur]`.
 //!
-//! `cmd_i = clamp((pwm_i - pwm_min) / (pwm_max - pwm_min), 0, 1)`, `w_i^2 = cmd_i w_max^2`,
-//! `T_i = KT w_i^2`, `Q_i = KQ w_i^2`. A motor at arm bearing `b` (from the nose, towards the right)
+//! `cmd_i = clamp((pwm_i - pwm_min) / (pwm_max - pwm_min), 0, 1)`,
+//! `w_i^2 = ((1 - e) cmd_i + e cmd_i^2) w_max^2` with e the thrust expo (ArduPilot's
+//! MOT_THST_EXPO; 0 in the report, where `w_i^2 = cmd_i w_max^2`), `T_i = KT w_i^2`,
+//! `Q_i = KQ w_i^2`. A motor at arm bearing `b` (from the nose, towards the right)
 //! sits at body `(l cos b, l sin b)`; thrust along body -z gives roll torque `-y T` and pitch torque
 //! `x T`; a CCW propeller's drag turns the body clockwise seen from above, positive yaw in NED.
 
@@ -41,6 +43,7 @@ pub struct Mixer {
     /// Rows uf, up, uq, ur; column i maps `w_i^2` of motor i.
     factors: [[f64; 4]; 4],
     max_speed_sq: f64,
+    expo: f64,
 }
 
 impl Mixer {
@@ -65,6 +68,7 @@ impl Mixer {
             pwm_span: params.pwm_max - params.pwm_min,
             factors,
             max_speed_sq: w_max * w_max,
+            expo: params.thrust_expo,
         }
     }
 
@@ -89,7 +93,7 @@ impl Mixer {
                 return Err(PwmError::Undriven { motor: i + 1 });
             }
             let cmd = ((value - self.pwm_min) / self.pwm_span).clamp(0.0, 1.0);
-            let speed_sq = cmd * self.max_speed_sq;
+            let speed_sq = ((1.0 - self.expo) * cmd + self.expo * cmd * cmd) * self.max_speed_sq;
             for (row, factor) in self.factors.iter().enumerate() {
                 u[row] += factor[i] * speed_sq;
             }
@@ -99,7 +103,14 @@ impl Mixer {
 
     /// The PWM that, on all four motors, gives a total thrust `thrust` (N) with no torque.
     pub fn uniform_pwm_for_thrust(&self, thrust: f64) -> f64 {
-        let cmd = thrust / (4.0 * self.factors[0][0] * self.max_speed_sq);
+        let share = thrust / (4.0 * self.factors[0][0] * self.max_speed_sq);
+        // solve (1 - e) cmd + e cmd^2 = share for cmd in [0, 1]
+        let e = self.expo;
+        let cmd = if e == 0.0 {
+            share
+        } else {
+            ((e - 1.0) + ((1.0 - e).powi(2) + 4.0 * e * share).sqrt()) / (2.0 * e)
+        };
         self.pwm_min + cmd * self.pwm_span
     }
 }
@@ -177,13 +188,35 @@ mod tests {
     }
 
     #[test]
-    fn hover_pwm_gives_weight_and_no_torque() {
-        let p = Params::default();
+    fn hover_pwm_gives_weight_and_no_torque_at_any_thrust_expo() {
+        for expo in [0.0, 0.65, 1.0] {
+            let p = Params {
+                thrust_expo: expo,
+                ..Params::default()
+            };
+            let mixer = Mixer::new(&p);
+            let pwm = mixer.uniform_pwm_for_thrust(p.mass * p.gravity);
+            let u = mixer.virtual_input(&[pwm; 4]).unwrap();
+            assert!((u[0] - p.mass * p.gravity).abs() < 1e-12, "expo {expo}");
+            assert!(u.rows(1, 3).amax() < 1e-15);
+        }
+        // expo 1: the rotor speed is linear in the command, so half command is a quarter thrust
+        let p = Params {
+            thrust_expo: 1.0,
+            ..Params::default()
+        };
         let mixer = Mixer::new(&p);
-        let pwm = mixer.uniform_pwm_for_thrust(p.mass * p.gravity);
-        let u = mixer.virtual_input(&[pwm; 4]).unwrap();
-        assert!((u[0] - p.mass * p.gravity).abs() < 1e-12);
-        assert!(u.rows(1, 3).amax() < 1e-15);
+        let full = mixer.virtual_input(&[2000.0; 4]).unwrap()[0];
+        let half = mixer.virtual_input(&[1500.0; 4]).unwrap()[0];
+        assert!((half / full - 0.25).abs() < 1e-15);
+        assert!(
+            Params {
+                thrust_expo: 1.5,
+                ..p
+            }
+            .validate()
+            .is_err()
+        );
     }
 
     #[test]

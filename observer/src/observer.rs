@@ -1,19 +1,108 @@
 //! The per-frame Luenberger observer and its residual.
 //!
-//! `d/dt xhat = A xhat + B du + H (dy - C xhat)`, `x = xe + xhat`, with `du = u - ue`,
-//! `dy = y - C xe`. Frame k's input and measurement are held over `(t_{k-1}, t_k]` (the report's
-//! convention), and the update over that interval is exact (see [`crate::discrete`]). The first
-//! frame fixes the equilibrium `xe` (its position, zero velocity and rates, level, yaw psi0) and
-//! starts the estimate at the measurement. The residual is `r = C xhat - dy`, yaw wrapped to
-//! [-pi, pi); the yaw measurement is taken on the branch nearest the estimate, so a turn through
-//! +-pi is seen as the small step it is.
+//! `d/dt xhat = A xhat + B du + H (dy - C xhat - D du)`, `x = xe + xhat`, with `du = u - ue`,
+//! `dy = y - h(xe, ue)` over the measured output channels ([`crate::output`]). Frame k's input and
+//! measurement are held over `(t_{k-1}, t_k]` (the report's convention), and the update over that
+//! interval is exact (see [`crate::discrete`]). The first frame fixes the equilibrium `xe` (level,
+//! at rest, yaw psi0, at the position the channels give) and starts the estimate at the least-
+//! squares fit of the measurement. The residual is `r = C xhat + D du - dy`: what the model
+//! expected each channel to read minus what it read, angles wrapped to [-pi, pi); an angle
+//! measurement is taken on the branch nearest its prediction, so a turn through +-pi is seen as
+//! the small step it is.
+
+use nalgebra::SMatrix;
 
 use crate::design::Design;
 use crate::discrete::{DiscretisationCache, DriveVector};
 use crate::model::{InputVector, StateVector, hover_state};
+use crate::output::{FeedthroughMatrix, N_OUTPUTS, Output, OutputMatrix, OutputVector, outputs};
+use crate::params::Params;
 use crate::state::{Channel, N_INPUTS, N_STATES, wrap_angle};
 
 const YAW: usize = Channel::Yaw.index();
+
+/// The least-squares fit of a state deviation to the measured channels (the pseudo-inverse of
+/// the measured rows of C).
+type Fit = SMatrix<f64, N_STATES, N_OUTPUTS>;
+
+/// Width of `[xhat; du]`, what a channel's expected value is linear in.
+const ROW: usize = N_STATES + N_INPUTS;
+
+/// One measured channel's rows of C and D, as their non-zero entries over `[xhat; du]`: the output
+/// model's rows are nearly all one or two entries, so a frame reads a few numbers per channel
+/// rather than 16.
+#[derive(Debug, Clone, Copy)]
+struct SparseRow {
+    channel: usize,
+    angle: bool,
+    len: usize,
+    index: [usize; ROW],
+    value: [f64; ROW],
+}
+
+impl SparseRow {
+    fn new(channel: usize, c: &OutputMatrix, d: &FeedthroughMatrix) -> SparseRow {
+        let mut row = SparseRow {
+            channel,
+            angle: Output::ALL[channel].is_angle(),
+            len: 0,
+            index: [0; ROW],
+            value: [0.0; ROW],
+        };
+        for j in 0..ROW {
+            let v = if j < N_STATES {
+                c[(channel, j)]
+            } else {
+                d[(channel, j - N_STATES)]
+            };
+            if v != 0.0 {
+                (row.index[row.len], row.value[row.len]) = (j, v);
+                row.len += 1;
+            }
+        }
+        row
+    }
+
+    /// `(C xhat + D du)` of this channel, from `z = [xhat; du]`.
+    fn expected(&self, z: &[f64; ROW]) -> f64 {
+        (0..self.len)
+            .map(|k| self.value[k] * z[self.index[k]])
+            .sum()
+    }
+}
+
+/// The measured channels' sparse rows, in the design's order (H's columns).
+#[derive(Debug, Clone)]
+struct Rows {
+    rows: [SparseRow; N_OUTPUTS],
+    count: usize,
+}
+
+impl Rows {
+    fn new(design: &Design) -> Rows {
+        let empty = SparseRow::new(0, &OutputMatrix::zeros(), &FeedthroughMatrix::zeros());
+        let mut rows = [empty; N_OUTPUTS];
+        for (k, c) in design.measured.iter().enumerate() {
+            rows[k] = SparseRow::new(c.index(), &design.c, &design.d);
+        }
+        Rows {
+            rows,
+            count: design.measured.len(),
+        }
+    }
+
+    fn measured(&self) -> &[SparseRow] {
+        &self.rows[..self.count]
+    }
+}
+
+/// `[xhat; du]`.
+fn stacked(xhat: &StateVector, du: &InputVector) -> [f64; ROW] {
+    let mut z = [0.0; ROW];
+    z[..N_STATES].copy_from_slice(xhat.as_slice());
+    z[N_STATES..].copy_from_slice(du.as_slice());
+    z
+}
 
 /// Why a frame was not taken; the observer's state is unchanged.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -22,7 +111,7 @@ pub enum StepError {
     #[error("measured {channel} is not finite ({value})")]
     NonFiniteMeasurement {
         /// The channel.
-        channel: Channel,
+        channel: Output,
         /// Its value.
         value: f64,
     },
@@ -49,20 +138,27 @@ pub enum StepError {
 pub struct Estimate {
     /// Estimated state `xe + xhat`, yaw wrapped.
     pub state: StateVector,
-    /// The measurement y in state order (NaN where a channel is not measured).
-    pub measurement: StateVector,
-    /// Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
-    pub residual: StateVector,
+    /// The measurement y per output channel (NaN where a channel is not measured).
+    pub measurement: OutputVector,
+    /// Residual `C xhat + D du - dy` per output channel, angles wrapped (NaN where not measured).
+    pub residual: OutputVector,
 }
 
 /// The running observer of one vehicle.
 #[derive(Debug, Clone)]
 pub struct Observer {
-    mask: [bool; N_STATES],
+    mask: [bool; N_OUTPUTS],
+    params: Params,
     psi0: f64,
     ue: InputVector,
+    c: OutputMatrix,
+    d: FeedthroughMatrix,
+    rows: Rows,
+    fit: Fit,
     cache: DiscretisationCache,
     xe: StateVector,
+    /// `h(xe, ue)`: what the channels read at the equilibrium.
+    ye: OutputVector,
     xhat: StateVector,
     last_time_us: Option<u64>,
 }
@@ -71,12 +167,19 @@ impl Observer {
     /// An observer of the design, waiting for its first frame.
     pub fn new(design: &Design) -> Self {
         let (f, g) = design.continuous();
+        let mask = design.measured_mask();
         Observer {
-            mask: design.measured_mask(),
+            mask,
+            params: design.params.clone(),
             psi0: design.psi0,
             ue: design.hover_input(),
+            c: design.c,
+            d: design.d,
+            rows: Rows::new(design),
+            fit: fit(&design.c, &mask),
             cache: DiscretisationCache::new(f, g),
             xe: StateVector::zeros(),
+            ye: OutputVector::zeros(),
             xhat: StateVector::zeros(),
             last_time_us: None,
         }
@@ -115,7 +218,12 @@ impl Observer {
         self.cache.switch_to(f, g);
         let state_yaw = self.xe[YAW] + self.xhat[YAW];
         self.psi0 = design.psi0;
+        self.c = design.c;
+        self.d = design.d;
+        self.rows = Rows::new(design);
+        self.fit = fit(&self.c, &self.mask);
         self.xe[YAW] = design.psi0;
+        self.ye = outputs(&self.params, &self.xe, &self.ue);
         self.xhat[YAW] = wrap_angle(state_yaw - design.psi0);
     }
 
@@ -124,18 +232,18 @@ impl Observer {
         self.cache.computed()
     }
 
-    /// Takes one frame: virtual input `u` and measurement `y` (state order; unmeasured channels
-    /// are ignored) at `time_us`. Never allocates.
+    /// Takes one frame: virtual input `u` and measurement `y` (every output channel; those not
+    /// measured are ignored) at `time_us`. Never allocates.
     pub fn step(
         &mut self,
         time_us: u64,
         u: &InputVector,
-        y: &StateVector,
+        y: &OutputVector,
     ) -> Result<Estimate, StepError> {
         for (i, &value) in y.iter().enumerate() {
             if self.mask[i] && !value.is_finite() {
                 return Err(StepError::NonFiniteMeasurement {
-                    channel: Channel::ALL[i],
+                    channel: Output::ALL[i],
                     value,
                 });
             }
@@ -146,13 +254,13 @@ impl Observer {
                 value: u[index],
             });
         }
-        let dy = match self.last_time_us {
+        let du = u - self.ue;
+        // dy of the measured channels, in their order (the drive's order)
+        let mut dy = [0.0; N_OUTPUTS];
+        match self.last_time_us {
             None => {
-                let position = [0, 1, 2].map(|i| if self.mask[i] { y[i] } else { 0.0 });
-                self.xe = hover_state(position, self.psi0);
-                let dy = self.deviation(y);
-                self.xhat = dy;
-                dy
+                self.start(y, &(self.d * du));
+                self.deviation(y, &stacked(&self.xhat, &du), &mut dy);
             }
             Some(previous_us) => {
                 if time_us <= previous_us {
@@ -161,8 +269,7 @@ impl Observer {
                         current_us: time_us,
                     });
                 }
-                let dy = self.deviation(y);
-                let du = u - self.ue;
+                self.deviation(y, &stacked(&self.xhat, &du), &mut dy);
                 let w = DriveVector::from_fn(|i, _| {
                     if i < N_INPUTS {
                         du[i]
@@ -174,16 +281,20 @@ impl Observer {
                 self.xhat = d.advance(&self.xhat, &w);
                 // yaw enters nothing but itself and its innovation: a whole turn changes nothing
                 self.xhat[YAW] = wrap_angle(self.xhat[YAW]);
-                dy
             }
-        };
+        }
         self.last_time_us = Some(time_us);
 
         let state = self.estimate().expect("a frame was just taken");
-        let nan = StateVector::repeat(f64::NAN);
-        let measurement = measured_or(&self.mask, y, &nan);
-        let mut residual = measured_or(&self.mask, &(self.xhat - dy), &nan);
-        residual[YAW] = wrap_angle(residual[YAW]);
+        let z = stacked(&self.xhat, &du);
+        let mut measurement = OutputVector::repeat(f64::NAN);
+        let mut residual = OutputVector::repeat(f64::NAN);
+        for (row, dy) in self.rows.measured().iter().zip(dy) {
+            let i = row.channel;
+            measurement[i] = y[i];
+            let r = row.expected(&z) - dy;
+            residual[i] = if row.angle { wrap_angle(r) } else { r };
+        }
         Ok(Estimate {
             state,
             measurement,
@@ -191,23 +302,53 @@ impl Observer {
         })
     }
 
-    /// `dy = y - C xe` in state order (zero where not measured), with the yaw measurement taken on
-    /// the branch nearest the current estimate.
-    fn deviation(&self, y: &StateVector) -> StateVector {
-        let mut dy = measured_or(&self.mask, &(y - self.xe), &StateVector::zeros());
-        if self.mask[YAW] {
-            let estimate = if self.last_time_us.is_some() {
-                self.xhat[YAW]
+    /// The first frame: the equilibrium at the position the channels give, and the estimate at
+    /// the least-squares fit of what they read.
+    fn start(&mut self, y: &OutputVector, feedthrough: &OutputVector) {
+        self.xe = hover_state([0.0; 3], self.psi0);
+        self.ye = outputs(&self.params, &self.xe, &self.ue);
+        let target = OutputVector::from_fn(|i, _| {
+            if !self.mask[i] {
+                return 0.0;
+            }
+            let v = y[i] - self.ye[i] - feedthrough[i];
+            if Output::ALL[i].is_angle() {
+                wrap_angle(v)
             } else {
-                0.0
+                v
+            }
+        });
+        let mut z = self.fit * target;
+        self.xe = hover_state([z[0], z[1], z[2]], self.psi0);
+        self.ye = outputs(&self.params, &self.xe, &self.ue);
+        z.fixed_rows_mut::<3>(0).fill(0.0);
+        self.xhat = z;
+    }
+
+    /// `dy = y - h(xe, ue)` of the measured channels into `dy`, in their order, each angle taken
+    /// on the branch nearest its prediction from `z = [xhat; du]`.
+    fn deviation(&self, y: &OutputVector, z: &[f64; ROW], dy: &mut [f64; N_OUTPUTS]) {
+        for (row, dy) in self.rows.measured().iter().zip(dy.iter_mut()) {
+            let i = row.channel;
+            *dy = if row.angle {
+                let predicted = row.expected(z);
+                predicted + wrap_angle(y[i] - self.ye[i] - predicted)
+            } else {
+                y[i] - self.ye[i]
             };
-            dy[YAW] = estimate + wrap_angle(y[YAW] - self.psi0 - estimate);
         }
-        dy
     }
 }
 
-/// The measured channels of `y`, and `fallback` elsewhere.
-fn measured_or(mask: &[bool; N_STATES], y: &StateVector, fallback: &StateVector) -> StateVector {
-    StateVector::from_fn(|i, _| if mask[i] { y[i] } else { fallback[i] })
+/// The pseudo-inverse of the measured rows of C (the others zero), computed on the stack.
+fn fit(c: &OutputMatrix, mask: &[bool; N_OUTPUTS]) -> Fit {
+    let mut measured = *c;
+    for (i, &m) in mask.iter().enumerate() {
+        if !m {
+            measured.row_mut(i).fill(0.0);
+        }
+    }
+    measured
+        .pseudo_inverse(1e-9)
+        .expect("the tolerance is not negative")
 }

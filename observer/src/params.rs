@@ -78,6 +78,10 @@ pub struct Params {
     pub pwm_min: f64,
     /// PWM giving full command, us.
     pub pwm_max: f64,
+    /// How the rotor's thrust follows the command, as ArduPilot's MOT_THST_EXPO: `w^2 / w_max^2 =
+    /// (1 - expo) cmd + expo cmd^2`; 0 (the report's) makes `w^2` linear in the command, 1 makes
+    /// `w` linear in it.
+    pub thrust_expo: f64,
     /// Linear translational drag kt, N/(m/s) (0 in the report).
     pub linear_drag: f64,
     /// Linear rotational drag kr, N m/(rad/s) (0 in the report).
@@ -98,6 +102,7 @@ impl Default for Params {
             max_rpm: 6396.667,
             pwm_min: 1000.0,
             pwm_max: 2000.0,
+            thrust_expo: 0.0,
             linear_drag: 0.0,
             angular_drag: 0.0,
             frame: FrameLayout::QuadX,
@@ -156,6 +161,13 @@ impl Params {
                     why: "must be finite and non-negative",
                 });
             }
+        }
+        if !(0.0..=1.0).contains(&self.thrust_expo) {
+            return Err(ParamsError {
+                name: "thrust_expo",
+                value: self.thrust_expo,
+                why: "must be in [0, 1] (MOT_THST_EXPO)",
+            });
         }
         if !self.pwm_min.is_finite() || self.pwm_min < 0.0 {
             return Err(ParamsError {

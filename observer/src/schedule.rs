@@ -8,8 +8,9 @@
 
 use crate::config::Config;
 use crate::design::{Design, DesignError};
-use crate::model::{InputVector, StateVector};
+use crate::model::InputVector;
 use crate::observer::{Estimate, Observer, StepError};
+use crate::output::OutputVector;
 use crate::state::{Channel, wrap_angle};
 
 /// An observer that follows the yaw with its linearisation point.
@@ -75,7 +76,7 @@ impl YawScheduled {
         &mut self,
         time_us: u64,
         u: &InputVector,
-        y: &StateVector,
+        y: &OutputVector,
     ) -> Result<Estimate, StepError> {
         let estimate = self.observer.step(time_us, u, y)?;
         let yaw = estimate.state[Channel::Yaw.index()];

@@ -2,7 +2,6 @@
 
 use std::f64::consts::PI;
 use std::fmt;
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -98,22 +97,6 @@ impl fmt::Display for Channel {
     }
 }
 
-/// A channel name that is not one of the 12 states.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown state channel {0:?} (expected one of n e d vn ve vd p q r roll pitch yaw)")]
-pub struct UnknownChannel(pub String);
-
-impl FromStr for Channel {
-    type Err = UnknownChannel;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Channel::ALL
-            .into_iter()
-            .find(|c| c.name() == s)
-            .ok_or_else(|| UnknownChannel(s.to_owned()))
-    }
-}
-
 /// Wraps an angle to [-pi, pi).
 pub fn wrap_angle(angle: f64) -> f64 {
     if (-PI..PI).contains(&angle) {
@@ -135,12 +118,10 @@ mod tests {
     use super::*;
 
     #[test]
-    fn names_round_trip_in_state_order() {
+    fn channels_are_in_state_order() {
         for (i, c) in Channel::ALL.into_iter().enumerate() {
             assert_eq!(c.index(), i);
-            assert_eq!(c.name().parse::<Channel>().unwrap(), c);
         }
-        assert!("yaw_rate".parse::<Channel>().is_err());
     }
 
     #[test]

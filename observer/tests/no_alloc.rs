@@ -3,15 +3,15 @@
 use observer::config::Config;
 use observer::design::Design;
 use observer::mixer::Mixer;
-use observer::model::StateVector;
 use observer::observer::Observer;
+use observer::output::OutputVector;
 
 #[test]
 fn observer_step_and_pwm_mapping_do_not_allocate() {
     let design = Design::new(&Config::default()).unwrap();
     let mixer = Mixer::new(&design.params);
     let mut obs = Observer::new(&design);
-    let mut y = StateVector::zeros();
+    let mut y = OutputVector::zeros();
     let mut time = 0u64;
     // counts this thread's allocations only: the test harness's own threads are not the frame path
     let allocations = allocation_counter::measure(|| {

@@ -1,118 +1,135 @@
-//! Where each measured state comes from in a frame (`[measurement]` in the configuration).
+//! What each output channel reads in a frame: the groups of what the autopilot reads (primary
+//! IMU, GPS, barometer, attitude estimate), or the true state as the report measured it.
 //!
-//! SITL's frames carry the true state (SIM_JSON's `Aircraft` members), before SITL's sensor
-//! faults, so an ArduPilot run observes the state and sees a fault only through the flight it
-//! causes. Frames that also carry the GPS fix and the barometer (the built-in simulator's) can
-//! have position, velocity and altitude measured from those sensors instead, as the autopilot
-//! sees them: then a GPS glitch or a baro drift enters the measurement itself.
+//! SITL's frames carry both: the shim fills the true state from SIM_JSON's `Aircraft` and the
+//! sensor groups from ArduPilot's own sensor libraries, so the configuration chooses what the
+//! observer takes (`[observer] measured`) and the frame is the same either way.
 
-use observer::model::StateVector;
-use serde::{Deserialize, Serialize};
+use observer::output::{N_OUTPUTS, Output, OutputVector};
 use wire::Frame;
 use wire::frame::{
-    VALID_ATTITUDE, VALID_BARO, VALID_GPS, VALID_GYRO, VALID_POSITION, VALID_VELOCITY,
+    VALID_AHRS, VALID_ATTITUDE, VALID_BARO, VALID_GPS, VALID_GYRO, VALID_IMU1, VALID_POSITION,
+    VALID_VELOCITY,
 };
 
-/// A source of north-east position or of velocity.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Source {
-    /// The frame's true state.
-    #[default]
-    State,
-    /// The frame's GPS fix.
-    Gps,
-}
-
-/// A source of the down position.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AltitudeSource {
-    /// The frame's true state.
-    #[default]
-    State,
-    /// The frame's GPS fix.
-    Gps,
-    /// The barometer: d = -altitude.
-    Baro,
-}
-
-/// The sources of the measurement.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct Sources {
-    /// North and east position.
-    pub position: Source,
-    /// Velocity, all three axes.
-    pub velocity: Source,
-    /// Down position.
-    pub altitude: AltitudeSource,
-}
-
-impl Sources {
-    /// The frame's measurement in state order; NaN where the source is not marked valid.
-    pub fn measure(&self, frame: &Frame) -> StateVector {
-        let valid = |bit: u32| frame.valid & bit != 0;
-        let group = |bit: u32, v: [f64; 3]| if valid(bit) { v } else { [f64::NAN; 3] };
-        let gps_position = group(VALID_GPS, frame.gps_position_ned);
-        let [n, e, state_d] = match self.position {
-            Source::State => group(VALID_POSITION, frame.position_ned),
-            Source::Gps => gps_position,
-        };
-        let d = match self.altitude {
-            AltitudeSource::State if self.position == Source::State => state_d,
-            AltitudeSource::State => group(VALID_POSITION, frame.position_ned)[2],
-            AltitudeSource::Gps => gps_position[2],
-            AltitudeSource::Baro if valid(VALID_BARO) => -frame.baro_altitude,
-            AltitudeSource::Baro => f64::NAN,
-        };
-        let [vn, ve, vd] = match self.velocity {
-            Source::State => group(VALID_VELOCITY, frame.velocity_ned),
-            Source::Gps => group(VALID_GPS, frame.gps_velocity_ned),
-        };
-        let [p, q, r] = group(VALID_GYRO, frame.gyro);
-        let [roll, pitch, yaw] = group(VALID_ATTITUDE, frame.attitude);
-        StateVector::from([n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw])
+/// The frame group (a `VALID_*` bit) that holds a channel.
+pub const fn group(channel: Output) -> u32 {
+    use Output::*;
+    match channel {
+        GpsN | GpsE | GpsD | GpsVn | GpsVe | GpsVd => VALID_GPS,
+        BaroAlt => VALID_BARO,
+        GyroX | GyroY | GyroZ | AccelX | AccelY | AccelZ => VALID_IMU1,
+        AhrsRoll | AhrsPitch | AhrsYaw => VALID_AHRS,
+        N | E | D => VALID_POSITION,
+        Vn | Ve | Vd => VALID_VELOCITY,
+        P | Q | R => VALID_GYRO,
+        Roll | Pitch | Yaw => VALID_ATTITUDE,
     }
+}
+
+/// The groups a set of channels needs, as `VALID_*` bits.
+pub fn groups(channels: &[Output]) -> u32 {
+    channels.iter().fold(0, |bits, c| bits | group(*c))
+}
+
+/// Every channel's value in the frame ([`Output::ALL`] order), NaN where its group is not valid.
+pub fn measure(frame: &Frame) -> OutputVector {
+    let f = frame;
+    let values: [f64; N_OUTPUTS] = [
+        f.gps_position_ned[0],
+        f.gps_position_ned[1],
+        f.gps_position_ned[2],
+        f.gps_velocity_ned[0],
+        f.gps_velocity_ned[1],
+        f.gps_velocity_ned[2],
+        f.baro_altitude,
+        f.imu_gyro[0][0],
+        f.imu_gyro[0][1],
+        f.imu_gyro[0][2],
+        f.imu_accel[0][0],
+        f.imu_accel[0][1],
+        f.imu_accel[0][2],
+        f.ahrs_attitude[0],
+        f.ahrs_attitude[1],
+        f.ahrs_attitude[2],
+        f.position_ned[0],
+        f.position_ned[1],
+        f.position_ned[2],
+        f.velocity_ned[0],
+        f.velocity_ned[1],
+        f.velocity_ned[2],
+        f.gyro[0],
+        f.gyro[1],
+        f.gyro[2],
+        f.attitude[0],
+        f.attitude[1],
+        f.attitude[2],
+    ];
+    OutputVector::from_fn(|i, _| {
+        if f.valid & group(Output::ALL[i]) != 0 {
+            values[i]
+        } else {
+            f64::NAN
+        }
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wire::frame::VALID_TRUE_STATE;
+    use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE};
 
+    /// Each channel reads its own field: a frame whose every value is distinct reads back into
+    /// 28 distinct channels, each from the group it belongs to.
     #[test]
-    fn each_source_reads_its_field_and_an_invalid_one_reads_nan() {
-        let f = Frame {
-            valid: VALID_TRUE_STATE | VALID_GPS | VALID_BARO,
-            position_ned: [1.0, 2.0, -3.0],
-            velocity_ned: [0.1, 0.2, 0.3],
-            gps_position_ned: [1.5, 2.5, -3.5],
-            gps_velocity_ned: [0.15, 0.25, 0.35],
-            baro_altitude: 3.25,
+    fn each_channel_reads_its_field_and_an_invalid_group_reads_nan() {
+        let mut f = Frame {
+            valid: VALID_TRUE_STATE | VALID_SENSORS,
             ..Frame::EMPTY
         };
-        let y = Sources::default().measure(&f);
-        assert_eq!(y.as_slice()[..6], [1.0, 2.0, -3.0, 0.1, 0.2, 0.3]);
-        let sensors = Sources {
-            position: Source::Gps,
-            velocity: Source::Gps,
-            altitude: AltitudeSource::Baro,
+        let mut next = 0.0;
+        let mut fill = |v: &mut [f64]| {
+            for x in v {
+                next += 1.0;
+                *x = next;
+            }
         };
-        let y = sensors.measure(&f);
-        assert_eq!(y.as_slice()[..6], [1.5, 2.5, -3.25, 0.15, 0.25, 0.35]);
-        let mixed = Sources {
-            position: Source::Gps,
-            altitude: AltitudeSource::State,
-            ..Sources::default()
-        };
-        assert_eq!(mixed.measure(&f)[2], -3.0);
+        fill(&mut f.position_ned);
+        fill(&mut f.velocity_ned);
+        fill(&mut f.gyro);
+        fill(&mut f.accel_body);
+        fill(&mut f.attitude);
+        fill(&mut f.imu_gyro[0]);
+        fill(&mut f.imu_accel[0]);
+        fill(&mut f.gps_position_ned);
+        fill(&mut f.gps_velocity_ned);
+        fill(std::slice::from_mut(&mut f.baro_altitude));
+        fill(&mut f.ahrs_attitude);
+        let y = measure(&f);
+        assert_eq!(y[Output::GpsN.index()], f.gps_position_ned[0]);
+        assert_eq!(y[Output::GpsVd.index()], f.gps_velocity_ned[2]);
+        assert_eq!(y[Output::BaroAlt.index()], f.baro_altitude);
+        assert_eq!(y[Output::GyroZ.index()], f.imu_gyro[0][2]);
+        assert_eq!(y[Output::AccelX.index()], f.imu_accel[0][0]);
+        assert_eq!(y[Output::AhrsPitch.index()], f.ahrs_attitude[1]);
+        assert_eq!(y[Output::E.index()], f.position_ned[1]);
+        assert_eq!(y[Output::R.index()], f.gyro[2]);
+        assert_eq!(y[Output::Yaw.index()], f.attitude[2]);
+        let mut distinct: Vec<u64> = y.iter().map(|v| v.to_bits()).collect();
+        distinct.sort();
+        distinct.dedup();
+        assert_eq!(distinct.len(), N_OUTPUTS);
         let no_fix = Frame {
-            valid: VALID_TRUE_STATE,
+            valid: f.valid & !VALID_GPS,
             ..f
         };
-        let y = sensors.measure(&no_fix);
-        assert!(y.as_slice()[..6].iter().all(|v| v.is_nan()));
-        assert_eq!(y[6], 0.0);
+        let y = measure(&no_fix);
+        for c in Output::ALL {
+            assert_eq!(y[c.index()].is_nan(), group(c) == VALID_GPS, "{c}");
+        }
+        assert_eq!(
+            groups(Output::TRUTH),
+            VALID_TRUE_STATE & !wire::frame::VALID_ACCEL
+        );
     }
 }

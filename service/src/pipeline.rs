@@ -6,11 +6,11 @@ use observer::design::DesignError;
 use observer::mixer::Mixer;
 use observer::model::StateVector;
 use observer::observer::StepError;
+use observer::output::{N_OUTPUTS, OutputVector};
 use observer::schedule::{Relinearisation, YawScheduled};
-use observer::state::N_STATES;
 use wire::{Frame, RejectReason, Residual, Status};
 
-use crate::measurement::Sources;
+use crate::measurement::measure;
 use crate::settings::Settings;
 use crate::validate::{Validator, Verdict};
 
@@ -21,8 +21,6 @@ pub struct Processed {
     pub residual: Residual,
     /// Frames that never arrived between the previous frame received and this one.
     pub lost: u32,
-    /// The whole measurement taken from the frame, state order (what `frames.csv` records).
-    pub measurement: [f64; N_STATES],
 }
 
 /// The per-frame pipeline of one vehicle.
@@ -31,8 +29,7 @@ pub struct Pipeline {
     mixer: Mixer,
     validator: Validator,
     observer: YawScheduled,
-    mask: [bool; N_STATES],
-    sources: Sources,
+    mask: [bool; N_OUTPUTS],
     /// The last estimate, reported with refused frames (NaN before the first).
     last_state: StateVector,
     /// `frame_count` of the last frame received, whatever became of it.
@@ -44,18 +41,14 @@ impl Pipeline {
     pub fn new(settings: &Settings) -> Result<Pipeline, DesignError> {
         let config = settings.observer_config();
         let observer = YawScheduled::new(&config)?;
-        let mut mask = [false; N_STATES];
-        config
-            .observer
-            .measured
-            .iter()
-            .for_each(|c| mask[c.index()] = true);
+        let measured = &config.observer.measured;
+        let mut mask = [false; N_OUTPUTS];
+        measured.iter().for_each(|c| mask[c.index()] = true);
         Ok(Pipeline {
             mixer: Mixer::new(&config.vehicle),
-            validator: Validator::new(&config.vehicle, &settings.frames),
+            validator: Validator::new(&config.vehicle, &settings.frames, measured),
             observer,
             mask,
-            sources: settings.measurement,
             last_state: StateVector::repeat(f64::NAN),
             last_received: None,
         })
@@ -73,11 +66,11 @@ impl Pipeline {
 
     /// Processes one frame. Never allocates, never panics on any frame content.
     pub fn process(&mut self, frame: &Frame) -> Processed {
-        let y = self.sources.measure(frame);
+        let y = measure(frame);
         let mut residual = Residual::pending(frame.instance, frame.frame_count, frame.time_us);
         residual.y = masked(&y, &self.mask);
         let initialising = !self.validator.started();
-        let (status, reason) = match self.validator.judge(frame, &y, &self.mask) {
+        let (status, reason) = match self.validator.judge(frame, &y) {
             Verdict::Refuse(reason) => (Status::Rejected, reason),
             Verdict::Restart(reason) => {
                 self.observer.reset();
@@ -105,11 +98,7 @@ impl Pipeline {
             (advance - 1).max(0) as u32
         });
         self.last_received = Some(frame.frame_count);
-        Processed {
-            residual,
-            lost,
-            measurement: y.into(),
-        }
+        Processed { residual, lost }
     }
 
     /// Re-linearises at the current yaw if the last frame asked for it (allocates: call it after
@@ -121,7 +110,7 @@ impl Pipeline {
     fn step(
         &mut self,
         frame: &Frame,
-        y: &StateVector,
+        y: &OutputVector,
         residual: &mut Residual,
     ) -> Result<(), RejectReason> {
         // the validator has checked the motors, so only a wholly unexpected input fails here
@@ -155,6 +144,6 @@ fn gap(missed: u32) -> RejectReason {
     }
 }
 
-fn masked(y: &StateVector, mask: &[bool; N_STATES]) -> [f64; N_STATES] {
+fn masked(y: &OutputVector, mask: &[bool; N_OUTPUTS]) -> [f64; N_OUTPUTS] {
     std::array::from_fn(|i| if mask[i] { y[i] } else { f64::NAN })
 }

@@ -1,7 +1,9 @@
-//! The files a run leaves: `frames.csv` (the replay input), `residuals.csv`, and the report's
-//! three text logs (`Observer state.txt`, `Sensor state.txt`, `Error.txt`: a timestamp in us, then
-//! the 12 values, space-separated). Numbers are written in Rust's shortest round-trip form, so a
-//! replay reads back exactly the values the service used.
+//! The files a run leaves: `frames.csv` (the replay input, [`crate::frames_csv`]),
+//! `residuals.csv`, and the report's three text logs (`Observer state.txt`: a timestamp in us,
+//! then the 12 estimated states; `Sensor state.txt` and `Error.txt`: the timestamp, then the
+//! measurement and the residual of each measured channel in channel order, space-separated).
+//! Numbers are written in Rust's shortest round-trip form, so a replay reads back exactly the
+//! values the service used.
 //!
 //! [`Recorder`] writes from its own thread: the frame path only moves the frame and its residual
 //! into a preallocated queue, and never waits for a disk. The files grow in whole rows, all five
@@ -10,20 +12,18 @@
 //! what was written stays a recording that `replay` reads.
 
 use std::fs::File;
-use std::io::{self, BufRead, Write};
+use std::io::{self, Write};
 use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use observer::output::Output;
 use observer::state::Channel;
-use wire::frame::{MAX_CHANNELS, VALID_TRUE_STATE};
 use wire::{Frame, RejectReason, Residual, Status};
 
+use crate::frames_csv::FramesCsv;
 use crate::pipeline::Processed;
-
-/// PWM channels `frames.csv` holds.
-pub const RECORDED_CHANNELS: usize = 16;
 /// Frames the recorder's queue holds before it drops (about 3 s at 1200 Hz).
 const QUEUE: usize = 4096;
 /// How often the recorder's thread looks at its queue.
@@ -50,6 +50,7 @@ pub fn reason_name(reason: RejectReason) -> &'static str {
         RejectReason::FrameCountDecreased => "frame-count-decreased",
         RejectReason::FrameGap => "frame-gap",
         RejectReason::Repeated => "repeated",
+        RejectReason::SensorMissing => "sensor-missing",
     }
 }
 
@@ -71,51 +72,19 @@ fn write_values(w: &mut impl Write, values: &[f64], separator: char) -> io::Resu
     Ok(())
 }
 
-/// `frames.csv`: `time_us,frame_count`, the 12 states, `pwm1`..`pwm16`.
-pub struct FramesCsv<W: Write>(W);
-
-impl<W: Write> FramesCsv<W> {
-    /// Starts the file with its header.
-    pub fn new(mut w: W) -> io::Result<Self> {
-        write!(w, "time_us,frame_count")?;
-        for c in Channel::ALL {
-            write!(w, ",{}", c.name())?;
-        }
-        for i in 1..=RECORDED_CHANNELS {
-            write!(w, ",pwm{i}")?;
-        }
-        writeln!(w)?;
-        Ok(FramesCsv(w))
-    }
-
-    /// One row: the measurement taken from the frame (`y`, state order; NaN where the frame
-    /// marked its source invalid) and the frame's first 16 channels (0 where it sent fewer).
-    pub fn write(&mut self, frame: &Frame, y: &[f64; 12]) -> io::Result<()> {
-        write!(self.0, "{},{}", frame.time_us, frame.frame_count)?;
-        write_values(&mut self.0, y, ',')?;
-        let channels = frame.channels();
-        for i in 0..RECORDED_CHANNELS {
-            write!(self.0, ",{}", channels.get(i).copied().unwrap_or(0))?;
-        }
-        writeln!(self.0)
-    }
-
-    /// Flushes and returns the writer.
-    pub fn finish(mut self) -> io::Result<W> {
-        self.0.flush()?;
-        Ok(self.0)
-    }
-}
-
-/// `residuals.csv`: `time_us,frame_count,status`, then `xhat_*`, `y_*`, `r_*` over the 12 states.
+/// `residuals.csv`: `time_us,frame_count,status`, then `xhat_*` over the 12 states, `y_*` and
+/// `r_*` over the 28 output channels (NaN where a channel is not measured).
 pub struct ResidualsCsv<W: Write>(W);
 
 impl<W: Write> ResidualsCsv<W> {
     /// Starts the file with its header.
     pub fn new(mut w: W) -> io::Result<Self> {
         write!(w, "time_us,frame_count,status")?;
-        for prefix in ["xhat", "y", "r"] {
-            for c in Channel::ALL {
+        for c in Channel::ALL {
+            write!(w, ",xhat_{}", c.name())?;
+        }
+        for prefix in ["y", "r"] {
+            for c in Output::ALL {
                 write!(w, ",{prefix}_{}", c.name())?;
             }
         }
@@ -126,7 +95,7 @@ impl<W: Write> ResidualsCsv<W> {
     /// One row.
     pub fn write(&mut self, r: &Residual) -> io::Result<()> {
         write!(self.0, "{},{},{}", r.time_us, r.frame_count, status_text(r))?;
-        for values in [&r.xhat, &r.y, &r.r] {
+        for values in [&r.xhat[..], &r.y, &r.r] {
             write_values(&mut self.0, values, ',')?;
         }
         writeln!(self.0)
@@ -136,150 +105,6 @@ impl<W: Write> ResidualsCsv<W> {
     pub fn finish(mut self) -> io::Result<W> {
         self.0.flush()?;
         Ok(self.0)
-    }
-}
-
-/// Why a `frames.csv` cannot be replayed.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum FramesCsvError {
-    /// Reading failed.
-    #[error("cannot read: {0}")]
-    Read(String),
-    /// The header lacks a column, repeats one, or has one that is not a frames column.
-    #[error("header: {0}")]
-    Header(String),
-    /// A row is malformed.
-    #[error("line {line}: {message}")]
-    Row {
-        /// 1-based line number.
-        line: usize,
-        /// What is wrong.
-        message: String,
-    },
-}
-
-/// Reads `frames.csv` row by row as frames (all groups valid, `pwm_count` the number of pwm
-/// columns). `pwm5`..`pwm16` are optional.
-pub struct FramesReader<R: BufRead> {
-    lines: io::Lines<R>,
-    line: usize,
-    /// Column of each of time_us, frame_count, the 12 states, then pwm1.. in order.
-    columns: Vec<usize>,
-    width: usize,
-    pwm_count: usize,
-}
-
-impl<R: BufRead> FramesReader<R> {
-    /// Reads and checks the header.
-    pub fn new(input: R) -> Result<Self, FramesCsvError> {
-        let mut lines = input.lines();
-        let header = lines
-            .next()
-            .ok_or_else(|| FramesCsvError::Header("the file is empty".into()))?
-            .map_err(|e| FramesCsvError::Read(e.to_string()))?;
-        let names: Vec<&str> = header.trim_end().split(',').map(str::trim).collect();
-        let mut wanted: Vec<String> = ["time_us", "frame_count"].map(String::from).to_vec();
-        wanted.extend(Channel::ALL.iter().map(|c| c.name().to_owned()));
-        let required = wanted.len() + 4;
-        wanted.extend((1..=RECORDED_CHANNELS).map(|i| format!("pwm{i}")));
-        if let Some(unknown) = names.iter().find(|n| !wanted.iter().any(|w| w == *n)) {
-            return Err(FramesCsvError::Header(format!(
-                "unknown column `{unknown}` (expected time_us, frame_count, n ... yaw, pwm1 ... pwm16)"
-            )));
-        }
-        let mut columns = Vec::new();
-        for (k, want) in wanted.iter().enumerate() {
-            let found: Vec<usize> = (0..names.len()).filter(|&i| names[i] == want).collect();
-            match found[..] {
-                [i] => columns.push(i),
-                [] if k < required => {
-                    return Err(FramesCsvError::Header(format!("missing column `{want}`")));
-                }
-                [] => break,
-                _ => {
-                    return Err(FramesCsvError::Header(format!(
-                        "column `{want}` appears twice"
-                    )));
-                }
-            }
-        }
-        let pwm_count = columns.len() + 4 - required;
-        if columns.len() < wanted.len() && names.len() != columns.len() {
-            return Err(FramesCsvError::Header(format!(
-                "pwm columns must run pwm1 ... pwmN without a hole (pwm{} is missing)",
-                pwm_count + 1
-            )));
-        }
-        Ok(FramesReader {
-            lines,
-            line: 1,
-            width: names.len(),
-            columns,
-            pwm_count,
-        })
-    }
-
-    fn parse(&self, text: &str) -> Result<Frame, String> {
-        let cells: Vec<&str> = text.split(',').map(str::trim).collect();
-        if cells.len() != self.width {
-            return Err(format!(
-                "{} cells where the header has {}",
-                cells.len(),
-                self.width
-            ));
-        }
-        let cell = |k: usize| cells[self.columns[k]];
-        let integer = |k: usize, name: &str| {
-            cell(k)
-                .parse::<u64>()
-                .map_err(|_| format!("{name} `{}` is not a whole number", cell(k)))
-        };
-        let mut frame = Frame {
-            time_us: integer(0, "time_us")?,
-            frame_count: u32::try_from(integer(1, "frame_count")?)
-                .map_err(|_| format!("frame_count `{}` is above 2^32 - 1", cell(1)))?,
-            valid: VALID_TRUE_STATE,
-            pwm_count: self.pwm_count as u32,
-            ..Frame::EMPTY
-        };
-        let mut state = [0.0; 12];
-        for (i, c) in Channel::ALL.iter().enumerate() {
-            state[i] = cell(2 + i)
-                .parse::<f64>()
-                .map_err(|_| format!("{} `{}` is not a number", c.name(), cell(2 + i)))?;
-        }
-        frame.position_ned.copy_from_slice(&state[0..3]);
-        frame.velocity_ned.copy_from_slice(&state[3..6]);
-        frame.gyro.copy_from_slice(&state[6..9]);
-        frame.attitude.copy_from_slice(&state[9..12]);
-        for i in 0..self.pwm_count.min(MAX_CHANNELS) {
-            let k = 14 + i;
-            frame.pwm[i] = cell(k)
-                .parse::<u16>()
-                .map_err(|_| format!("pwm{} `{}` is not a PWM value 0..65535", i + 1, cell(k)))?;
-        }
-        Ok(frame)
-    }
-}
-
-impl<R: BufRead> Iterator for FramesReader<R> {
-    type Item = Result<Frame, FramesCsvError>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            let text = match self.lines.next()? {
-                Ok(text) => text,
-                Err(e) => return Some(Err(FramesCsvError::Read(e.to_string()))),
-            };
-            self.line += 1;
-            if text.trim().is_empty() {
-                continue;
-            }
-            return Some(self.parse(&text).map_err(|message| FramesCsvError::Row {
-                line: self.line,
-                message,
-            }));
-        }
     }
 }
 
@@ -353,13 +178,17 @@ impl ReportLogs {
         if r.status() == Some(Status::Rejected) {
             return Ok(());
         }
-        for (w, values) in [
-            (&mut self.observer, &r.xhat),
-            (&mut self.sensor, &r.y),
-            (&mut self.error, &r.r),
-        ] {
+        write!(self.observer, "{}", r.time_us)?;
+        write_values(&mut self.observer, &r.xhat, ' ')?;
+        writeln!(self.observer)?;
+        // a frame taken has every measured channel finite, and NaN for the others
+        for (w, values) in [(&mut self.sensor, &r.y), (&mut self.error, &r.r)] {
             write!(w, "{}", r.time_us)?;
-            write_values(w, values, ' ')?;
+            for (v, y) in values.iter().zip(&r.y) {
+                if y.is_finite() {
+                    write!(w, " {v}")?;
+                }
+            }
             writeln!(w)?;
         }
         Ok(())
@@ -395,7 +224,7 @@ impl Files {
     }
 
     fn write(&mut self, frame: &Frame, processed: &Processed) -> io::Result<()> {
-        self.frames.write(frame, &processed.measurement)?;
+        self.frames.write(frame)?;
         self.residuals.write(&processed.residual)?;
         self.logs.write(&processed.residual)
     }
@@ -532,70 +361,4 @@ fn write_all(rx: &Receiver<(Frame, Processed)>, mut files: Files, dir: &str) -> 
          and the files hold those frames whole"
     );
     (written, Some(stopped))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frames_round_trip_through_the_csv() {
-        let mut f = Frame {
-            frame_count: 7,
-            time_us: 1_644_230_077_096_643,
-            pwm_count: 16,
-            valid: VALID_TRUE_STATE,
-            position_ned: [0.1, -1e-300, 123456.789],
-            velocity_ned: [f64::NAN, f64::INFINITY, -0.0],
-            gyro: [1.0 / 3.0, 2e-17, -5.5],
-            attitude: [0.01, -0.02, std::f64::consts::PI],
-            ..Frame::EMPTY
-        };
-        f.pwm[..4].copy_from_slice(&[1000, 1500, 2000, 1234]);
-        let mut csv = FramesCsv::new(Vec::new()).unwrap();
-        let y = crate::measurement::Sources::default().measure(&f);
-        csv.write(&f, &y.into()).unwrap();
-        let bytes = csv.finish().unwrap();
-        let back: Vec<Frame> = FramesReader::new(bytes.as_slice())
-            .unwrap()
-            .collect::<Result<_, _>>()
-            .unwrap();
-        assert_eq!(back.len(), 1);
-        let g = back[0];
-        assert_eq!(
-            (g.time_us, g.frame_count, g.pwm, g.pwm_count),
-            (f.time_us, 7, f.pwm, 16)
-        );
-        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&g.position_ned), bits(&f.position_ned));
-        assert_eq!(bits(&g.velocity_ned[1..]), bits(&f.velocity_ned[1..]));
-        assert!(g.velocity_ned[0].is_nan());
-        assert_eq!(bits(&g.gyro), bits(&f.gyro));
-        assert_eq!(bits(&g.attitude), bits(&f.attitude));
-    }
-
-    #[test]
-    fn bad_files_name_the_problem() {
-        let header = "time_us,frame_count,n,e,d,vn,ve,vd,p,q,r,roll,pitch,yaw,pwm1,pwm2,pwm3,pwm4";
-        let row = "10,1,0,0,0,0,0,0,0,0,0,0,0,0,1500,1500,1500,1500";
-        let ok = format!("{header}\n{row}\n\n{row}\n");
-        assert_eq!(FramesReader::new(ok.as_bytes()).unwrap().count(), 2);
-        let err = |text: String| match FramesReader::new(text.as_bytes()) {
-            Err(e) => e.to_string(),
-            Ok(mut r) => r.find_map(Result::err).expect("an error").to_string(),
-        };
-        assert!(err(format!("{header},pwm6\n")).contains("pwm5"));
-        assert!(err(header.replace(",vn", ",speed")).contains("speed"));
-        assert!(err(header.replace(",pwm4", "")).contains("pwm4"));
-        assert!(err(format!("{header}\n{}\n", row.replace("10,1", "10,x"))).contains("line 2"));
-        assert!(
-            err(format!(
-                "{header}\n{}\n",
-                row.replace(",1500,1500,1500,1500", ",1500")
-            ))
-            .contains("cells")
-        );
-        assert!(err(format!("{header}\n{},7\n", row)).contains("cells"));
-        assert!(err(String::new()).contains("empty"));
-    }
 }

@@ -11,7 +11,6 @@ use observer::config::{Config, ConfigError, ObserverSettings, parse_toml};
 use observer::params::Params;
 use serde::{Deserialize, Serialize};
 
-use crate::measurement::Sources;
 use crate::validate::FrameLimits;
 use crate::wait::WaitStrategy;
 
@@ -52,8 +51,6 @@ pub struct Settings {
     pub vehicle: Params,
     /// The observer's design.
     pub observer: ObserverSettings,
-    /// Where the measured states come from in a frame.
-    pub measurement: Sources,
     /// What a frame must satisfy to be taken.
     pub frames: FrameLimits,
     /// The running service.

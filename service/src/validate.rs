@@ -1,9 +1,8 @@
 //! Frame validation: what a frame must satisfy to be taken, and what breaks the observer's
 //! continuity (a SITL restart, a physics reset, a gap) so that it must start again.
 
-use observer::model::StateVector;
+use observer::output::{N_OUTPUTS, Output, OutputVector};
 use observer::params::Params;
-use observer::state::N_STATES;
 use serde::{Deserialize, Serialize};
 use wire::{Frame, RejectReason};
 
@@ -63,17 +62,25 @@ pub struct Validator {
     pwm_low: f64,
     pwm_high: f64,
     max_period_us: u64,
+    /// The measured channels, and the frame groups that hold them.
+    mask: [bool; N_OUTPUTS],
+    groups: u32,
     /// `frame_count` and `time_us` of the last frame taken.
     last: Option<(u32, u64)>,
 }
 
 impl Validator {
-    /// A validator for this vehicle's PWM range and these limits, with no frame taken yet.
-    pub fn new(vehicle: &Params, limits: &FrameLimits) -> Self {
+    /// A validator for this vehicle's PWM range, these limits and the `measured` channels, with
+    /// no frame taken yet.
+    pub fn new(vehicle: &Params, limits: &FrameLimits, measured: &[Output]) -> Self {
+        let mut mask = [false; N_OUTPUTS];
+        measured.iter().for_each(|c| mask[c.index()] = true);
         Validator {
             pwm_low: vehicle.pwm_min - limits.pwm_margin_us,
             pwm_high: vehicle.pwm_max + limits.pwm_margin_us,
             max_period_us: limits.max_period_us,
+            mask,
+            groups: crate::measurement::groups(measured),
             last: None,
         }
     }
@@ -83,10 +90,13 @@ impl Validator {
         self.last.is_some()
     }
 
-    /// Judges one frame whose measurement (state order) is `y`, of which the `mask` channels are
-    /// used, and remembers it if it is taken.
-    pub fn judge(&mut self, frame: &Frame, y: &StateVector, mask: &[bool; N_STATES]) -> Verdict {
-        if (0..N_STATES).any(|i| mask[i] && !y[i].is_finite()) {
+    /// Judges one frame whose channels read `y` ([`crate::measurement::measure`]), and
+    /// remembers it if it is taken.
+    pub fn judge(&mut self, frame: &Frame, y: &OutputVector) -> Verdict {
+        if frame.valid & self.groups != self.groups {
+            return Verdict::Refuse(RejectReason::SensorMissing);
+        }
+        if (0..N_OUTPUTS).any(|i| self.mask[i] && !y[i].is_finite()) {
             return Verdict::Refuse(RejectReason::NonFinite);
         }
         let channels = frame.channels();

@@ -12,7 +12,8 @@ use simulator::model_flight::turning_hover;
 fn the_frame_path_does_not_allocate() {
     let mut frames = turning_hover(2.0, 833, 0.0, 0.03);
     // refused, re-initialising and gap frames, and a second frame period
-    frames[100].attitude[0] = f64::NAN;
+    frames[100].ahrs_attitude[0] = f64::NAN;
+    frames[150].valid &= !wire::frame::VALID_GPS;
     frames[200].pwm[1] = 0;
     frames[300].pwm[2] = 2500;
     frames.drain(400..405);
@@ -43,7 +44,7 @@ fn the_frame_path_does_not_allocate() {
     });
 
     assert_eq!(allocations.count_total, 0, "allocations on the frame path");
-    assert!(timing.rejected >= 3 && timing.reinitialised >= 1 && timing.lost == 5);
+    assert!(timing.rejected >= 4 && timing.reinitialised >= 1 && timing.lost == 5);
     let written = recorder.finish().unwrap();
     assert_eq!((written.written, written.dropped), (frames.len() as u64, 0));
 }

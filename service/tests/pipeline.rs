@@ -1,15 +1,16 @@
 //! The service's per-frame pipeline in-process: every validation case, and yaw scheduling through
 //! a whole turn. (Frames of random bytes are fuzzed in the system tests' `bad_input.rs`.)
 
+use observer::output::Output;
 use service::pipeline::{Pipeline, Processed};
 use service::settings::Settings;
 use simulator::model_flight::turning_hover;
-use wire::frame::{VALID_POSITION, VALID_TRUE_STATE};
+use wire::frame::{VALID_AHRS, VALID_GPS};
 use wire::{Frame, RejectReason, Residual, Status};
 
 /// A residual's values as bits, to compare runs exactly.
 fn bits(r: &Residual) -> Vec<u64> {
-    [r.xhat, r.y, r.r]
+    [&r.xhat[..], &r.y, &r.r]
         .concat()
         .iter()
         .map(|v| v.to_bits())
@@ -45,17 +46,26 @@ fn run(p: &mut Pipeline, frames: &[Frame]) -> Vec<Processed> {
 fn first_frame_initialises_and_the_rest_are_taken() {
     let out = run(&mut pipeline(), &frames());
     assert_eq!(verdict(&out[0]), (Status::Initialising, RejectReason::None));
-    // the estimate starts at the measurement
+    // the estimate starts at the measurement (these sensors agree: they read the model)
     assert!(
-        out[0].residual.r.iter().all(|&r| r == 0.0),
+        starts_at_the_measurement(&out[0].residual),
         "{:?}",
         out[0].residual.r
     );
     for p in &out[1..] {
         assert_eq!(verdict(p), (Status::Ok, RejectReason::None));
         assert_eq!(p.lost, 0);
-        assert!(p.residual.r.iter().all(|r| r.is_finite()));
+        assert!(p.residual.r[..16].iter().all(|r| r.is_finite()));
+        assert!(
+            p.residual.r[16..].iter().all(|r| r.is_nan()),
+            "no truth measured"
+        );
     }
+}
+
+/// Every sensor channel's residual is zero (to rounding) and every truth channel's NaN.
+fn starts_at_the_measurement(r: &Residual) -> bool {
+    r.r[..16].iter().all(|r| r.abs() < 1e-9) && r.r[16..].iter().all(|r| r.is_nan())
 }
 
 /// A refused frame changes nothing: what follows is bit for bit what follows without it.
@@ -84,15 +94,26 @@ fn non_finite_or_invalid_state_is_refused_and_changes_nothing() {
     let f = frames();
     // a frame between frames 50 and 51 that repeats 51's count would be "repeated": use 51 itself
     for corrupt in [
-        |g: &mut Frame| g.velocity_ned[1] = f64::NAN,
-        |g: &mut Frame| g.attitude[2] = f64::INFINITY,
-        |g: &mut Frame| g.gyro[0] = f64::NEG_INFINITY,
-        |g: &mut Frame| g.valid = VALID_TRUE_STATE & !VALID_POSITION,
+        |g: &mut Frame| g.gps_velocity_ned[1] = f64::NAN,
+        |g: &mut Frame| g.ahrs_attitude[2] = f64::INFINITY,
+        |g: &mut Frame| g.imu_gyro[0][0] = f64::NEG_INFINITY,
+        |g: &mut Frame| g.baro_altitude = f64::NAN,
     ] {
         let mut bad = f[50];
         corrupt(&mut bad);
         assert_refused_without_effect(bad, 50, RejectReason::NonFinite);
     }
+    // a measured group the frame does not mark valid (no GPS fix, no attitude estimate)
+    for missing in [VALID_GPS, VALID_AHRS] {
+        let mut bad = f[50];
+        bad.valid &= !missing;
+        assert_refused_without_effect(bad, 50, RejectReason::SensorMissing);
+    }
+    // the true state is not measured: NaN there changes nothing at all
+    let mut nan_truth = f.clone();
+    nan_truth[50].velocity_ned = [f64::NAN; 3];
+    let (a, b) = (run(&mut pipeline(), &nan_truth), run(&mut pipeline(), &f));
+    assert_eq!(bits(&a[60].residual), bits(&b[60].residual));
 }
 
 #[test]
@@ -113,8 +134,9 @@ fn an_unmeasured_channel_may_be_nan() {
             .all(|p| verdict(p) == (Status::Ok, RejectReason::None))
     );
     let last = &out.last().unwrap().residual;
+    let vn = Output::Vn.index();
     assert!(
-        last.r[3].is_nan() && last.y[3].is_nan(),
+        last.r[vn].is_nan() && last.y[vn].is_nan(),
         "unmeasured: no residual"
     );
     assert!(last.xhat[3].is_finite(), "the velocity is estimated");
@@ -158,7 +180,7 @@ fn repeated_frames_and_standing_time_are_refused() {
 fn assert_restarts(frames: &[Frame], at: usize, reason: RejectReason) {
     let out = run(&mut pipeline(), frames);
     assert_eq!(verdict(&out[at]), (Status::Reinitialised, reason));
-    assert!(out[at].residual.r.iter().all(|&r| r == 0.0));
+    assert!(starts_at_the_measurement(&out[at].residual));
     let fresh = run(&mut pipeline(), &frames[at..]);
     for (a, b) in out[at + 1..].iter().zip(&fresh[1..]) {
         assert_eq!(bits(&a.residual), bits(&b.residual));

@@ -4,10 +4,11 @@
 //! the rotor speed follows the command linearly through a first-order lag (so thrust goes with
 //! the command squared), thrust and torque come from AirSim's coefficients
 //! `T = C_T rho n^2 D^4`, `Q = C_P rho n^2 D^5 / (2 pi)` (n in rev/s), there is linear drag, the
-//! gyroscopic coupling of the full rigid body, and ground contact.
+//! gyroscopic coupling of the full rigid body, and ground contact. The [`Environment`] adds wind
+//! (drag acts on the velocity through the air) and a failing motor's lost thrust.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3, Vector4};
-use observer::params::{FrameLayout, Spin};
+use observer::params::{FrameLayout, Params, Spin};
 use serde::{Deserialize, Serialize};
 
 /// Physical parameters of the simulated quadrotor.
@@ -90,6 +91,30 @@ impl Airframe {
         cmd * self.max_rotor_speed()
     }
 
+    /// The observer's model of this airframe: the same mass, inertia and drag, and its rotor law
+    /// in the observer's form `T = KT w^2`, `Q = KQ w^2` (w in rad/s), so
+    /// `KT = C_T rho D^4 / (2 pi)^2` and `KQ = C_P rho D^5 / (2 pi)^3`, with the rotor speed
+    /// linear in the command (thrust expo 1). What it leaves out is the rotors' lag and the
+    /// gyroscopic coupling.
+    pub fn observer_params(&self) -> Params {
+        let tau = std::f64::consts::TAU;
+        Params {
+            mass: self.mass,
+            gravity: self.gravity,
+            inertia: self.inertia,
+            arm_length: self.arm_length,
+            thrust_coefficient: self.rotor_thrust(tau) / (tau * tau),
+            torque_coefficient: self.rotor_torque(tau) / (tau * tau),
+            max_rpm: self.max_rpm,
+            pwm_min: self.pwm_min,
+            pwm_max: self.pwm_max,
+            thrust_expo: 1.0,
+            linear_drag: self.linear_drag,
+            angular_drag: self.angular_drag,
+            frame: FrameLayout::QuadX,
+        }
+    }
+
     /// The PWM whose steady rotor speed gives `thrust` N on one rotor.
     pub fn pwm_for_thrust(&self, thrust: f64) -> f64 {
         let full = self.rotor_thrust(self.max_rotor_speed());
@@ -133,6 +158,24 @@ impl RigidBody {
         let (r, p, y) = self.attitude.euler_angles();
         [r, p, y]
     }
+}
+
+/// What acts on the vehicle from outside its own commands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Environment {
+    /// The air's velocity, NED, m/s.
+    pub wind: Vector3<f64>,
+    /// Each motor's share of its thrust and torque (1: healthy; SITL's SIM_ENGINE_MUL on the
+    /// motors of SIM_ENGINE_FAIL).
+    pub thrust_scale: [f64; 4],
+}
+
+impl Environment {
+    /// Calm air, every motor healthy.
+    pub const CALM: Environment = Environment {
+        wind: Vector3::new(0.0, 0.0, 0.0),
+        thrust_scale: [1.0; 4],
+    };
 }
 
 /// The time derivative of a body: what RK4 integrates.
@@ -182,23 +225,33 @@ impl Dynamics {
         &self.frame
     }
 
-    /// Body force (N) and torque (N m) of the rotors at `speeds`.
-    fn rotor_wrench(&self, speeds: &Vector4<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    /// Body force (N) and torque (N m) of the rotors at `speeds`, each scaled by its share.
+    fn rotor_wrench(
+        &self,
+        speeds: &Vector4<f64>,
+        scale: &[f64; 4],
+    ) -> (Vector3<f64>, Vector3<f64>) {
         let mut thrust = 0.0;
         let mut torque = Vector3::zeros();
         for (i, &(x, y, spin)) in self.motors.iter().enumerate() {
-            let t = self.frame.rotor_thrust(speeds[i]);
+            let t = self.frame.rotor_thrust(speeds[i]) * scale[i];
             thrust += t;
             // thrust along -z at (x, y, 0): torque r x F = (-y t, x t, 0)
-            torque += Vector3::new(-y * t, x * t, spin * self.frame.rotor_torque(speeds[i]));
+            let q = self.frame.rotor_torque(speeds[i]) * scale[i];
+            torque += Vector3::new(-y * t, x * t, spin * q);
         }
         (Vector3::new(0.0, 0.0, -thrust), torque)
     }
 
-    fn rate(&self, body: &RigidBody, target: &Vector4<f64>) -> (Rate, Vector3<f64>) {
+    fn rate(
+        &self,
+        body: &RigidBody,
+        target: &Vector4<f64>,
+        env: &Environment,
+    ) -> (Rate, Vector3<f64>) {
         let f = &self.frame;
-        let (force_body, torque) = self.rotor_wrench(&body.rotors);
-        let drag = -f.linear_drag * body.velocity;
+        let (force_body, torque) = self.rotor_wrench(&body.rotors, &env.thrust_scale);
+        let drag = -f.linear_drag * (body.velocity - env.wind);
         let accel =
             body.attitude * force_body / f.mass + Vector3::new(0.0, 0.0, f.gravity) + drag / f.mass;
         let w = body.rates;
@@ -228,13 +281,14 @@ impl Dynamics {
         }
     }
 
-    /// Advances the body by `dt` s with the motors commanded by `pwm` (motors 1..4), one RK4 step.
-    pub fn step(&self, body: &RigidBody, pwm: &[u16; 4], dt: f64) -> RigidBody {
+    /// Advances the body by `dt` s with the motors commanded by `pwm` (motors 1..4) in `env`,
+    /// one RK4 step.
+    pub fn step(&self, body: &RigidBody, pwm: &[u16; 4], dt: f64, env: &Environment) -> RigidBody {
         let target = Vector4::from_fn(|i, _| self.frame.commanded_speed(pwm[i]));
-        let (k1, specific) = self.rate(body, &target);
-        let (k2, _) = self.rate(&Self::moved(body, &k1, dt / 2.0), &target);
-        let (k3, _) = self.rate(&Self::moved(body, &k2, dt / 2.0), &target);
-        let (k4, _) = self.rate(&Self::moved(body, &k3, dt), &target);
+        let (k1, specific) = self.rate(body, &target, env);
+        let (k2, _) = self.rate(&Self::moved(body, &k1, dt / 2.0), &target, env);
+        let (k3, _) = self.rate(&Self::moved(body, &k2, dt / 2.0), &target, env);
+        let (k4, _) = self.rate(&Self::moved(body, &k3, dt), &target, env);
         let mean = Rate {
             position: (k1.position + 2.0 * k2.position + 2.0 * k3.position + k4.position) / 6.0,
             velocity: (k1.velocity + 2.0 * k2.velocity + 2.0 * k3.velocity + k4.velocity) / 6.0,
@@ -244,18 +298,18 @@ impl Dynamics {
         };
         let mut next = Self::moved(body, &mean, dt);
         next.specific_force = specific;
-        self.touch_ground(&mut next);
+        self.touch_ground(&mut next, env);
         next
     }
 
     /// Ground contact at d = 0: the ground carries the weight the rotors do not, stops the
     /// vehicle and keeps it level.
-    fn touch_ground(&self, body: &mut RigidBody) {
+    fn touch_ground(&self, body: &mut RigidBody, env: &Environment) {
         if body.position.z < 0.0 {
             return;
         }
         body.position.z = 0.0;
-        let (force_body, _) = self.rotor_wrench(&body.rotors);
+        let (force_body, _) = self.rotor_wrench(&body.rotors, &env.thrust_scale);
         let lifting = -force_body.z > self.frame.mass * self.frame.gravity;
         if body.velocity.z > 0.0 || !lifting {
             body.velocity = Vector3::zeros();

@@ -1,6 +1,6 @@
 //! A flight controller of ArduPilot's shape, flying from the navigation estimate: position P ->
-//! velocity PI -> lean angles and thrust -> attitude P -> rate PID -> mixer -> PWM, and a mission
-//! (take off to 100 m, fly a square of waypoints, land).
+//! velocity PI -> lean angles and thrust -> attitude P -> rate PID -> mixer -> PWM (the missions it
+//! flies are in [`crate::mission`]).
 
 use nalgebra::{Matrix4, Vector3, Vector4};
 use observer::params::{FrameLayout, Spin};
@@ -141,17 +141,24 @@ impl Controller {
         self.mix(thrust, &torque)
     }
 
-    /// Motor PWM for a total thrust and body torques; thrust keeps priority over yaw.
+    /// Motor PWM for a total thrust and body torques; thrust and tilt keep priority over yaw: as
+    /// ArduPilot's mixer does, the yaw torque is scaled down until every motor is in range.
     pub fn mix(&self, thrust: f64, torque: &Vector3<f64>) -> [u16; 4] {
-        let wanted = Vector4::new(thrust, torque.x, torque.y, torque.z);
-        let mut per_motor = self.allocation_inv * wanted;
-        if per_motor
-            .iter()
-            .any(|t| *t < 0.0 || *t > self.max_motor_thrust)
-        {
-            // drop the yaw torque first, as ArduPilot's mixer does
-            per_motor = self.allocation_inv * Vector4::new(thrust, torque.x, torque.y, 0.0);
-        }
+        let base = self.allocation_inv * Vector4::new(thrust, torque.x, torque.y, 0.0);
+        let yaw = self.allocation_inv * Vector4::new(0.0, 0.0, 0.0, torque.z);
+        let room = (0..4)
+            .map(|i| {
+                if yaw[i] > 0.0 {
+                    (self.max_motor_thrust - base[i]) / yaw[i]
+                } else if yaw[i] < 0.0 {
+                    -base[i] / yaw[i]
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(1.0f64, f64::min)
+            .max(0.0);
+        let per_motor = base + yaw * room;
         let frame = &self.frame;
         std::array::from_fn(|i| {
             frame
@@ -164,108 +171,5 @@ impl Controller {
     pub fn idle(&self) -> [u16; 4] {
         let pwm = self.frame.pwm_min + 0.1 * (self.frame.pwm_max - self.frame.pwm_min);
         [pwm.round() as u16; 4]
-    }
-}
-
-/// Where a mission stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// Armed on the ground, motors idling.
-    Armed,
-    /// Climbing to the mission altitude.
-    Takeoff,
-    /// Flying to waypoint `n` (0-based).
-    Waypoint(usize),
-    /// Descending to the ground.
-    Land,
-    /// On the ground, disarmed.
-    Landed,
-}
-
-/// Take off to `altitude`, fly the waypoints, land where it started.
-#[derive(Debug, Clone)]
-pub struct Mission {
-    /// Metres above home.
-    pub altitude: f64,
-    /// North-east waypoints, m from home.
-    pub waypoints: Vec<[f64; 2]>,
-    /// Seconds armed on the ground before take-off.
-    pub arm_s: f64,
-    phase: Phase,
-    since: f64,
-}
-
-impl Default for Mission {
-    /// The report's take-off to 100 m, then a 60 m square.
-    fn default() -> Self {
-        Mission::new(
-            100.0,
-            vec![[60.0, 0.0], [60.0, 60.0], [0.0, 60.0], [0.0, 0.0]],
-        )
-    }
-}
-
-impl Mission {
-    /// A mission at `altitude` m through `waypoints`.
-    pub fn new(altitude: f64, waypoints: Vec<[f64; 2]>) -> Mission {
-        Mission {
-            altitude,
-            waypoints,
-            arm_s: 2.0,
-            phase: Phase::Armed,
-            since: 0.0,
-        }
-    }
-
-    /// The phase.
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
-    /// Advances the mission from the estimate at time `t`; the setpoint to fly, or none to idle
-    /// on the ground.
-    pub fn update(&mut self, t: f64, est: &Estimate, on_ground: bool) -> Option<Setpoint> {
-        let p = est.position;
-        let at = |n: f64, e: f64, d: f64| Setpoint {
-            position: Vector3::new(n, e, d),
-            yaw: 0.0,
-            max_speed: 6.0,
-            max_climb: 3.0,
-            max_descent: 2.0,
-        };
-        let next = match self.phase {
-            Phase::Armed if t >= self.arm_s => Some(Phase::Takeoff),
-            Phase::Takeoff if (-p.z - self.altitude).abs() < 1.0 => Some(Phase::Waypoint(0)),
-            Phase::Waypoint(i) => {
-                let [n, e] = self.waypoints[i];
-                let close = (Vector3::new(n, e, -self.altitude) - p).norm() < 2.0;
-                match (close, i + 1 < self.waypoints.len()) {
-                    (true, true) => Some(Phase::Waypoint(i + 1)),
-                    (true, false) => Some(Phase::Land),
-                    _ => None,
-                }
-            }
-            Phase::Land if on_ground && t - self.since > 2.0 => Some(Phase::Landed),
-            _ => None,
-        };
-        if let Some(phase) = next {
-            self.phase = phase;
-            self.since = t;
-        }
-        match self.phase {
-            Phase::Armed | Phase::Landed => None,
-            Phase::Takeoff => Some(at(0.0, 0.0, -self.altitude)),
-            Phase::Waypoint(i) => {
-                let [n, e] = self.waypoints[i];
-                Some(at(n, e, -self.altitude))
-            }
-            Phase::Land => {
-                let home = self.waypoints.last().copied().unwrap_or([0.0, 0.0]);
-                let mut s = at(home[0], home[1], 5.0);
-                // slow down for the last metres
-                s.max_descent = if -p.z > 10.0 { 2.0 } else { 0.6 };
-                Some(s)
-            }
-        }
     }
 }

@@ -6,6 +6,12 @@
 //! velocity integrate the accelerometer in the earth frame and are pulled towards each GPS fix
 //! and, vertically, towards the barometer. So a sensor fault becomes an estimation error, which
 //! the controller then flies.
+//!
+//! Like ArduPilot's EKF it reports innovation test ratios (`AP::ahrs().get_variances`): each
+//! innovation's size over its gate, `sqrt(sum innovation^2 / (gate^2 sum variance))`, with EKF3's
+//! default measurement noise (GPS velocity 0.3 m/s, position 0.5 m, height 2 m, heading 0.5 rad)
+//! and gates (5 sigma; 3 for the compass), so 0 is consistent and 1 is the gate. This filter has
+//! no covariance of its own, so the variance is the measurement noise alone.
 
 use nalgebra::{UnitQuaternion, Vector3};
 use observer::state::wrap_angle;
@@ -24,6 +30,28 @@ const GPS_VELOCITY_GAIN: f64 = 0.35;
 /// Per-second pull of altitude and climb rate towards the barometer.
 const BARO_GAIN: f64 = 1.5;
 const BARO_RATE_GAIN: f64 = 0.6;
+
+/// EKF3's default measurement noise (EK3_VELNE_M_NSE, EK3_POSNE_M_NSE, EK3_ALT_M_NSE,
+/// EK3_YAW_M_NSE) and innovation gates in sigmas (EK3_*_I_GATE / 100).
+const VELOCITY_NOISE: f64 = 0.3;
+const POSITION_NOISE: f64 = 0.5;
+const HEIGHT_NOISE: f64 = 2.0;
+const HEADING_NOISE: f64 = 0.5;
+const GATE: f64 = 5.0;
+const HEADING_GATE: f64 = 3.0;
+
+/// The innovation test ratios, in ArduPilot's sense (0 consistent, 1 the gate).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TestRatios {
+    /// GPS velocity (three axes), updated at each fix.
+    pub velocity: f64,
+    /// GPS horizontal position, updated at each fix.
+    pub position: f64,
+    /// Barometric height.
+    pub height: f64,
+    /// Compass heading (the same on each axis: this compass measures heading only).
+    pub magnetometer: f64,
+}
 
 /// The navigation estimate.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,6 +83,7 @@ pub struct Navigator {
     last_fix: Option<(Vector3<f64>, f64)>,
     gps_accel: Vector3<f64>,
     time: f64,
+    ratios: TestRatios,
 }
 
 impl Navigator {
@@ -71,7 +100,13 @@ impl Navigator {
             last_fix: None,
             gps_accel: Vector3::zeros(),
             time: 0.0,
+            ratios: TestRatios::default(),
         }
+    }
+
+    /// The innovation test ratios of the last updates.
+    pub fn ratios(&self) -> &TestRatios {
+        &self.ratios
     }
 
     /// The current estimate.
@@ -106,20 +141,22 @@ impl Navigator {
         }
         let (roll, pitch, yaw) = e.attitude.euler_angles();
         let h = (HEADING_GAIN * dt).min(1.0);
-        e.attitude = UnitQuaternion::from_euler_angles(
-            roll,
-            pitch,
-            yaw + h * wrap_angle(r.compass_yaw - yaw),
-        );
+        let heading_innovation = wrap_angle(r.compass_yaw - yaw);
+        self.ratios.magnetometer = heading_innovation.abs() / (HEADING_GATE * HEADING_NOISE);
+        e.attitude = UnitQuaternion::from_euler_angles(roll, pitch, yaw + h * heading_innovation);
 
         let earth_accel = e.attitude * accel + gravity;
         e.position += e.velocity * dt + earth_accel * (0.5 * dt * dt);
         e.velocity += earth_accel * dt;
         if let (Some(fix), true) = (r.gps, r.gps_fresh) {
-            e.position += GPS_POSITION_GAIN * (fix.position - e.position);
-            e.velocity += GPS_VELOCITY_GAIN * (fix.velocity - e.velocity);
+            let (dp, dv) = (fix.position - e.position, fix.velocity - e.velocity);
+            self.ratios.velocity = dv.norm() / (GATE * (3.0f64).sqrt() * VELOCITY_NOISE);
+            self.ratios.position = dp.xy().norm() / (GATE * (2.0f64).sqrt() * POSITION_NOISE);
+            e.position += GPS_POSITION_GAIN * dp;
+            e.velocity += GPS_VELOCITY_GAIN * dv;
         }
         let altitude_error = -r.baro_altitude - e.position.z;
+        self.ratios.height = altitude_error.abs() / (GATE * HEIGHT_NOISE);
         e.position.z += (BARO_GAIN * dt).min(1.0) * altitude_error;
         e.velocity.z += BARO_RATE_GAIN * dt * altitude_error;
     }

@@ -1,14 +1,19 @@
 //! Flights flown on the observer's own model: a PD attitude loop on the true state, integer PWM
-//! as ArduPilot sends it, and RK4 on the nonlinear model the observer linearises. The observer's
-//! residual over such a flight is small and known, which makes them the reference flights of the
-//! tests and benchmarks (the [`crate::simulation`] flights, on AirSim's rotor law, are not).
+//! as ArduPilot sends it, RK4 on the nonlinear model the observer linearises, and noise-free
+//! sensors that read what the observer's output model says they read. The observer's residual
+//! over such a flight is small and known, which makes them the reference flights of the tests and
+//! benchmarks (the [`crate::simulation`] flights, on AirSim's rotor law, are not).
 
 use nalgebra::{Matrix4, Vector4};
 use observer::mixer::Mixer;
 use observer::model::{InputVector, StateVector, dynamics};
+use observer::output::{Output, outputs};
 use observer::params::Params;
+use observer::state::wrap_angle;
 use wire::Frame;
-use wire::frame::VALID_TRUE_STATE;
+use wire::frame::{
+    VALID_AHRS, VALID_BARO, VALID_GPS, VALID_IMU1, VALID_IMU2, VALID_TRUE_STATE, gps_status,
+};
 
 /// The PWM of each motor that gives the virtual input `u` (the mixer inverted), rounded to whole
 /// microseconds as ArduPilot sends it.
@@ -61,15 +66,29 @@ pub fn turning_hover(seconds: f64, period_us: u64, yaw_rate: f64, tilt: f64) -> 
         }
         time_us += period_us;
         k += 1;
+        let y = outputs(&params, &x, &u);
+        let read = |first: Output| {
+            let i = first.index();
+            [y[i], y[i + 1], y[i + 2]]
+        };
+        let imu = [read(Output::GyroX), read(Output::AccelX)];
         let mut frame = Frame {
             frame_count: k,
             time_us,
             pwm_count: 16,
-            valid: VALID_TRUE_STATE,
+            valid: VALID_TRUE_STATE | VALID_IMU1 | VALID_IMU2 | VALID_GPS | VALID_BARO | VALID_AHRS,
             position_ned: [x[0], x[1], x[2]],
             velocity_ned: [x[3], x[4], x[5]],
             gyro: [x[6], x[7], x[8]],
-            attitude: [x[9], x[10], observer::state::wrap_angle(x[11])],
+            accel_body: imu[1],
+            attitude: [x[9], x[10], wrap_angle(x[11])],
+            imu_gyro: [imu[0]; 2],
+            imu_accel: [imu[1]; 2],
+            gps_position_ned: read(Output::GpsN),
+            gps_velocity_ned: read(Output::GpsVn),
+            gps_status: gps_status::FIX_3D,
+            baro_altitude: y[Output::BaroAlt.index()],
+            ahrs_attitude: [x[9], x[10], wrap_angle(x[11])],
             ..Frame::EMPTY
         };
         frame.pwm[..4].copy_from_slice(&pwm);

@@ -1,10 +1,11 @@
-//! The report's four sensor faults with SITL's meanings and units, scheduled in time.
+//! The report's four sensor faults and a motor losing thrust, with SITL's meanings and units,
+//! scheduled in time.
 //!
 //! A scenario file (TOML) lists faults:
 //!
 //! ```toml
 //! [[fault]]
-//! kind = "gps-glitch"     # gps-glitch | accel-bias | gyro-noise | baro-drift
+//! kind = "gps-glitch"     # gps-glitch | accel-bias | gyro-noise | baro-drift | motor
 //! value = [15.0, 0.0, 0.0]
 //! start_s = 60.0
 //! ramp_s = 2.0            # from 0 to the full value
@@ -27,6 +28,10 @@ pub enum FaultKind {
     /// Barometer drift, m/s, integrated into the altitude (SIM_BARO_DRIFT); the value's first
     /// element is used.
     BaroDrift,
+    /// A motor losing thrust: `[multiplier, motor mask, 0]`, SIM_ENGINE_MUL (0..1, the share of
+    /// thrust left) on the motors whose bits SIM_ENGINE_FAIL sets (1 = motor 1 ... 15 = all four).
+    /// A ramp moves the share from 1 to the multiplier. It acts in the physics, not in a sensor.
+    Motor,
 }
 
 impl FaultKind {
@@ -37,6 +42,7 @@ impl FaultKind {
             FaultKind::AccelBias => "accel-bias",
             FaultKind::GyroNoise => "gyro-noise",
             FaultKind::BaroDrift => "baro-drift",
+            FaultKind::Motor => "motor",
         }
     }
 }
@@ -103,7 +109,7 @@ pub enum ScenarioError {
     },
     /// A built-in name that does not exist.
     #[error(
-        "unknown scenario `{0}` (none, gps-glitch, accel-bias, gyro-noise, baro-drift, or a TOML file)"
+        "unknown scenario `{0}` (none, gps-glitch, accel-bias, gyro-noise, baro-drift, motor, or a TOML file)"
     )]
     Unknown(String),
 }
@@ -142,12 +148,25 @@ impl Scenario {
             if f.kind == FaultKind::GyroNoise && f.value[0] < 0.0 {
                 return Err(bad("gyro noise must be 0 or more deg/s".into()));
             }
+            if f.kind == FaultKind::Motor {
+                let [mul, mask, _] = f.value;
+                if !(0.0..=1.0).contains(&mul) {
+                    return Err(bad(format!(
+                        "the thrust multiplier (SIM_ENGINE_MUL) {mul} must be in [0, 1]"
+                    )));
+                }
+                if !(mask.fract() == 0.0 && (1.0..=15.0).contains(&mask)) {
+                    return Err(bad(format!(
+                        "the motor mask (SIM_ENGINE_FAIL) {mask} must be a whole number 1..15"
+                    )));
+                }
+            }
         }
         Ok(())
     }
 
-    /// A built-in scenario: one of the report's faults during the waypoint legs of the mission,
-    /// from 60 s to 90 s, or none.
+    /// A built-in scenario: one of the report's faults, or motor 1 at 70 % thrust, during the
+    /// waypoint legs of the mission, from 60 s to 90 s, or none.
     pub fn builtin(name: &str) -> Result<Scenario, ScenarioError> {
         let one = |kind, value| Scenario {
             fault: vec![Fault {
@@ -164,6 +183,7 @@ impl Scenario {
             "accel-bias" => one(FaultKind::AccelBias, [1.5, -1.0, 0.0]),
             "gyro-noise" => one(FaultKind::GyroNoise, [30.0, 0.0, 0.0]),
             "baro-drift" => one(FaultKind::BaroDrift, [0.5, 0.0, 0.0]),
+            "motor" => one(FaultKind::Motor, [0.7, 1.0, 0.0]),
             other => return Err(ScenarioError::Unknown(other.to_owned())),
         })
     }
@@ -171,6 +191,21 @@ impl Scenario {
     /// The first time any fault acts, s.
     pub fn first_start(&self) -> Option<f64> {
         self.fault.iter().map(|f| f.start_s).reduce(f64::min)
+    }
+
+    /// Each motor's share of its thrust at `t` (1 where no motor fault acts).
+    pub fn thrust_scale(&self, t: f64) -> [f64; 4] {
+        let mut scale = [1.0; 4];
+        for f in self.fault.iter().filter(|f| f.kind == FaultKind::Motor) {
+            let [mul, mask, _] = f.value;
+            let share = 1.0 - f.level(t) * (1.0 - mul);
+            for (i, s) in scale.iter_mut().enumerate() {
+                if (mask as u32) & (1 << i) != 0 {
+                    *s *= share;
+                }
+            }
+        }
+        scale
     }
 
     /// Whether any fault acts at `t`.
@@ -234,8 +269,16 @@ mod tests {
             "accel-bias",
             "gyro-noise",
             "baro-drift",
+            "motor",
         ] {
             Scenario::builtin(name).unwrap().validate().unwrap();
+        }
+        let motor = Scenario::builtin("motor").unwrap();
+        assert_eq!(motor.thrust_scale(59.0), [1.0; 4]);
+        assert_eq!(motor.thrust_scale(61.0), [0.7, 1.0, 1.0, 1.0]);
+        for bad in ["[1.5, 1, 0]", "[0.5, 0, 0]", "[0.5, 2.5, 0]"] {
+            let text = format!("[[fault]]\nkind = \"motor\"\nvalue = {bad}\nstart_s = 1\n");
+            assert!(Scenario::from_toml_str(&text).is_err(), "{bad}");
         }
     }
 }

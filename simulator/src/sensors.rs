@@ -1,6 +1,8 @@
 //! The sensors the flight controller flies from: two IMUs (gyro, accelerometer as specific
-//! force), a GPS at 5 Hz with lag, a barometer and a compass, with noise, and the report's four
-//! faults applied as SITL's sensor drivers apply them. A fault's own randomness comes from a
+//! force), a GPS at 5 Hz with lag, a barometer and a compass, with noise (SITL's defaults where
+//! it has them: the barometer's SIM_BARO_RND of 0.2 m, the GPS's 5 Hz; small levels elsewhere,
+//! where SITL's are zero), and the report's four faults applied as SITL's sensor drivers apply
+//! them. A fault's own randomness comes from a
 //! stream of its own, so a fault changes its sensor and nothing else.
 
 use std::collections::VecDeque;
@@ -44,7 +46,7 @@ impl Default for SensorSpec {
             gps_velocity_noise: 0.05,
             gps_rate_hz: 5.0,
             gps_lag_s: 0.2,
-            baro_noise: 0.05,
+            baro_noise: 0.2,
             compass_noise: 0.005,
         }
     }
@@ -162,6 +164,8 @@ impl Sensors {
                     gyro.iter_mut().for_each(|g| *g += uniform3(noise, size));
                 }
                 FaultKind::BaroDrift => drift_rate += v.x,
+                // a motor fault acts in the physics: the sensors see its consequences only
+                FaultKind::Motor => {}
             }
         }
         while self.next_drift_s <= t {

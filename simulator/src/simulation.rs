@@ -1,16 +1,22 @@
-//! The whole stand-in for ArduPilot SITL with AirSim: physics at the SITL rate, sensors with
-//! faults, the navigation filter and the flight controller at the copter's loop rate, and one
-//! [`Frame`] per physics step, filled as the shim fills it from SIM_JSON.
+//! The whole stand-in for ArduPilot SITL with AirSim: physics at the SITL rate in wind, sensors
+//! with faults, the navigation filter and the flight controller at the copter's loop rate, and one
+//! [`Frame`] per physics step, filled as the shim fills it: the true state from SIM_JSON, the
+//! sensor groups and the estimator's attitude and test ratios from the autopilot's libraries.
 
 use serde::{Deserialize, Serialize};
 use wire::Frame;
-use wire::frame::{VALID_BARO, VALID_GPS, VALID_TRUE_STATE};
+use wire::frame::{
+    VALID_AHRS, VALID_BARO, VALID_EKF, VALID_GPS, VALID_IMU1, VALID_IMU2, VALID_TRUE_STATE,
+    gps_status,
+};
 
-use crate::airframe::{Airframe, Dynamics, RigidBody};
-use crate::controller::{Controller, Mission, Phase};
+use crate::airframe::{Airframe, Dynamics, Environment, RigidBody};
+use crate::controller::Controller;
 use crate::estimator::Navigator;
+use crate::mission::{Mission, Phase};
 use crate::scenario::Scenario;
 use crate::sensors::{Readings, SensorSpec, Sensors};
+use crate::wind::{Wind, WindSpec};
 
 /// Settings of a simulation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -20,11 +26,13 @@ pub struct SimSettings {
     pub airframe: Airframe,
     /// Its sensors.
     pub sensors: SensorSpec,
+    /// The wind it flies in.
+    pub wind: WindSpec,
     /// Physics frames per second (SIM_RATE_HZ).
     pub rate_hz: u32,
     /// Flight-controller updates per second (the copter's main loop).
     pub controller_hz: u32,
-    /// Seed of the sensor noise.
+    /// Seed of the sensor noise and the turbulence.
     pub seed: u64,
 }
 
@@ -33,6 +41,7 @@ impl Default for SimSettings {
         SimSettings {
             airframe: Airframe::default(),
             sensors: SensorSpec::default(),
+            wind: WindSpec::default(),
             rate_hz: 1200,
             controller_hz: 400,
             seed: 1,
@@ -45,6 +54,7 @@ impl Default for SimSettings {
 pub struct Simulation {
     dynamics: Dynamics,
     body: RigidBody,
+    wind: Wind,
     sensors: Sensors,
     readings: Option<Readings>,
     navigator: Navigator,
@@ -66,6 +76,7 @@ impl Simulation {
         Simulation {
             dynamics: Dynamics::new(frame),
             body: RigidBody::on_ground(0.0, frame.gravity),
+            wind: Wind::new(&settings.wind, settings.seed),
             sensors: Sensors::new(&settings.sensors, settings.seed),
             readings: None,
             navigator: Navigator::new(0.0, frame.gravity),
@@ -146,25 +157,42 @@ impl Simulation {
                 }
             };
         }
-        self.body = self.dynamics.step(&self.body, &self.pwm, dt);
+        let env = Environment {
+            wind: self.wind.step(dt),
+            thrust_scale: self.scenario.thrust_scale(t),
+        };
+        self.body = self.dynamics.step(&self.body, &self.pwm, dt, &env);
         self.frames += 1;
         self.frame()
     }
 
-    /// The current frame, as the shim fills it, with the GPS fix and the barometer.
+    /// The current frame, as the shim fills it: the true state, both IMUs, the GPS fix, the
+    /// barometer, and the navigation filter's attitude and test ratios.
     fn frame(&self) -> Frame {
         let mut frame =
             true_state_frame(&self.body, self.frames as u32, self.frames * self.frame_us);
         frame.pwm[..4].copy_from_slice(&self.pwm);
         frame.pwm_count = 16;
         if let Some(r) = &self.readings {
+            frame.imu_gyro = r.gyro.map(Into::into);
+            frame.imu_accel = r.accel.map(Into::into);
+            frame.valid |= VALID_IMU1 | VALID_IMU2;
+            frame.gps_status = gps_status::NO_FIX;
             if let Some(fix) = r.gps {
                 frame.gps_position_ned = fix.position.into();
                 frame.gps_velocity_ned = fix.velocity.into();
+                frame.gps_status = gps_status::FIX_3D;
                 frame.valid |= VALID_GPS;
             }
             frame.baro_altitude = r.baro_altitude;
             frame.valid |= VALID_BARO;
+            frame.ahrs_attitude = self.navigator.estimate().euler();
+            let ratios = self.navigator.ratios();
+            frame.ekf_velocity_ratio = ratios.velocity;
+            frame.ekf_position_ratio = ratios.position;
+            frame.ekf_height_ratio = ratios.height;
+            frame.ekf_magnetometer_ratio = [ratios.magnetometer; 3];
+            frame.valid |= VALID_AHRS | VALID_EKF;
         }
         frame
     }
@@ -205,7 +233,10 @@ impl Physics {
 
     /// Advances by `dt_us` with motors 1..4 at `pwm`.
     pub fn step(&mut self, pwm: &[u16; 4], dt_us: u64) {
-        self.body = self.dynamics.step(&self.body, pwm, dt_us as f64 * 1e-6);
+        let env = Environment::CALM;
+        self.body = self
+            .dynamics
+            .step(&self.body, pwm, dt_us as f64 * 1e-6, &env);
         self.time_us += dt_us;
     }
 

@@ -1,7 +1,7 @@
 //! Each of the report's faults changes its own sensor, exactly as specified, and nothing else:
 //! two sensor suites with the same seed read the same flight, one with the fault.
 
-use simulator::controller::Mission;
+use simulator::mission::Mission;
 use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::sensors::{Readings, SensorSpec, Sensors};
 use simulator::simulation::{SimSettings, Simulation};

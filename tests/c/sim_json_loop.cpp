@@ -74,8 +74,17 @@ int main(int argc, char **argv) {
             memcpy(frame.gyro, aircraft.gyro, sizeof frame.gyro);
             memcpy(frame.accel_body, aircraft.accel_body, sizeof frame.accel_body);
             memcpy(frame.attitude, aircraft.euler, sizeof frame.attitude);
+            // what the autopilot's libraries read: here, the true state itself
+            memcpy(frame.imu_gyro[0], aircraft.gyro, sizeof frame.imu_gyro[0]);
+            memcpy(frame.imu_accel[0], aircraft.accel_body, sizeof frame.imu_accel[0]);
+            memcpy(frame.gps_position_ned, aircraft.position, sizeof frame.gps_position_ned);
+            memcpy(frame.gps_velocity_ned, aircraft.velocity_ef, sizeof frame.gps_velocity_ned);
+            frame.gps_status = 3;
+            frame.baro_altitude = -aircraft.position[2];
+            memcpy(frame.ahrs_attitude, aircraft.euler, sizeof frame.ahrs_attitude);
             frame.valid = SITL_VALIDITY_POSITION | SITL_VALIDITY_VELOCITY | SITL_VALIDITY_GYRO |
-                          SITL_VALIDITY_ACCEL | SITL_VALIDITY_ATTITUDE;
+                          SITL_VALIDITY_ACCEL | SITL_VALIDITY_ATTITUDE | SITL_VALIDITY_IMU1 | SITL_VALIDITY_GPS |
+                          SITL_VALIDITY_BARO | SITL_VALIDITY_AHRS;
             if (sitl_shim_publish(shim, &frame) != SITL_SHIM_OK) {
                 fprintf(stderr, "publish failed: %s\n", sitl_shim_last_error());
                 return 1;

@@ -164,7 +164,7 @@ pub fn fuzz_seed(default: u64) -> u64 {
 
 /// A residual's values as bits, to compare runs exactly.
 pub fn bits(r: &Residual) -> Vec<u64> {
-    [r.xhat, r.y, r.r]
+    [&r.xhat[..], &r.y, &r.r]
         .concat()
         .iter()
         .map(|v| v.to_bits())

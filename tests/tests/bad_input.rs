@@ -12,8 +12,8 @@ use std::ffi::{CStr, CString};
 
 use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
+use service::frames_csv::{FramesCsv, FramesReader};
 use service::pipeline::Pipeline;
-use service::recording::{FramesCsv, FramesReader};
 use service::settings::Settings;
 use simulator::model_flight::turning_hover;
 use simulator::scenario::Scenario;
@@ -70,7 +70,9 @@ fn frames_of_arbitrary_bytes_never_panic_and_always_say_what_they_are() {
                 // every byte random
                 let mut bytes = [0u8; std::mem::size_of::<Frame>()];
                 rng.fill_bytes(&mut bytes);
-                frame = unsafe { std::mem::transmute::<[u8; 264], Frame>(bytes) };
+                frame = unsafe {
+                    std::mem::transmute::<[u8; std::mem::size_of::<Frame>()], Frame>(bytes)
+                };
             }
             1 => frame.frame_count = rng.random(),
             2 => frame.time_us = rng.random(),
@@ -103,9 +105,8 @@ fn frames_of_arbitrary_bytes_never_panic_and_always_say_what_they_are() {
 /// A valid `frames.csv` of a short flight.
 fn frames_csv() -> String {
     let mut csv = FramesCsv::new(Vec::new()).unwrap();
-    let sources = service::measurement::Sources::default();
     for f in turning_hover(0.05, 833, 0.1, 0.02) {
-        csv.write(&f, &sources.measure(&f).into()).unwrap();
+        csv.write(&f).unwrap();
     }
     String::from_utf8(csv.finish().unwrap()).unwrap()
 }

@@ -199,17 +199,31 @@ fn place_refuses_bad_input_with_one_line_naming_the_problem() {
 
 #[test]
 fn gain_prints_h_and_honours_a_config_or_names_its_error() {
+    // the default: the 16 sensor channels, 12 independent
     let out = sitl_observer(&["gain", "--json"]);
     assert!(out.status.success());
     let g: Value = serde_json::from_slice(&out.stdout).unwrap();
-    let h = to_matrix(&g["H"]);
-    assert_eq!((h.nrows(), h.ncols()), (12, 12));
-    assert_eq!(h[(0, 0)], 23.0);
-    assert_eq!(h[(11, 11)], 12.0);
-    assert_eq!(h[(3, 10)], -9.807);
+    assert_eq!(
+        (to_matrix(&g["H"]).nrows(), to_matrix(&g["H"]).ncols()),
+        (12, 16)
+    );
+    assert_eq!(g["rank"], 12);
+    assert_eq!(g["measured"][6], "baro_alt");
+    let out = sitl_observer(&["gain"]);
+    assert!(String::from_utf8_lossy(&out.stdout).contains("12 independent directions"));
 
+    // the report's: every true state, H = A - diag(poles)
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("c.toml");
+    std::fs::write(&path, "[observer]\nmeasured = \"truth\"\n").unwrap();
+    let out = sitl_observer(&["gain", "--json", "--config", path.to_str().unwrap()]);
+    let g: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let h = to_matrix(&g["H"]);
+    assert_eq!((h.nrows(), h.ncols()), (12, 12));
+    assert!((h[(0, 0)] - 23.0).abs() < 1e-12);
+    assert!((h[(11, 11)] - 12.0).abs() < 1e-12);
+    assert!((h[(3, 10)] + 9.807).abs() < 1e-12);
+
     std::fs::write(&path, "[observer]\nmeasured = [\"n\", \"e\", \"d\", \"p\", \"q\", \"r\", \"roll\", \"pitch\", \"yaw\"]\npsi0 = 1.0\n").unwrap();
     let out = sitl_observer(&["gain", "--json", "--config", path.to_str().unwrap()]);
     assert!(
@@ -229,10 +243,25 @@ fn gain_prints_h_and_honours_a_config_or_names_its_error() {
         &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
         "mass",
     );
-    std::fs::write(&path, "[observer]\npoles = [-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1]\nmeasured = [\"n\"]\n").unwrap();
+    // in the observer's language: what the channels cannot see, and what would see it
+    std::fs::write(&path, "[observer]\nmeasured = [\"n\", \"e\"]\n").unwrap();
+    assert_refused(
+        &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
+        "no channel sees d, vd, r, yaw",
+    );
+    std::fs::write(&path, "[observer]\npoles = [-1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1]\nmeasured = [\"gps_n\", \"gps_e\", \"gps_d\", \"ahrs_yaw\"]\n").unwrap();
     assert_refused(
         &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
         "cannot be placed",
+    );
+    std::fs::write(
+        &path,
+        "[observer]\npoles = [-23, -22, -21, -20, -19, -18, -17, -16, -15, -14, -13, 0.5]\n",
+    )
+    .unwrap();
+    assert_refused(
+        &sitl_observer(&["gain", "--config", path.to_str().unwrap()]),
+        "observer.poles[11] = 0.5 is not in the left half-plane",
     );
 }
 

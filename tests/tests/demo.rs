@@ -1,7 +1,6 @@
 //! `sitl-observer demo`, the README's main command, end to end: the service and a watch
 //! subscriber as processes, the built-in flight with a fault from a scenario file through the
-//! shim, the summary, and a recording that replays bit for bit although the measurement came from
-//! the GPS and the barometer.
+//! shim, the summary over the sensor channels, and a recording that replays bit for bit.
 
 use std::ffi::OsStr;
 
@@ -27,11 +26,11 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     }
     // the watch subscriber printed residual lines
     assert!(
-        stdout.contains("r_yaw") && stdout.matches(" ok ").count() >= 2,
+        stdout.contains("r_ahrs_yaw") && stdout.matches(" ok ").count() >= 2,
         "{stdout}"
     );
 
-    // the glitch is north only: it shows on n and nowhere else
+    // the glitch is north only: it shows on the GPS's north and on no other sensor
     let row = |name: &str| {
         stdout
             .lines()
@@ -39,8 +38,20 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
             .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
             .to_owned()
     };
-    assert!(row("n").ends_with("<-"), "{}", row("n"));
-    for name in ["d", "vd", "p", "q", "r", "roll", "pitch", "yaw"] {
+    assert!(row("gps_n").ends_with("<-"), "{}", row("gps_n"));
+    for name in [
+        "gps_e",
+        "gps_d",
+        "gps_vd",
+        "baro_alt",
+        "gyro_x",
+        "gyro_y",
+        "gyro_z",
+        "accel_z",
+        "ahrs_roll",
+        "ahrs_pitch",
+        "ahrs_yaw",
+    ] {
         assert!(!row(name).ends_with("<-"), "{}", row(name));
     }
 
@@ -62,7 +73,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     // replaying the recording with the settings it ran under reproduces every residual
     system_tests::assert_replay_reproduces(&record);
     let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
-    assert!(settings.contains("position = \"gps\""), "{settings}");
+    assert!(settings.contains("\"gps_n\""), "{settings}");
 }
 
 #[test]

@@ -131,7 +131,7 @@ fn sitl_restarted_mid_flight_reinitialises_and_takes_no_answer_of_the_old_run() 
     let mut sitl = Sitl::open(&setup.0);
     let mut again = flight.clone();
     for f in &mut again {
-        f.position_ned[1] += 5.0;
+        f.gps_position_ned[1] += 5.0;
     }
     let new = sitl.fly(&again[..300]);
     assert_eq!(
@@ -144,7 +144,7 @@ fn sitl_restarted_mid_flight_reinitialises_and_takes_no_answer_of_the_old_run() 
     assert!(new[1..].iter().all(|a| a.status() == Some(Status::Ok)));
     for (k, (a, f)) in new.iter().zip(&again).enumerate() {
         assert_ne!(a.link, old[0].link);
-        assert_eq!((a.sequence, a.y[1]), (k as u64 + 1, f.position_ned[1]));
+        assert_eq!((a.sequence, a.y[1]), (k as u64 + 1, f.gps_position_ned[1]));
     }
     let report = service.stop();
     assert_eq!(count(&report, "reinitialised"), 1, "{report}");
@@ -156,8 +156,9 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("run");
     // a size limit on every file the service writes (RLIMIT_FSIZE): a write past it fails with
-    // EFBIG, as one on a full disk fails with ENOSPC (1 MiB: above its shared-memory segments)
-    let limit = 1 << 20;
+    // EFBIG, as one on a full disk fails with ENOSPC (2 MiB: above its shared-memory segments,
+    // 1.4 MB, below the 3 s flight's residuals.csv)
+    let limit = 2 << 20;
     let service = Service::start_with(
         &setup,
         &["--record", record.to_str().unwrap()],
@@ -276,12 +277,12 @@ fn four_instances_side_by_side_have_no_crosstalk() {
             std::thread::spawn(move || {
                 for f in &mut mine {
                     f.instance = i;
-                    f.position_ned[0] += 100.0 * f64::from(i);
+                    f.gps_position_ned[0] += 100.0 * f64::from(i);
                 }
                 let answers = Sitl::open_instance(&prefix, i).fly(&mine);
                 for (a, f) in answers.iter().zip(&mine) {
                     assert_eq!((a.instance, a.frame_count), (i, f.frame_count));
-                    assert_eq!(a.y[0], f.position_ned[0], "instance {i}");
+                    assert_eq!(a.y[0], f.gps_position_ned[0], "instance {i}");
                 }
                 answers.len()
             })

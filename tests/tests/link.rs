@@ -72,7 +72,7 @@ fn an_answer_belongs_to_its_publish_even_when_counts_repeat() {
         // gets its own answer, which shows the content it was sent
         for (copy, north) in [0.0, 0.25, 0.5].into_iter().enumerate() {
             let mut sent = *f;
-            sent.position_ned[0] += north;
+            sent.gps_position_ned[0] += north;
             assert!(sitl.publish(&sent));
             publishes += 1;
             let answer = sitl
@@ -84,7 +84,7 @@ fn an_answer_belongs_to_its_publish_even_when_counts_repeat() {
                 "the answer to publish {publishes}"
             );
             assert_eq!(
-                answer.y[0], sent.position_ned[0],
+                answer.y[0], sent.gps_position_ned[0],
                 "frame {} copy {copy}: the answer shows what was sent",
                 f.frame_count
             );
@@ -112,19 +112,22 @@ fn a_restarted_publisher_never_takes_the_previous_runs_answers() {
     // handed the old run's last answer (the service's history) and must not take it
     let mut new = Sitl::open(&setup.0);
     let mut restart = first[first.len() - 1];
-    restart.position_ned[0] += 3.0;
+    restart.gps_position_ned[0] += 3.0;
     assert!(new.publish(&restart));
     let answer = new.wait(restart.frame_count, 2_000_000).expect("answered");
     assert_ne!(answer.link, last.link, "the new run is another link");
-    assert_eq!((answer.sequence, answer.y[0]), (1, restart.position_ned[0]));
+    assert_eq!(
+        (answer.sequence, answer.y[0]),
+        (1, restart.gps_position_ned[0])
+    );
     for (k, f) in second.iter().enumerate() {
         let mut moved = *f;
-        moved.position_ned[0] += 3.0;
+        moved.gps_position_ned[0] += 3.0;
         assert!(new.publish(&moved));
         let answer = new.wait(f.frame_count, 2_000_000).expect("answered");
         assert_eq!(
             (answer.sequence, answer.y[0]),
-            (k as u64 + 2, moved.position_ned[0])
+            (k as u64 + 2, moved.gps_position_ned[0])
         );
     }
     assert!(new.stats().foreign >= 1, "{:?}", new.stats());
@@ -384,7 +387,7 @@ fn peer_of_another_type_version_is_refused() {
     let (rc, message) = open(&options(&p, 20_000)).unwrap_err();
     assert_eq!(rc, SITL_SHIM_ERR_INCOMPATIBLE);
     assert!(
-        message.contains("sitl_observer::Residual@2") && message.contains("another version"),
+        message.contains("sitl_observer::Residual@3") && message.contains("another version"),
         "{message}"
     );
 }

@@ -1,7 +1,8 @@
 //! `sitl-observer replay` over a frames file written here (its own number format, only the four
 //! motor columns), against an integration of the observer built here from the reference page
 //! alone: A and B at hover with the report's constants, H = A - diag(poles) for C = I, the quad-X
-//! PWM law, and RK4 with 40 steps per frame.
+//! PWM law, and RK4 with 40 steps per frame. And a simulated flight through `serve --record`:
+//! every frame group the simulator writes comes back from `frames.csv` bit for bit.
 #![allow(clippy::needless_range_loop)] // matrix entries read clearer by index
 
 use std::ffi::OsStr;
@@ -147,12 +148,17 @@ fn replaying_an_independent_frames_file_matches_an_independent_integration_to_1e
     let dir = tempfile::tempdir().unwrap();
     let (frames, out) = (dir.path().join("frames.csv"), dir.path().join("out.csv"));
     std::fs::write(&frames, csv).unwrap();
+    // the report's measurement: the 12 true states
+    let config = dir.path().join("truth.toml");
+    std::fs::write(&config, "[observer]\nmeasured = \"truth\"\n").unwrap();
     system_tests::run_ok(&[
         OsStr::new("replay"),
         OsStr::new("--frames"),
         frames.as_os_str(),
         OsStr::new("--out"),
         out.as_os_str(),
+        OsStr::new("--config"),
+        config.as_os_str(),
     ]);
 
     // the reference: xe from the first frame, xhat_0 = y_0 - xe, u and y held over each period
@@ -203,4 +209,84 @@ fn replaying_an_independent_frames_file_matches_an_independent_integration_to_1e
     let vn: f64 = last[xhat_cols[3]].parse().unwrap();
     let t_last = (times[times.len() - 1] - t0) as f64 * 1e-6;
     assert!((vn - measurement(t_last)[3]).abs() > 1e-6);
+}
+
+#[test]
+fn every_group_of_a_simulated_flight_comes_back_from_the_recording_bit_for_bit() {
+    use simulator::mission::{Mission, Plan};
+    use simulator::scenario::Scenario;
+    use simulator::simulation::{SimSettings, Simulation};
+    use system_tests::{Service, Setup, Sitl};
+    use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE};
+
+    let setup = Setup::new("groups");
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("run");
+    let service = Service::start(&setup, &["--record", record.to_str().unwrap()]);
+    // a windy hover with a glitching GPS: every group moves, the test ratios too
+    let settings = SimSettings {
+        wind: simulator::wind::WindSpec {
+            speed: 4.0,
+            turbulence: 1.0,
+            ..Default::default()
+        },
+        ..SimSettings::default()
+    };
+    let mut glitch = Scenario::builtin("gps-glitch").unwrap();
+    glitch.fault[0].start_s = 8.0;
+    let mut sim = Simulation::new(
+        &settings,
+        Mission::new(Plan::builtin("hover", 0).unwrap()),
+        glitch,
+    );
+    let sent: Vec<wire::Frame> = (0..12_000).map(|_| sim.step()).collect();
+    assert!(
+        sent.iter()
+            .all(|f| f.valid == VALID_TRUE_STATE | VALID_SENSORS)
+    );
+    assert!(
+        sent.iter().any(|f| f.ekf_position_ratio > 1.0),
+        "the glitch moved a test ratio"
+    );
+    let answers = Sitl::open(&setup.0).fly(&sent);
+    assert!(
+        answers[1..]
+            .iter()
+            .all(|a| a.status() == Some(wire::Status::Ok))
+    );
+    service.stop();
+
+    let file = std::fs::File::open(record.join("frames.csv")).unwrap();
+    let read: Vec<wire::Frame> =
+        service::frames_csv::FramesReader::new(std::io::BufReader::new(file))
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+    assert_eq!(read.len(), sent.len());
+    for (k, (a, b)) in read.iter().zip(&sent).enumerate() {
+        assert_eq!(a, b, "frame {k} comes back whole");
+    }
+    // and the service read what the simulator wrote: each sensor's measurement is its field
+    let (first, frame) = (&answers[100], &sent[100]);
+    assert_eq!(
+        first.y[observer::output::Output::GpsN.index()],
+        frame.gps_position_ned[0]
+    );
+    assert_eq!(
+        first.y[observer::output::Output::BaroAlt.index()],
+        frame.baro_altitude
+    );
+    assert_eq!(
+        first.y[observer::output::Output::GyroY.index()],
+        frame.imu_gyro[0][1]
+    );
+    assert_eq!(
+        first.y[observer::output::Output::AccelZ.index()],
+        frame.imu_accel[0][2]
+    );
+    assert_eq!(
+        first.y[observer::output::Output::AhrsYaw.index()],
+        frame.ahrs_attitude[2]
+    );
+    system_tests::assert_replay_reproduces(&record);
 }

@@ -27,7 +27,7 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
 
     // a turning flight at 1200 Hz with a corrupt frame, three lost ones and a physics reset
     let mut frames = turning_hover(3.0, 833, 0.4, 0.03);
-    frames[1000].gyro[1] = f64::NAN;
+    frames[1000].imu_gyro[0][1] = f64::NAN;
     frames.drain(1500..1503);
     for f in &mut frames[2500..] {
         f.time_us -= 1_000_000;
@@ -105,7 +105,7 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
                 .spawn()
                 .unwrap();
             let mut stdout = BufReader::new(child.stdout.take().unwrap());
-            assert!(first_line(&mut stdout).contains("r_yaw"));
+            assert!(first_line(&mut stdout).contains("r_ahrs_yaw"));
             (Reaped(child), stdout)
         })
         .collect();

@@ -1,5 +1,5 @@
 //! One physics frame as SIM_JSON has it after `recv_fdm`: the true state and the PWM that
-//! produced it, and room for the sensor values the autopilot sees.
+//! produced it, and what the autopilot's own sensors and estimator read at that step.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -7,24 +7,40 @@ use iceoryx2::prelude::ZeroCopySend;
 pub const MAX_CHANNELS: usize = 32;
 const _: () = assert!(std::mem::size_of::<[u16; 32]>() == MAX_CHANNELS * 2);
 
-/// The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`.
+/// IMUs a frame has room for (primary and second).
+pub const IMUS: usize = 2;
+const _: () = assert!(
+    IMUS == 2,
+    "the arrays below are written out as 2 for the C header"
+);
+
+/// The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`. The first five are
+/// the true state (SIM_JSON's `Aircraft`); the rest are what the autopilot reads.
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Validity {
-    /// `position_ned` holds a value.
+    /// `position_ned` holds the true position.
     Position = 1 << 0,
-    /// `velocity_ned` holds a value.
+    /// `velocity_ned` holds the true velocity.
     Velocity = 1 << 1,
-    /// `gyro` holds a value.
+    /// `gyro` holds the true body rates.
     Gyro = 1 << 2,
-    /// `accel_body` holds a value.
+    /// `accel_body` holds the true specific force.
     Accel = 1 << 3,
-    /// `attitude` holds a value.
+    /// `attitude` holds the true attitude.
     Attitude = 1 << 4,
-    /// `gps_position_ned` and `gps_velocity_ned` hold a fix.
+    /// `gps_position_ned` and `gps_velocity_ned` hold a 3D fix (`gps_status` says which kind).
     Gps = 1 << 5,
     /// `baro_altitude` holds a reading.
     Baro = 1 << 6,
+    /// `imu_gyro[0]` and `imu_accel[0]` hold the primary IMU's readings.
+    Imu1 = 1 << 7,
+    /// `imu_gyro[1]` and `imu_accel[1]` hold the second IMU's readings.
+    Imu2 = 1 << 8,
+    /// `ahrs_attitude` holds the autopilot's attitude estimate.
+    Ahrs = 1 << 9,
+    /// The `ekf_*_ratio` fields hold the autopilot estimator's innovation test ratios.
+    Ekf = 1 << 10,
 }
 
 /// Bit of [`Validity::Position`].
@@ -41,14 +57,43 @@ pub const VALID_ATTITUDE: u32 = Validity::Attitude as u32;
 pub const VALID_GPS: u32 = Validity::Gps as u32;
 /// Bit of [`Validity::Baro`].
 pub const VALID_BARO: u32 = Validity::Baro as u32;
+/// Bit of [`Validity::Imu1`].
+pub const VALID_IMU1: u32 = Validity::Imu1 as u32;
+/// Bit of [`Validity::Imu2`].
+pub const VALID_IMU2: u32 = Validity::Imu2 as u32;
+/// Bit of [`Validity::Ahrs`].
+pub const VALID_AHRS: u32 = Validity::Ahrs as u32;
+/// Bit of [`Validity::Ekf`].
+pub const VALID_EKF: u32 = Validity::Ekf as u32;
 /// The groups the true state fills: what the shim sets for every frame SITL applied.
 pub const VALID_TRUE_STATE: u32 =
     VALID_POSITION | VALID_VELOCITY | VALID_GYRO | VALID_ACCEL | VALID_ATTITUDE;
+/// The groups of what the autopilot reads.
+pub const VALID_SENSORS: u32 =
+    VALID_GPS | VALID_BARO | VALID_IMU1 | VALID_IMU2 | VALID_AHRS | VALID_EKF;
+
+/// `gps_status` values: ArduPilot's `AP_GPS::GPS_Status`.
+pub mod gps_status {
+    /// No GPS connected.
+    pub const NO_GPS: u32 = 0;
+    /// Receiving messages, no fix.
+    pub const NO_FIX: u32 = 1;
+    /// A 2D fix.
+    pub const FIX_2D: u32 = 2;
+    /// A 3D fix: the least [`super::VALID_GPS`] stands for.
+    pub const FIX_3D: u32 = 3;
+    /// A 3D fix with differential corrections.
+    pub const DGPS: u32 = 4;
+    /// RTK, float ambiguities.
+    pub const RTK_FLOAT: u32 = 5;
+    /// RTK, fixed ambiguities.
+    pub const RTK_FIXED: u32 = 6;
+}
 
 /// One physics frame. Fields are ordered so that `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sitl_observer::Frame@1")]
+#[type_name("sitl_observer::Frame@2")]
 pub struct Frame {
     /// SITL instance (`-I N`).
     pub instance: u32,
@@ -63,22 +108,42 @@ pub struct Frame {
     pub pwm_count: u32,
     /// Which groups below hold values (`VALID_*` bits).
     pub valid: u32,
-    /// Position, NED, m from the origin (`Aircraft::position`).
+    /// True position, NED, m from the origin (`Aircraft::position`).
     pub position_ned: [f64; 3],
-    /// Velocity, NED, m/s (`Aircraft::velocity_ef`).
+    /// True velocity, NED, m/s (`Aircraft::velocity_ef`).
     pub velocity_ned: [f64; 3],
-    /// Angular rate, body FRD, rad/s (`Aircraft::gyro`).
+    /// True angular rate, body FRD, rad/s (`Aircraft::gyro`).
     pub gyro: [f64; 3],
-    /// Specific force, body FRD, m/s^2 (`Aircraft::accel_body`; about [0, 0, -9.81] at rest).
+    /// True specific force, body FRD, m/s^2 (`Aircraft::accel_body`; about [0, 0, -9.81] at rest).
     pub accel_body: [f64; 3],
-    /// Roll, pitch, yaw (ZYX Euler angles of the body-to-earth rotation), rad.
+    /// True roll, pitch, yaw (ZYX Euler angles of the body-to-earth rotation), rad.
     pub attitude: [f64; 3],
-    /// Position the GPS reports, NED, m from the origin.
+    /// Angular rate each IMU reads, body FRD, rad/s (`AP::ins().get_gyro(i)`; faults included).
+    pub imu_gyro: [[f64; 3]; 2],
+    /// Specific force each IMU reads, body FRD, m/s^2 (`AP::ins().get_accel(i)`).
+    pub imu_accel: [[f64; 3]; 2],
+    /// Position the GPS reports, NED, m from the origin (`AP::gps().location()`).
     pub gps_position_ned: [f64; 3],
-    /// Velocity the GPS reports, NED, m/s.
+    /// Velocity the GPS reports, NED, m/s (`AP::gps().velocity()`).
     pub gps_velocity_ned: [f64; 3],
-    /// Barometric altitude, m above the origin (up positive).
+    /// Barometric altitude, m above the origin, up positive (`AP::baro().get_altitude()`).
     pub baro_altitude: f64,
+    /// The autopilot's attitude estimate: roll, pitch, yaw, rad (`AP::ahrs()`).
+    pub ahrs_attitude: [f64; 3],
+    /// The estimator's velocity innovation test ratio (0 consistent, 1 the gate).
+    pub ekf_velocity_ratio: f64,
+    /// The estimator's horizontal position innovation test ratio.
+    pub ekf_position_ratio: f64,
+    /// The estimator's height innovation test ratio.
+    pub ekf_height_ratio: f64,
+    /// The estimator's magnetometer innovation test ratio per axis.
+    pub ekf_magnetometer_ratio: [f64; 3],
+    /// The estimator's airspeed innovation test ratio (0 without an airspeed sensor).
+    pub ekf_airspeed_ratio: f64,
+    /// The GPS's fix kind (`AP::gps().status()`, see [`gps_status`]).
+    pub gps_status: u32,
+    /// Zero.
+    pub reserved: u32,
 }
 
 /// The iceoryx2 user header of every frame sample: which publish of which link it is, when and on
@@ -150,9 +215,19 @@ impl Frame {
         gyro: [0.0; 3],
         accel_body: [0.0; 3],
         attitude: [0.0; 3],
+        imu_gyro: [[0.0; 3]; IMUS],
+        imu_accel: [[0.0; 3]; IMUS],
         gps_position_ned: [0.0; 3],
         gps_velocity_ned: [0.0; 3],
         baro_altitude: 0.0,
+        ahrs_attitude: [0.0; 3],
+        ekf_velocity_ratio: 0.0,
+        ekf_position_ratio: 0.0,
+        ekf_height_ratio: 0.0,
+        ekf_magnetometer_ratio: [0.0; 3],
+        ekf_airspeed_ratio: 0.0,
+        gps_status: gps_status::NO_GPS,
+        reserved: 0,
     };
 
     /// The PWM channels SITL sent.
@@ -175,7 +250,7 @@ mod tests {
     /// The layout the C header promises; a change here is a new type version.
     #[test]
     fn layout_is_pinned() {
-        assert_eq!(size_of::<Frame>(), 264);
+        assert_eq!(size_of::<Frame>(), 448);
         assert_eq!(align_of::<Frame>(), 8);
         assert_eq!(offset_of!(Frame, instance), 0);
         assert_eq!(offset_of!(Frame, frame_count), 4);
@@ -188,12 +263,19 @@ mod tests {
         assert_eq!(offset_of!(Frame, gyro), 136);
         assert_eq!(offset_of!(Frame, accel_body), 160);
         assert_eq!(offset_of!(Frame, attitude), 184);
-        assert_eq!(offset_of!(Frame, gps_position_ned), 208);
-        assert_eq!(offset_of!(Frame, gps_velocity_ned), 232);
-        assert_eq!(offset_of!(Frame, baro_altitude), 256);
+        assert_eq!(offset_of!(Frame, imu_gyro), 208);
+        assert_eq!(offset_of!(Frame, imu_accel), 256);
+        assert_eq!(offset_of!(Frame, gps_position_ned), 304);
+        assert_eq!(offset_of!(Frame, gps_velocity_ned), 328);
+        assert_eq!(offset_of!(Frame, baro_altitude), 352);
+        assert_eq!(offset_of!(Frame, ahrs_attitude), 360);
+        assert_eq!(offset_of!(Frame, ekf_velocity_ratio), 384);
+        assert_eq!(offset_of!(Frame, ekf_magnetometer_ratio), 408);
+        assert_eq!(offset_of!(Frame, ekf_airspeed_ratio), 432);
+        assert_eq!(offset_of!(Frame, gps_status), 440);
         assert_eq!(
             unsafe { <Frame as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "sitl_observer::Frame@1"
+            "sitl_observer::Frame@2"
         );
     }
 

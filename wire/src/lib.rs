@@ -1,7 +1,8 @@
 //! What crosses the process boundary between ArduPilot SITL (through the C shim) and the observer
 //! service, and the iceoryx2 services that carry it.
 //!
-//! - [`frame`]: one physics frame, published by SITL, and its publish stamp;
+//! - [`frame`]: one physics frame, published by SITL: the true state, what the autopilot's
+//!   sensors and estimator read, and its publish stamp;
 //! - [`residual`]: the observer's answer to one frame, published by the service;
 //! - [`services`]: the service names per SITL instance, their sizes, and how both sides open them;
 //! - [`claim`]: one observer service per instance;

@@ -1,13 +1,18 @@
-//! The observer's answer to one frame: its state estimate, the measurement it used, the residual,
-//! and whether the frame was taken.
+//! The observer's answer to one frame: its state estimate, the measurement it used, the residual
+//! of each output channel, and whether the frame was taken.
 
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Number of observer states: `[n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw]`.
 pub const STATES: usize = 12;
+/// Number of output channels the observer can measure, in this order: the sensors
+/// `gps_n gps_e gps_d gps_vn gps_ve gps_vd baro_alt gyro_x gyro_y gyro_z accel_x accel_y accel_z
+/// ahrs_roll ahrs_pitch ahrs_yaw`, then the true state `n e d vn ve vd p q r roll pitch yaw`
+/// (the observer crate's `output::Output`).
+pub const OUTPUTS: usize = 28;
 const _: () = assert!(
-    STATES == 12,
-    "the arrays below are written out as 12 for the C header"
+    STATES == 12 && OUTPUTS == 28,
+    "the arrays below are written out as 12 and 28 for the C header"
 );
 
 /// What the service did with a frame.
@@ -47,6 +52,8 @@ pub enum RejectReason {
     FrameGap = 6,
     /// The frame repeats the previous frame's `frame_count` (published twice).
     Repeated = 7,
+    /// A measured channel's sensor group is not marked valid in the frame (no GPS fix yet, say).
+    SensorMissing = 8,
 }
 
 impl Status {
@@ -75,6 +82,7 @@ impl RejectReason {
             RejectReason::FrameCountDecreased,
             RejectReason::FrameGap,
             RejectReason::Repeated,
+            RejectReason::SensorMissing,
         ]
         .into_iter()
         .find(|r| *r as u32 == raw)
@@ -84,7 +92,7 @@ impl RejectReason {
 /// The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sitl_observer::Residual@2")]
+#[type_name("sitl_observer::Residual@3")]
 pub struct Residual {
     /// SITL instance the frame came from.
     pub instance: u32,
@@ -102,10 +110,11 @@ pub struct Residual {
     pub compute_ns: u64,
     /// Observer state estimate `xe + xhat`, state order, yaw wrapped to [-pi, pi).
     pub xhat: [f64; 12],
-    /// Measurement y in state order (NaN where a state is not measured).
-    pub y: [f64; 12],
-    /// Residual `C xhat - dy` in state order, yaw wrapped (NaN where not measured).
-    pub r: [f64; 12],
+    /// Measurement y per output channel ([`OUTPUTS`] order; NaN where a channel is not measured).
+    pub y: [f64; 28],
+    /// Residual `C xhat + D du - dy` per output channel, angles wrapped (NaN where not measured):
+    /// what the model expected the channel to read, minus what it read.
+    pub r: [f64; 28],
     /// The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
     pub link: u64,
     /// Which of that link's publishes it answers ([`FrameStamp::sequence`](crate::FrameStamp)).
@@ -124,8 +133,8 @@ impl Residual {
             alarms: 0,
             compute_ns: 0,
             xhat: [f64::NAN; STATES],
-            y: [f64::NAN; STATES],
-            r: [f64::NAN; STATES],
+            y: [f64::NAN; OUTPUTS],
+            r: [f64::NAN; OUTPUTS],
             link: 0,
             sequence: 0,
         }
@@ -155,7 +164,7 @@ mod tests {
 
     #[test]
     fn layout_is_pinned() {
-        assert_eq!(size_of::<Residual>(), 344);
+        assert_eq!(size_of::<Residual>(), 600);
         assert_eq!(align_of::<Residual>(), 8);
         assert_eq!(offset_of!(Residual, instance), 0);
         assert_eq!(offset_of!(Residual, frame_count), 4);
@@ -166,12 +175,12 @@ mod tests {
         assert_eq!(offset_of!(Residual, compute_ns), 32);
         assert_eq!(offset_of!(Residual, xhat), 40);
         assert_eq!(offset_of!(Residual, y), 136);
-        assert_eq!(offset_of!(Residual, r), 232);
-        assert_eq!(offset_of!(Residual, link), 328);
-        assert_eq!(offset_of!(Residual, sequence), 336);
+        assert_eq!(offset_of!(Residual, r), 360);
+        assert_eq!(offset_of!(Residual, link), 584);
+        assert_eq!(offset_of!(Residual, sequence), 592);
         assert_eq!(
             unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "sitl_observer::Residual@2"
+            "sitl_observer::Residual@3"
         );
     }
 
@@ -185,10 +194,10 @@ mod tests {
         ] {
             assert_eq!(Status::from_raw(s as u32), Some(s));
         }
-        for raw in 0..8 {
+        for raw in 0..9 {
             assert_eq!(RejectReason::from_raw(raw).map(|r| r as u32), Some(raw));
         }
         assert_eq!(Status::from_raw(99), None);
-        assert_eq!(RejectReason::from_raw(8), None);
+        assert_eq!(RejectReason::from_raw(9), None);
     }
 }

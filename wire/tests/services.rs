@@ -55,7 +55,7 @@ fn peer_of_another_type_version_is_refused() {
         Err(e @ TransportError::IncompatibleType { .. }) => {
             let message = e.to_string();
             assert!(
-                message.contains("sitl_observer::Frame@1") && message.contains("another version"),
+                message.contains("sitl_observer::Frame@2") && message.contains("another version"),
                 "{message}"
             );
         }

@@ -259,7 +259,7 @@ fn through_service(
             &["watch", "--iceoryx-prefix", &prefix, "--every", "1"],
             true,
         )?;
-        wait_for(w.0.stdout.take().expect("piped"), "r_yaw")?;
+        wait_for(w.0.stdout.take().expect("piped"), "time_s")?;
         watchers.push(w);
     }
     let pid = service.0.id();

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
 use service::wait::{WaitStrategy, Waiter, precise_timers, published_at};
-use wire::frame::VALID_TRUE_STATE;
+use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE, gps_status};
 use wire::services::ServiceNames;
 use wire::{Frame, Residual, Status, Transport};
 
@@ -178,15 +178,25 @@ fn pace(due: Instant) {
     }
 }
 
-/// A hover frame with this count, one period after the previous one.
+/// A hover frame with this count, one period after the previous one: the true state and the
+/// sensors as they read at hover, so that the service takes it whole.
 fn frame(k: u32) -> Frame {
+    let position = [0.0, 0.0, -100.0];
+    let attitude = [0.0, 0.0, 0.1];
+    let accel = [0.0, 0.0, -9.807];
     let mut f = Frame {
         frame_count: k,
         time_us: 1_000_000 + u64::from(k) * 833,
         pwm_count: 16,
-        valid: VALID_TRUE_STATE,
-        position_ned: [0.0, 0.0, -100.0],
-        attitude: [0.0, 0.0, 0.1],
+        valid: VALID_TRUE_STATE | VALID_SENSORS,
+        position_ned: position,
+        accel_body: accel,
+        attitude,
+        imu_accel: [accel; 2],
+        gps_position_ned: position,
+        gps_status: gps_status::FIX_3D,
+        baro_altitude: 100.0,
+        ahrs_attitude: attitude,
         ..Frame::EMPTY
     };
     f.pwm[..4].copy_from_slice(&[1619; 4]);

@@ -11,16 +11,16 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use observer::state::Channel;
-use service::measurement::{AltitudeSource, Source, Sources};
-use service::pipeline::Pipeline;
+use observer::output::Output;
+use service::flight::{ResidualWindow, fault_window, residuals_in_window};
 use service::settings::Settings;
 use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
-use simulator::controller::{Mission, Phase};
+use simulator::mission::{Mission, Phase, Plan};
 use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::simulation::{SimSettings, Simulation};
-use wire::{Residual, Status};
+use simulator::wind::WindSpec;
+use wire::Status;
 
 use super::{Peer, Shm};
 
@@ -46,10 +46,23 @@ pub struct Args {
     /// When the fault ends, s (default: never).
     #[arg(long, value_name = "S", requires = "fault")]
     end: Option<f64>,
+    /// The mission: square (the report's take-off to 100 m and 60 m square), hover, fast, turns,
+    /// climb, random (drawn from --seed), or a mission file (TOML).
+    #[arg(long, default_value = "square")]
+    mission: String,
+    /// Mean wind, m/s (SITL's SIM_WIND_SPD).
+    #[arg(long, value_name = "M/S", default_value_t = 0.0)]
+    wind: f64,
+    /// Where the wind blows from, degrees true (SIM_WIND_DIR).
+    #[arg(long, value_name = "DEG", default_value_t = 180.0)]
+    wind_dir: f64,
+    /// Turbulence, m/s (SIM_WIND_TURB).
+    #[arg(long, value_name = "M/S", default_value_t = 0.0)]
+    turbulence: f64,
     /// Fly at the speed of real time instead of as fast as the service answers.
     #[arg(long)]
     realtime: bool,
-    /// Seed of the sensor noise.
+    /// Seed of the sensor noise, the turbulence and the random mission.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Seconds between two lines of the watch subscriber.
@@ -60,30 +73,6 @@ pub struct Args {
     record: Option<PathBuf>,
     #[command(flatten)]
     shm: Shm,
-}
-
-/// Residual statistics of one time window, per state.
-#[derive(Debug, Clone, Copy, Default)]
-struct Window {
-    frames: u64,
-    sum_sq: [f64; 12],
-    worst: [f64; 12],
-}
-
-impl Window {
-    fn add(&mut self, r: &Residual) {
-        self.frames += 1;
-        for i in 0..12 {
-            if r.r[i].is_finite() {
-                self.sum_sq[i] += r.r[i] * r.r[i];
-                self.worst[i] = self.worst[i].max(r.r[i].abs());
-            }
-        }
-    }
-
-    fn rms(&self, i: usize) -> f64 {
-        (self.sum_sq[i] / self.frames.max(1) as f64).sqrt()
-    }
 }
 
 /// The fault kinds, as flags name them.
@@ -123,27 +112,49 @@ impl Args {
     }
 }
 
+/// A built-in mission or a mission file.
+fn mission(name: &str, seed: u64) -> Result<Plan> {
+    builtin_or_file(
+        name,
+        "mission",
+        |n| Plan::builtin(n, seed),
+        Plan::from_toml_str,
+    )
+}
+
+/// A built-in scenario or a scenario file.
 fn scenario(name: &str) -> Result<Scenario> {
-    match Scenario::builtin(name) {
-        Ok(s) => Ok(s),
+    builtin_or_file(name, "scenario", Scenario::builtin, Scenario::from_toml_str)
+}
+
+/// `builtin(name)`, or, when that does not know the name and a file of that name exists, the
+/// file parsed; errors say which `what` they are about.
+fn builtin_or_file<T, E, F>(
+    name: &str,
+    what: &str,
+    builtin: impl FnOnce(&str) -> Result<T, E>,
+    parse: impl FnOnce(&str) -> Result<T, F>,
+) -> Result<T>
+where
+    E: std::error::Error + Send + Sync + 'static,
+    F: std::error::Error + Send + Sync + 'static,
+{
+    match builtin(name) {
+        Ok(found) => Ok(found),
         Err(_) if std::path::Path::new(name).exists() => {
             let text = std::fs::read_to_string(name)
-                .with_context(|| format!("cannot read scenario {name}"))?;
-            Scenario::from_toml_str(&text).with_context(|| format!("invalid scenario {name}"))
+                .with_context(|| format!("cannot read {what} {name}"))?;
+            parse(&text).with_context(|| format!("invalid {what} {name}"))
         }
         Err(e) => Err(anyhow!(e)),
     }
 }
 
-/// The settings the demo's service runs with: the defaults, measuring position and velocity
-/// from the GPS and the altitude from the barometer, as the autopilot sees them.
-fn service_settings() -> Settings {
+/// The settings the demo's service runs with: the defaults (the sensor channels, as the
+/// autopilot reads them), for the vehicle the simulator flies.
+fn service_settings(sim: &SimSettings) -> Settings {
     let mut settings = Settings {
-        measurement: Sources {
-            position: Source::Gps,
-            velocity: Source::Gps,
-            altitude: AltitudeSource::Baro,
-        },
+        vehicle: sim.airframe.observer_params(),
         ..Settings::default()
     };
     settings.service.summary_interval_s = 0.0;
@@ -187,6 +198,14 @@ fn start_service(
 /// Runs `demo`.
 pub fn run(args: &Args) -> Result<()> {
     let scenario = args.scenario()?;
+    let plan = mission(&args.mission, args.seed)?;
+    let wind = WindSpec {
+        speed: args.wind,
+        direction_deg: args.wind_dir,
+        turbulence: args.turbulence,
+        ..WindSpec::default()
+    };
+    wind.validate().map_err(|e| anyhow!("invalid wind: {e}"))?;
     let name = match args.fault {
         Some(_) => "the fault given",
         None => args.scenario.as_str(),
@@ -201,8 +220,14 @@ pub fn run(args: &Args) -> Result<()> {
         .unwrap_or(own_prefix.clone());
     let work = std::env::temp_dir().join(&own_prefix);
     std::fs::create_dir_all(&work).context("cannot create the demo's work directory")?;
+    let settings = SimSettings {
+        seed: args.seed,
+        wind,
+        ..SimSettings::default()
+    };
+    let service_settings = service_settings(&settings);
     let config = work.join("service.toml");
-    std::fs::write(&config, service_settings().to_toml())
+    std::fs::write(&config, service_settings.to_toml())
         .context("cannot write the service's settings")?;
 
     let service = start_service(&exe, &prefix, &config, args.record.as_ref())?;
@@ -221,21 +246,33 @@ pub fn run(args: &Args) -> Result<()> {
 
     let (fault_start, fault_end) = fault_window(&scenario);
     println!(
-        "sitl-observer demo: {} ({}), take-off to 100 m, a 60 m square, landing; residual windows: before {:.0}-{:.0} s, during {:.0}-{:.0} s",
+        "sitl-observer demo: {} ({}), mission {} (take-off to {} m, {} waypoint(s), landing), wind {} m/s from {} deg, turbulence {} m/s; residual windows: before {:.0}-{:.0} s, during {:.0}-{:.0} s",
         name,
         describe(&scenario),
+        args.mission,
+        plan.altitude,
+        plan.waypoint.len(),
+        args.wind,
+        args.wind_dir,
+        args.turbulence,
         fault_start - 30.0,
         fault_start,
         fault_start,
         fault_end
     );
-    let settings = SimSettings {
-        seed: args.seed,
-        ..SimSettings::default()
-    };
-    let baseline = without_faults(&settings, (fault_start, fault_end))?;
-    let mut sim = Simulation::new(&settings, Mission::default(), scenario);
-    let (mut before, mut during) = (Window::default(), Window::default());
+    // the same flight without its faults, through the same pipeline in-process: the residual's
+    // statistics in the fault's window as they would have been without the fault (the simulation
+    // is deterministic, and the sensor noise does not depend on the faults)
+    let baseline = residuals_in_window(
+        &settings,
+        Mission::new(plan.clone()),
+        Scenario::default(),
+        &service_settings,
+        (fault_start, fault_end),
+    )
+    .context("cannot design the observer")?;
+    let mut sim = Simulation::new(&settings, Mission::new(plan), scenario);
+    let (mut before, mut during) = (ResidualWindow::default(), ResidualWindow::default());
     let mut round_trip = Timing::default();
     let mut phase = sim.phase();
     let started = Instant::now();
@@ -279,38 +316,12 @@ pub fn run(args: &Args) -> Result<()> {
         wire::services::remove_setup_files(&own_prefix);
     }
     let windows = [&before, &baseline, &during];
-    print!("{}", summary(&sim, wall, windows, &round_trip, &report));
+    let measured = &service_settings.observer.measured;
+    print!(
+        "{}",
+        summary(&sim, wall, windows, measured, &round_trip, &report)
+    );
     Ok(())
-}
-
-/// The same flight without its faults, through the same pipeline in-process: the residual's
-/// statistics in the fault's window, as they would have been without the fault (the simulation is
-/// deterministic, and the sensor noise does not depend on the faults).
-fn without_faults(settings: &SimSettings, window: (f64, f64)) -> Result<Window> {
-    let mut sim = Simulation::new(settings, Mission::default(), Scenario::default());
-    let mut pipeline = Pipeline::new(&service_settings()).context("cannot design the observer")?;
-    let mut stats = Window::default();
-    while !sim.finished() && sim.time_s() < window.1 {
-        let processed = pipeline.process(&sim.step());
-        pipeline.relinearise_if_due();
-        if processed.residual.status() == Some(Status::Ok)
-            && (window.0..window.1).contains(&sim.time_s())
-        {
-            stats.add(&processed.residual);
-        }
-    }
-    Ok(stats)
-}
-
-fn fault_window(scenario: &Scenario) -> (f64, f64) {
-    let start = scenario.first_start().unwrap_or(60.0).max(30.0);
-    let end = scenario
-        .fault
-        .iter()
-        .filter_map(|f| f.end_s)
-        .reduce(f64::max)
-        .unwrap_or(start + 30.0);
-    (start, end)
 }
 
 fn describe(scenario: &Scenario) -> String {
@@ -339,7 +350,8 @@ fn phase_name(phase: Phase) -> String {
 fn summary(
     sim: &Simulation,
     wall: Duration,
-    windows: [&Window; 3],
+    windows: [&ResidualWindow; 3],
+    measured: &[Output],
     round_trip: &Timing,
     report: &str,
 ) -> String {
@@ -356,15 +368,16 @@ fn summary(
     );
     let _ = writeln!(
         s,
-        "\nresidual per state, RMS (max): before the fault | its window without the fault | with it\n(<- where the fault raises the RMS 2x or the max 3x)"
+        "\nresidual per channel, RMS (max): before the fault | its window without the fault | with it\n(<- where the fault raises the RMS 3x or the max 3x)"
     );
-    for (i, c) in Channel::ALL.iter().enumerate() {
-        let cell = |w: &Window| format!("{:>9.2e} ({:>8.2e})", w.rms(i), w.worst[i]);
+    for c in measured {
+        let i = c.index();
+        let cell = |w: &ResidualWindow| format!("{:>9.2e} ({:>8.2e})", w.rms(i), w.max(i));
         let flagged =
-            during.rms(i) > 2.0 * baseline.rms(i) || during.worst[i] > 3.0 * baseline.worst[i];
+            during.rms(i) > 3.0 * baseline.rms(i) || during.max(i) > 3.0 * baseline.max(i);
         let _ = writeln!(
             s,
-            "  {:>6} {:>6}  {} | {} | {}{}",
+            "  {:>10} {:>6}  {} | {} | {}{}",
             c.name(),
             c.unit(),
             cell(before),

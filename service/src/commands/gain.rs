@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use observer::config::Config;
 use observer::design::Design;
+use observer::output::Output;
 use observer::state::Channel;
 use serde::Serialize;
 use service::settings::Settings;
@@ -14,7 +15,7 @@ use service::settings::Settings;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Configuration file (TOML, as for `serve`); without it, the report's drone, poles -23 ... -12,
-    /// C = I, psi0 = 0.
+    /// the sensor channels, psi0 = 0.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
     /// Print one JSON object instead of tables.
@@ -25,7 +26,8 @@ pub struct Args {
 #[derive(Debug, Serialize)]
 struct GainJson {
     psi0: f64,
-    measured: Vec<Channel>,
+    measured: Vec<Output>,
+    rank: usize,
     #[serde(rename = "H")]
     h: Vec<Vec<f64>>,
     requested_poles: Vec<[f64; 2]>,
@@ -45,6 +47,7 @@ pub fn run(args: &Args) -> Result<()> {
         let out = GainJson {
             psi0: design.psi0,
             measured: design.measured.clone(),
+            rank: design.rank,
             h: (0..h.nrows())
                 .map(|i| (0..h.ncols()).map(|j| h[(i, j)]).collect())
                 .collect(),
@@ -76,6 +79,13 @@ fn report(design: &Design, config: &Config, eig: &[faer::c64]) -> String {
         design.psi0,
         config.observer.method
     );
+    if design.rank < p {
+        let _ = writeln!(
+            s,
+            "{} independent directions among them: redundant or blind channels share the correction of least norm",
+            design.rank
+        );
+    }
     let _ = write!(s, "{:>7}", "");
     for c in &design.measured {
         let _ = write!(s, "{:>11}", c.name());

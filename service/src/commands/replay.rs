@@ -5,9 +5,9 @@ use std::io::{BufReader, BufWriter};
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use service::measurement::Sources;
+use service::frames_csv::FramesReader;
 use service::pipeline::Pipeline;
-use service::recording::{FramesReader, ResidualsCsv};
+use service::recording::ResidualsCsv;
 use service::settings::Settings;
 use service::timing::Timing;
 
@@ -21,16 +21,14 @@ pub struct Args {
     #[arg(long, value_name = "FILE.csv")]
     out: PathBuf,
     /// Configuration (TOML); `serve --record` leaves the one it used as `settings.toml`. Without
-    /// it: the report's drone, poles -23 ... -12, psi0 = 0, C = I.
+    /// it: the report's drone, poles -23 ... -12, psi0 = 0, the sensor channels.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
 }
 
 /// Runs `replay`.
 pub fn run(args: &Args) -> Result<()> {
-    let mut settings = Settings::load(args.config.as_deref())?;
-    // frames.csv holds the measurement the run took, whatever its sources: it is read as the state
-    settings.measurement = Sources::default();
+    let settings = Settings::load(args.config.as_deref())?;
     let mut pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
     let input = File::open(&args.frames)
         .with_context(|| format!("cannot open {}", args.frames.display()))?;

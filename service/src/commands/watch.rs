@@ -4,7 +4,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
-use observer::state::Channel;
+use observer::output::Output;
 use service::recording::status_text;
 use wire::services::ServiceNames;
 use wire::services::sleep_on;
@@ -21,11 +21,30 @@ pub struct Args {
     /// Seconds between two printed lines.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
     every: f64,
+    /// The channels whose residual to print: `sensors`, `truth`, or names separated by commas
+    /// (gps_n, baro_alt, accel_z, ..., as `[observer] measured` names them).
+    #[arg(long, value_name = "CHANNELS", default_value = "sensors", value_parser = channels)]
+    channels: Channels,
     /// Stop after printing this many lines (default: run until SIGINT or SIGTERM).
     #[arg(long, value_name = "N")]
     lines: Option<u64>,
     #[command(flatten)]
     shm: Shm,
+}
+
+/// The channels `watch` prints.
+#[derive(Debug, Clone)]
+struct Channels(Vec<Output>);
+
+/// `--channels`: a preset, or channel names separated by commas.
+fn channels(text: &str) -> Result<Channels, String> {
+    if let Some(preset) = Output::preset(text) {
+        return Ok(Channels(preset.to_vec()));
+    }
+    text.split(',')
+        .map(|name| name.trim().parse::<Output>().map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()
+        .map(Channels)
 }
 
 /// What arrived since the last printed line.
@@ -51,7 +70,8 @@ pub fn run(args: &Args) -> Result<()> {
     let residuals = transport.residual_subscriber(args.instance)?;
     let ready = transport.listener(&ServiceNames::for_instance(args.instance).residuals_ready)?;
     let stop = super::stop_flag()?;
-    println!("{}", header());
+    let columns = &args.channels.0;
+    println!("{}", header(columns));
     let (mut printed, mut window) = (0u64, Window::default());
     let mut next = Instant::now() + every;
     let mut silence = Silence::new(args);
@@ -75,7 +95,7 @@ pub fn run(args: &Args) -> Result<()> {
         if Instant::now() >= next {
             next += every;
             if let Some(latest) = window.latest {
-                println!("{}", line(&latest, &window));
+                println!("{}", line(&latest, &window, columns));
                 printed += 1;
             }
             window = Window::default();
@@ -137,23 +157,23 @@ impl Silence {
     }
 }
 
-fn header() -> String {
+fn header(columns: &[Output]) -> String {
     let mut s = format!("{:>10} {:>11} {:<18}", "frame", "time_s", "status");
-    for c in Channel::ALL {
-        s += &format!(" {:>9}", format!("r_{}", c.name()));
+    for c in columns {
+        s += &format!(" {:>12}", format!("r_{}", c.name()));
     }
     s + "  (frames/rejected/reinit since last line)"
 }
 
-fn line(r: &Residual, window: &Window) -> String {
+fn line(r: &Residual, window: &Window, columns: &[Output]) -> String {
     let mut s = format!(
         "{:>10} {:>11.3} {:<18}",
         r.frame_count,
         r.time_us as f64 * 1e-6,
         status_text(r)
     );
-    for v in r.r {
-        s += &format!(" {v:>9.2e}");
+    for c in columns {
+        s += &format!(" {:>12.2e}", r.r[c.index()]);
     }
     s + &format!(
         "  ({}/{}/{})",
