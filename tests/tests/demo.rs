@@ -77,6 +77,58 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
 }
 
 #[test]
+fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thrust() {
+    let dir = tempfile::tempdir().unwrap();
+    let mission = dir.path().join("hover.toml");
+    std::fs::write(
+        &mission,
+        "altitude = 15.0\n[[waypoint]]\nn = 5.0\ne = 5.0\nyaw_deg = 45.0\nhold_s = 35.0\n",
+    )
+    .unwrap();
+    let stdout = system_tests::run_ok(&[
+        OsStr::new("demo"),
+        OsStr::new("--mission"),
+        mission.as_os_str(),
+        OsStr::new("--wind"),
+        OsStr::new("3"),
+        OsStr::new("--wind-dir"),
+        OsStr::new("90"),
+        OsStr::new("--turbulence"),
+        OsStr::new("0.5"),
+        OsStr::new("--fault"),
+        OsStr::new("motor"),
+        OsStr::new("--value"),
+        OsStr::new("0.75,2"),
+        OsStr::new("--start"),
+        OsStr::new("32"),
+        OsStr::new("--end"),
+        OsStr::new("42"),
+    ]);
+    assert!(
+        stdout.contains("mission ")
+            && stdout.contains("1 waypoint(s)")
+            && stdout.contains("wind 3 m/s from 90 deg"),
+        "{stdout}"
+    );
+    for phase in ["take-off", "waypoint 1", "landing", "landed"] {
+        assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
+    }
+    let row = |name: &str| {
+        stdout
+            .lines()
+            .find(|l| l.split_whitespace().next() == Some(name))
+            .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
+            .to_owned()
+    };
+    // motor 2 (rear left) weak: the model expects torque the rates do not show
+    assert!(
+        row("gyro_x").ends_with("<-") || row("gyro_y").ends_with("<-"),
+        "{stdout}"
+    );
+    assert!(!row("baro_alt").ends_with("<-"), "{}", row("baro_alt"));
+}
+
+#[test]
 fn a_bad_scenario_is_refused_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("bad.toml");
@@ -88,6 +140,15 @@ fn a_bad_scenario_is_refused_with_one_line() {
     for arg in [scenario.to_str().unwrap(), "lightning"] {
         system_tests::assert_refused(&system_tests::run(&["demo", "--scenario", arg]), "scenario");
     }
+    system_tests::assert_refused(
+        &system_tests::run(&["demo", "--mission", "loop"]),
+        "mission",
+    );
+    system_tests::assert_refused(
+        &system_tests::run(&["demo", "--fault", "motor", "--value", "1.5,1"]),
+        "SIM_ENGINE_MUL",
+    );
+    system_tests::assert_refused(&system_tests::run(&["demo", "--wind=-2"]), "wind");
     system_tests::assert_refused(
         &system_tests::run(&[
             "demo",

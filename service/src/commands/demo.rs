@@ -27,14 +27,15 @@ use super::{Peer, Shm};
 /// Arguments of `demo`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The fault: none, gps-glitch, accel-bias, gyro-noise, baro-drift (each from 60 s to 90 s),
-    /// or a scenario file (TOML).
+    /// The fault: none, gps-glitch, accel-bias, gyro-noise, baro-drift, motor (each from 60 s to
+    /// 90 s), or a scenario file (TOML).
     #[arg(long, default_value = "gps-glitch")]
     scenario: String,
     /// A fault given here instead of a scenario: its kind (with --value, --start, --ramp, --end).
     #[arg(long, value_enum, value_name = "KIND")]
     fault: Option<FaultArg>,
-    /// The fault's size per axis, in its kind's units (m, m/s^2, deg/s, m/s).
+    /// The fault's size per axis, in its kind's units (m, m/s^2, deg/s, m/s; for motor the share
+    /// of thrust left and the motor mask, SIM_ENGINE_MUL and SIM_ENGINE_FAIL).
     #[arg(long, value_name = "X,Y,Z", value_delimiter = ',', num_args = 1..=3, requires = "fault")]
     value: Vec<f64>,
     /// When the fault starts, s of simulated time.
@@ -82,6 +83,7 @@ enum FaultArg {
     AccelBias,
     GyroNoise,
     BaroDrift,
+    Motor,
 }
 
 impl Args {
@@ -97,6 +99,7 @@ impl Args {
             FaultArg::AccelBias => FaultKind::AccelBias,
             FaultArg::GyroNoise => FaultKind::GyroNoise,
             FaultArg::BaroDrift => FaultKind::BaroDrift,
+            FaultArg::Motor => FaultKind::Motor,
         };
         let scenario = Scenario {
             fault: vec![Fault {
