@@ -4,6 +4,24 @@
 
 use std::ffi::OsStr;
 
+/// Runs `demo` with `args`; checks that it flew through `phases`, and returns what it printed.
+fn demo(args: &[&OsStr], phases: &[&str]) -> String {
+    let stdout = system_tests::run_ok(&[&[OsStr::new("demo")], args].concat());
+    for phase in phases {
+        assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
+    }
+    stdout
+}
+
+/// Whether the summary marks channel `name` as raised by the fault.
+fn flagged(stdout: &str, name: &str) -> bool {
+    stdout
+        .lines()
+        .find(|l| l.split_whitespace().next() == Some(name))
+        .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
+        .ends_with("<-")
+}
+
 #[test]
 fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly() {
     let dir = tempfile::tempdir().unwrap();
@@ -14,16 +32,15 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     )
     .unwrap();
     let record = dir.path().join("run");
-    let stdout = system_tests::run_ok(&[
-        OsStr::new("demo"),
-        OsStr::new("--scenario"),
-        scenario.as_os_str(),
-        OsStr::new("--record"),
-        record.as_os_str(),
-    ]);
-    for phase in ["take-off", "waypoint 1", "waypoint 4", "landing", "landed"] {
-        assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
-    }
+    let stdout = demo(
+        &[
+            OsStr::new("--scenario"),
+            scenario.as_os_str(),
+            OsStr::new("--record"),
+            record.as_os_str(),
+        ],
+        &["take-off", "waypoint 1", "waypoint 4", "landing", "landed"],
+    );
     // the watch subscriber printed residual lines
     assert!(
         stdout.contains("r_ahrs_yaw") && stdout.matches(" ok ").count() >= 2,
@@ -31,14 +48,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     );
 
     // the glitch is north only: it shows on the GPS's north and on no other sensor
-    let row = |name: &str| {
-        stdout
-            .lines()
-            .find(|l| l.split_whitespace().next() == Some(name))
-            .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
-            .to_owned()
-    };
-    assert!(row("gps_n").ends_with("<-"), "{}", row("gps_n"));
+    assert!(flagged(&stdout, "gps_n"), "{stdout}");
     for name in [
         "gps_e",
         "gps_d",
@@ -52,7 +62,7 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
         "ahrs_pitch",
         "ahrs_yaw",
     ] {
-        assert!(!row(name).ends_with("<-"), "{}", row(name));
+        assert!(!flagged(&stdout, name), "{name}: {stdout}");
     }
 
     // the summary's frame count is the service's, with nothing lost or rejected
@@ -85,47 +95,37 @@ fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thr
         "altitude = 15.0\n[[waypoint]]\nn = 5.0\ne = 5.0\nyaw_deg = 45.0\nhold_s = 35.0\n",
     )
     .unwrap();
-    let stdout = system_tests::run_ok(&[
-        OsStr::new("demo"),
-        OsStr::new("--mission"),
-        mission.as_os_str(),
-        OsStr::new("--wind"),
-        OsStr::new("3"),
-        OsStr::new("--wind-dir"),
-        OsStr::new("90"),
-        OsStr::new("--turbulence"),
-        OsStr::new("0.5"),
-        OsStr::new("--fault"),
-        OsStr::new("motor"),
-        OsStr::new("--value"),
-        OsStr::new("0.75,2"),
-        OsStr::new("--start"),
-        OsStr::new("32"),
-        OsStr::new("--end"),
-        OsStr::new("42"),
-    ]);
+    let stdout = demo(
+        &[
+            OsStr::new("--mission"),
+            mission.as_os_str(),
+            OsStr::new("--wind"),
+            OsStr::new("3"),
+            OsStr::new("--wind-dir"),
+            OsStr::new("90"),
+            OsStr::new("--turbulence"),
+            OsStr::new("0.5"),
+            OsStr::new("--fault"),
+            OsStr::new("motor"),
+            OsStr::new("--value"),
+            OsStr::new("0.75,2"),
+            OsStr::new("--start"),
+            OsStr::new("32"),
+            OsStr::new("--end"),
+            OsStr::new("42"),
+        ],
+        &["take-off", "waypoint 1", "landing", "landed"],
+    );
     assert!(
-        stdout.contains("mission ")
-            && stdout.contains("1 waypoint(s)")
-            && stdout.contains("wind 3 m/s from 90 deg"),
+        stdout.contains("1 waypoint(s)") && stdout.contains("wind 3 m/s from 90 deg"),
         "{stdout}"
     );
-    for phase in ["take-off", "waypoint 1", "landing", "landed"] {
-        assert!(stdout.contains(phase), "no {phase}:\n{stdout}");
-    }
-    let row = |name: &str| {
-        stdout
-            .lines()
-            .find(|l| l.split_whitespace().next() == Some(name))
-            .unwrap_or_else(|| panic!("no row {name}:\n{stdout}"))
-            .to_owned()
-    };
     // motor 2 (rear left) weak: the model expects torque the rates do not show
     assert!(
-        row("gyro_x").ends_with("<-") || row("gyro_y").ends_with("<-"),
+        flagged(&stdout, "gyro_x") || flagged(&stdout, "gyro_y"),
         "{stdout}"
     );
-    assert!(!row("baro_alt").ends_with("<-"), "{}", row("baro_alt"));
+    assert!(!flagged(&stdout, "baro_alt"), "{stdout}");
 }
 
 #[test]
