@@ -77,10 +77,15 @@ impl Mixer {
     /// A channel value of 0 means "not driven", as ArduPilot sends it. Values outside the PWM range
     /// are clamped to zero or full command.
     pub fn virtual_input<T: Copy + Into<f64>>(&self, pwm: &[T]) -> Result<InputVector, PwmError> {
+        Ok(self.wrench(&self.speeds_sq(pwm)?))
+    }
+
+    /// Each motor's squared rotor speed `w_i^2` (rad^2/s^2) that its PWM commands, in steady state.
+    pub fn speeds_sq<T: Copy + Into<f64>>(&self, pwm: &[T]) -> Result<[f64; 4], PwmError> {
         if pwm.len() < 4 {
             return Err(PwmError::TooFewChannels { got: pwm.len() });
         }
-        let mut u = InputVector::zeros();
+        let mut speeds = [0.0; 4];
         for (i, &raw) in pwm[..4].iter().enumerate() {
             let value: f64 = raw.into();
             if !value.is_finite() {
@@ -93,12 +98,18 @@ impl Mixer {
                 return Err(PwmError::Undriven { motor: i + 1 });
             }
             let cmd = ((value - self.pwm_min) / self.pwm_span).clamp(0.0, 1.0);
-            let speed_sq = ((1.0 - self.expo) * cmd + self.expo * cmd * cmd) * self.max_speed_sq;
-            for (row, factor) in self.factors.iter().enumerate() {
-                u[row] += factor[i] * speed_sq;
-            }
+            speeds[i] = ((1.0 - self.expo) * cmd + self.expo * cmd * cmd) * self.max_speed_sq;
         }
-        Ok(u)
+        Ok(speeds)
+    }
+
+    /// The virtual inputs of the motors turning at `speeds_sq` (`w_i^2`).
+    pub fn wrench(&self, speeds_sq: &[f64; 4]) -> InputVector {
+        InputVector::from_fn(|row, _| {
+            (0..4)
+                .map(|i| self.factors[row][i] * speeds_sq[i])
+                .sum::<f64>()
+        })
     }
 
     /// The PWM that, on all four motors, gives a total thrust `thrust` (N) with no torque.
@@ -112,6 +123,61 @@ impl Mixer {
             ((e - 1.0) + ((1.0 - e).powi(2) + 4.0 * e * share).sqrt()) / (2.0 * e)
         };
         self.pwm_min + cmd * self.pwm_span
+    }
+}
+
+/// The rotors' first-order lag: each rotor's speed follows its commanded speed with time
+/// constant `tau`, `dw/dt = (w_cmd - w) / tau` (as AirSim's and SITL's motor models do). Over a
+/// frame with the command held, `w(t) = w_cmd + (w_0 - w_cmd) e^(-t/tau)`, and the thrust the frame
+/// holds is the mean of `w^2` over it, in closed form:
+/// `w_cmd^2 + 2 w_cmd a tau/dt (1 - e^(-dt/tau)) + a^2 tau/(2 dt) (1 - e^(-2 dt/tau))`, `a = w_0 - w_cmd`.
+/// With `tau = 0` the speeds are the commanded ones (the report's static law).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RotorLag {
+    tau: f64,
+    /// Each rotor's speed at the end of the last frame, rad/s (none before the first).
+    speeds: Option<[f64; 4]>,
+    /// The last period and its factors `(dt, e^(-dt/tau), tau/dt (1 - e^(-dt/tau)),
+    /// tau/(2 dt) (1 - e^(-2 dt/tau)))`: a run's periods are few, so they are rarely recomputed.
+    factors: (f64, f64, f64, f64),
+}
+
+impl RotorLag {
+    /// The lag of rotors with time constant `tau` s, starting in steady state.
+    pub fn new(tau: f64) -> RotorLag {
+        RotorLag {
+            tau,
+            speeds: None,
+            factors: (0.0, 0.0, 0.0, 0.0),
+        }
+    }
+
+    /// Forgets the rotors' speeds: the next frame starts in steady state.
+    pub fn reset(&mut self) {
+        self.speeds = None;
+    }
+
+    /// The mean `w_i^2` over a frame of `dt` s with the commanded `target_sq` held, and the rotors
+    /// moved on to the frame's end. The first frame after a reset is steady.
+    pub fn mean_speeds_sq(&mut self, target_sq: &[f64; 4], dt: f64) -> [f64; 4] {
+        let target = target_sq.map(f64::sqrt);
+        let Some(start) = self.speeds.filter(|_| self.tau > 0.0 && dt > 0.0) else {
+            self.speeds = Some(target);
+            return *target_sq;
+        };
+        let (r1, r2) = ((-dt / self.tau).exp(), (-2.0 * dt / self.tau).exp());
+        let (f1, f2) = (
+            self.tau / dt * (1.0 - r1),
+            self.tau / (2.0 * dt) * (1.0 - r2),
+        );
+        let mut end = [0.0; 4];
+        let mean = std::array::from_fn(|i| {
+            let a = start[i] - target[i];
+            end[i] = target[i] + a * r1;
+            target[i] * target[i] + 2.0 * target[i] * a * f1 + a * a * f2
+        });
+        self.speeds = Some(end);
+        mean
     }
 }
 
@@ -216,6 +282,39 @@ mod tests {
             }
             .validate()
             .is_err()
+        );
+    }
+
+    #[test]
+    fn the_rotor_lag_averages_w_squared_over_the_frame_as_an_integration_does() {
+        let (tau, dt) = (0.02, 0.000833);
+        let mut lag = RotorLag::new(tau);
+        let (w0, w1) = (400.0f64, 600.0f64);
+        assert_eq!(
+            lag.mean_speeds_sq(&[w0 * w0; 4], dt),
+            [w0 * w0; 4],
+            "steady at first"
+        );
+        // a step of the command: the mean of w^2 against a fine integration of dw/dt
+        let got = lag.mean_speeds_sq(&[w1 * w1; 4], dt)[0];
+        let steps = 100_000;
+        let (mut w, mut sum) = (w0, 0.0);
+        for _ in 0..steps {
+            let h = dt / steps as f64;
+            let mid = w + (w1 - w) / tau * h / 2.0;
+            sum += mid * mid * h;
+            w += (w1 - mid) / tau * h;
+        }
+        assert!((got - sum / dt).abs() < 1e-6 * got, "{got} vs {}", sum / dt);
+        // and the rotor goes on from where the frame left it, towards the command
+        let next = lag.mean_speeds_sq(&[w1 * w1; 4], dt)[0];
+        assert!(next > got && next < w1 * w1);
+        let mut none = RotorLag::new(0.0);
+        none.mean_speeds_sq(&[1.0; 4], dt);
+        assert_eq!(
+            none.mean_speeds_sq(&[4.0; 4], dt),
+            [4.0; 4],
+            "no lag: the command"
         );
     }
 

@@ -82,6 +82,9 @@ pub struct Params {
     /// (1 - expo) cmd + expo cmd^2`; 0 (the report's) makes `w^2` linear in the command, 1 makes
     /// `w` linear in it.
     pub thrust_expo: f64,
+    /// Time constant of a rotor's speed following its command, s (0 in the report: the thrust
+    /// follows the PWM at once).
+    pub motor_time_constant: f64,
     /// Linear translational drag kt, N/(m/s) (0 in the report).
     pub linear_drag: f64,
     /// Linear rotational drag kr, N m/(rad/s) (0 in the report).
@@ -103,6 +106,7 @@ impl Default for Params {
             pwm_min: 1000.0,
             pwm_max: 2000.0,
             thrust_expo: 0.0,
+            motor_time_constant: 0.0,
             linear_drag: 0.0,
             angular_drag: 0.0,
             frame: FrameLayout::QuadX,
@@ -151,6 +155,7 @@ impl Params {
             }
         }
         for (name, value) in [
+            ("motor_time_constant", self.motor_time_constant),
             ("linear_drag", self.linear_drag),
             ("angular_drag", self.angular_drag),
         ] {

@@ -3,7 +3,7 @@
 //! bit for bit.
 
 use observer::design::DesignError;
-use observer::mixer::Mixer;
+use observer::mixer::{Mixer, RotorLag};
 use observer::model::StateVector;
 use observer::observer::StepError;
 use observer::output::{N_OUTPUTS, OutputVector};
@@ -27,6 +27,7 @@ pub struct Processed {
 #[derive(Debug, Clone)]
 pub struct Pipeline {
     mixer: Mixer,
+    rotors: RotorLag,
     validator: Validator,
     observer: YawScheduled,
     mask: [bool; N_OUTPUTS],
@@ -34,6 +35,8 @@ pub struct Pipeline {
     last_state: StateVector,
     /// `frame_count` of the last frame received, whatever became of it.
     last_received: Option<u32>,
+    /// Physics time of the last frame the observer took, us.
+    last_taken_us: Option<u64>,
 }
 
 impl Pipeline {
@@ -46,11 +49,13 @@ impl Pipeline {
         measured.iter().for_each(|c| mask[c.index()] = true);
         Ok(Pipeline {
             mixer: Mixer::new(&config.vehicle),
+            rotors: RotorLag::new(config.vehicle.motor_time_constant),
             validator: Validator::new(&config.vehicle, &settings.frames, measured),
             observer,
             mask,
             last_state: StateVector::repeat(f64::NAN),
             last_received: None,
+            last_taken_us: None,
         })
     }
 
@@ -74,6 +79,8 @@ impl Pipeline {
             Verdict::Refuse(reason) => (Status::Rejected, reason),
             Verdict::Restart(reason) => {
                 self.observer.reset();
+                self.rotors.reset();
+                self.last_taken_us = None;
                 (Status::Reinitialised, reason)
             }
             Verdict::Take { missed } if initialising => (Status::Initialising, gap(missed)),
@@ -114,10 +121,17 @@ impl Pipeline {
         residual: &mut Residual,
     ) -> Result<(), RejectReason> {
         // the validator has checked the motors, so only a wholly unexpected input fails here
-        let u = self
+        let commanded = self
             .mixer
-            .virtual_input(frame.channels())
+            .speeds_sq(frame.channels())
             .map_err(|_| RejectReason::UndrivenMotor)?;
+        // the rotors' lag over the frame's period (the first frame of a run starts steady); the
+        // lag moves on only with a frame the observer takes
+        let dt = self
+            .last_taken_us
+            .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f64 * 1e-6);
+        let mut rotors = self.rotors.clone();
+        let u = self.mixer.wrench(&rotors.mean_speeds_sq(&commanded, dt));
         let estimate = self
             .observer
             .step(frame.time_us, &u, y)
@@ -127,6 +141,8 @@ impl Pipeline {
                     RejectReason::NonFinite
                 }
             })?;
+        self.rotors = rotors;
+        self.last_taken_us = Some(frame.time_us);
         self.last_state = estimate.state;
         residual.xhat = estimate.state.into();
         residual.y = estimate.measurement.into();

@@ -94,7 +94,7 @@ impl Airframe {
     /// The observer's model of this airframe: the same mass, inertia and drag, and its rotor law
     /// in the observer's form `T = KT w^2`, `Q = KQ w^2` (w in rad/s), so
     /// `KT = C_T rho D^4 / (2 pi)^2` and `KQ = C_P rho D^5 / (2 pi)^3`, with the rotor speed
-    /// linear in the command (thrust expo 1). What it leaves out is the rotors' lag and the
+    /// linear in the command (thrust expo 1), and the rotors' lag. What it leaves out is the
     /// gyroscopic coupling.
     pub fn observer_params(&self) -> Params {
         let tau = std::f64::consts::TAU;
@@ -109,6 +109,7 @@ impl Airframe {
             pwm_min: self.pwm_min,
             pwm_max: self.pwm_max,
             thrust_expo: 1.0,
+            motor_time_constant: self.motor_time_constant,
             linear_drag: self.linear_drag,
             angular_drag: self.angular_drag,
             frame: FrameLayout::QuadX,
