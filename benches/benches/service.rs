@@ -11,11 +11,13 @@
 use divan::{Bencher, black_box};
 use observer::config::Config;
 use observer::design::Design;
+use observer::model::StateVector;
 use observer::observer::Observer;
+use observer::params::Params;
 use service::pipeline::Pipeline;
 use service::settings::Settings;
 use service::timing::Timing;
-use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE, gps_status};
+use simulator::model_flight::model_frame;
 use wire::services::ServiceNames;
 use wire::{Frame, Transport};
 
@@ -24,35 +26,17 @@ fn main() {
     divan::main();
 }
 
-/// A hover frame at 1200 Hz, the true state and the sensors; `next` advances it by one frame.
+/// A frame near hover at 1200 Hz, the true state and the sensors on the observer's model;
+/// `next` advances it by one frame.
 struct Frames(Frame);
 
 impl Frames {
     fn new() -> Frames {
-        let (position, velocity) = ([1.0, -2.0, -100.0], [0.1, 0.05, -0.02]);
-        let (gyro, attitude) = ([0.01, -0.02, 0.005], [0.02, -0.01, 0.1]);
-        let accel = [0.01, -0.02, -9.8];
-        let mut f = Frame {
-            frame_count: 1,
-            time_us: 1_000_000,
-            pwm_count: 16,
-            valid: VALID_TRUE_STATE | VALID_SENSORS,
-            position_ned: position,
-            velocity_ned: velocity,
-            gyro,
-            accel_body: accel,
-            attitude,
-            imu_gyro: [gyro; 2],
-            imu_accel: [accel; 2],
-            gps_position_ned: position,
-            gps_velocity_ned: velocity,
-            gps_status: gps_status::FIX_3D,
-            baro_altitude: 100.0,
-            ahrs_attitude: attitude,
-            ..Frame::EMPTY
-        };
-        f.pwm[..4].copy_from_slice(&[1540, 1545, 1538, 1542]);
-        Frames(f)
+        let x = StateVector::from([
+            1.0, -2.0, -100.0, 0.1, 0.05, -0.02, 0.01, -0.02, 0.005, 0.02, -0.01, 0.1,
+        ]);
+        let pwm = [1540, 1545, 1538, 1542];
+        Frames(model_frame(&Params::default(), &x, pwm, 1, 1_000_000))
     }
 
     fn next(&mut self) -> &Frame {

@@ -152,13 +152,9 @@ impl RotorLag {
         }
     }
 
-    /// Forgets the rotors' speeds: the next frame starts in steady state.
-    pub fn reset(&mut self) {
-        self.speeds = None;
-    }
-
     /// The mean `w_i^2` over a frame of `dt` s with the commanded `target_sq` held, and the rotors
-    /// moved on to the frame's end. The first frame after a reset is steady.
+    /// moved on to the frame's end. The first frame, and a frame of `dt` 0 (the first of a new
+    /// run), is steady: the rotors turn at the commanded speeds.
     pub fn mean_speeds_sq(&mut self, target_sq: &[f64; 4], dt: f64) -> [f64; 4] {
         let target = target_sq.map(f64::sqrt);
         let Some(start) = self.speeds.filter(|_| self.tau > 0.0 && dt > 0.0) else {

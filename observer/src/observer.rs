@@ -138,8 +138,6 @@ pub enum StepError {
 pub struct Estimate {
     /// Estimated state `xe + xhat`, yaw wrapped.
     pub state: StateVector,
-    /// The measurement y per output channel (NaN where a channel is not measured).
-    pub measurement: OutputVector,
     /// Residual `C xhat + D du - dy` per output channel, angles wrapped (NaN where not measured).
     pub residual: OutputVector,
 }
@@ -197,6 +195,11 @@ impl Observer {
             state[YAW] = wrap_angle(state[YAW]);
             state
         })
+    }
+
+    /// Physics time of the last frame taken, us (none before the first, or after a reset).
+    pub fn last_time_us(&self) -> Option<u64> {
+        self.last_time_us
     }
 
     /// Yaw of the linearisation point in use, rad.
@@ -287,19 +290,12 @@ impl Observer {
 
         let state = self.estimate().expect("a frame was just taken");
         let z = stacked(&self.xhat, &du);
-        let mut measurement = OutputVector::repeat(f64::NAN);
         let mut residual = OutputVector::repeat(f64::NAN);
         for (row, dy) in self.rows.measured().iter().zip(dy) {
-            let i = row.channel;
-            measurement[i] = y[i];
             let r = row.expected(&z) - dy;
-            residual[i] = if row.angle { wrap_angle(r) } else { r };
+            residual[row.channel] = if row.angle { wrap_angle(r) } else { r };
         }
-        Ok(Estimate {
-            state,
-            measurement,
-            residual,
-        })
+        Ok(Estimate { state, residual })
     }
 
     /// The first frame: the equilibrium at the position the channels give, and the estimate at

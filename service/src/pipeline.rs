@@ -35,8 +35,6 @@ pub struct Pipeline {
     last_state: StateVector,
     /// `frame_count` of the last frame received, whatever became of it.
     last_received: Option<u32>,
-    /// Physics time of the last frame the observer took, us.
-    last_taken_us: Option<u64>,
 }
 
 impl Pipeline {
@@ -55,7 +53,6 @@ impl Pipeline {
             mask,
             last_state: StateVector::repeat(f64::NAN),
             last_received: None,
-            last_taken_us: None,
         })
     }
 
@@ -79,8 +76,6 @@ impl Pipeline {
             Verdict::Refuse(reason) => (Status::Rejected, reason),
             Verdict::Restart(reason) => {
                 self.observer.reset();
-                self.rotors.reset();
-                self.last_taken_us = None;
                 (Status::Reinitialised, reason)
             }
             Verdict::Take { missed } if initialising => (Status::Initialising, gap(missed)),
@@ -125,10 +120,12 @@ impl Pipeline {
             .mixer
             .speeds_sq(frame.channels())
             .map_err(|_| RejectReason::UndrivenMotor)?;
-        // the rotors' lag over the frame's period (the first frame of a run starts steady); the
-        // lag moves on only with a frame the observer takes
+        // the rotors' lag over the period since the frame the observer last took (none: the first
+        // frame of a run, which starts steady); the lag moves on only with a frame it takes
         let dt = self
-            .last_taken_us
+            .observer
+            .observer()
+            .last_time_us()
             .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f64 * 1e-6);
         let mut rotors = self.rotors.clone();
         let u = self.mixer.wrench(&rotors.mean_speeds_sq(&commanded, dt));
@@ -142,10 +139,8 @@ impl Pipeline {
                 }
             })?;
         self.rotors = rotors;
-        self.last_taken_us = Some(frame.time_us);
         self.last_state = estimate.state;
         residual.xhat = estimate.state.into();
-        residual.y = estimate.measurement.into();
         residual.r = estimate.residual.into();
         Ok(())
     }

@@ -32,6 +32,47 @@ fn pwm_for(mixer: &Mixer, params: &Params, u: &InputVector) -> [u16; 4] {
     .into()
 }
 
+/// The frame of state `x` under motor PWM `pwm` on the observer's model of `params`: the true
+/// state, and noise-free sensors (both IMUs, a 3D GPS fix, the barometer, the attitude estimate)
+/// reading what the output model says they read.
+pub fn model_frame(
+    params: &Params,
+    x: &StateVector,
+    pwm: [u16; 4],
+    frame_count: u32,
+    time_us: u64,
+) -> Frame {
+    let u = Mixer::new(params).virtual_input(&pwm).expect("valid PWM");
+    let y = outputs(params, x, &u);
+    let read = |first: Output| {
+        let i = first.index();
+        [y[i], y[i + 1], y[i + 2]]
+    };
+    let imu = [read(Output::GyroX), read(Output::AccelX)];
+    let attitude = [x[9], x[10], wrap_angle(x[11])];
+    let mut frame = Frame {
+        frame_count,
+        time_us,
+        pwm_count: 16,
+        valid: VALID_TRUE_STATE | VALID_IMU1 | VALID_IMU2 | VALID_GPS | VALID_BARO | VALID_AHRS,
+        position_ned: [x[0], x[1], x[2]],
+        velocity_ned: [x[3], x[4], x[5]],
+        gyro: [x[6], x[7], x[8]],
+        accel_body: imu[1],
+        attitude,
+        imu_gyro: [imu[0]; 2],
+        imu_accel: [imu[1]; 2],
+        gps_position_ned: read(Output::GpsN),
+        gps_velocity_ned: read(Output::GpsVn),
+        gps_status: gps_status::FIX_3D,
+        baro_altitude: y[Output::BaroAlt.index()],
+        ahrs_attitude: attitude,
+        ..Frame::EMPTY
+    };
+    frame.pwm[..4].copy_from_slice(&pwm);
+    frame
+}
+
 /// A hover that turns: the attitude follows small roll and pitch oscillations (`tilt` rad) and the
 /// yaw rate `yaw_rate` (rad/s), flown by a PD attitude loop on the true state through integer
 /// PWM, and integrated with RK4 (10 substeps per frame) on the nonlinear model.
@@ -66,33 +107,7 @@ pub fn turning_hover(seconds: f64, period_us: u64, yaw_rate: f64, tilt: f64) -> 
         }
         time_us += period_us;
         k += 1;
-        let y = outputs(&params, &x, &u);
-        let read = |first: Output| {
-            let i = first.index();
-            [y[i], y[i + 1], y[i + 2]]
-        };
-        let imu = [read(Output::GyroX), read(Output::AccelX)];
-        let mut frame = Frame {
-            frame_count: k,
-            time_us,
-            pwm_count: 16,
-            valid: VALID_TRUE_STATE | VALID_IMU1 | VALID_IMU2 | VALID_GPS | VALID_BARO | VALID_AHRS,
-            position_ned: [x[0], x[1], x[2]],
-            velocity_ned: [x[3], x[4], x[5]],
-            gyro: [x[6], x[7], x[8]],
-            accel_body: imu[1],
-            attitude: [x[9], x[10], wrap_angle(x[11])],
-            imu_gyro: [imu[0]; 2],
-            imu_accel: [imu[1]; 2],
-            gps_position_ned: read(Output::GpsN),
-            gps_velocity_ned: read(Output::GpsVn),
-            gps_status: gps_status::FIX_3D,
-            baro_altitude: y[Output::BaroAlt.index()],
-            ahrs_attitude: [x[9], x[10], wrap_angle(x[11])],
-            ..Frame::EMPTY
-        };
-        frame.pwm[..4].copy_from_slice(&pwm);
-        frames.push(frame);
+        frames.push(model_frame(&params, &x, pwm, k, time_us));
     }
     frames
 }

@@ -10,7 +10,6 @@ use serde::{Deserialize, Serialize};
 use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
 use service::wait::{WaitStrategy, Waiter, precise_timers, published_at};
-use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE, gps_status};
 use wire::services::ServiceNames;
 use wire::{Frame, Residual, Status, Transport};
 
@@ -178,29 +177,23 @@ fn pace(due: Instant) {
     }
 }
 
-/// A hover frame with this count, one period after the previous one: the true state and the
-/// sensors as they read at hover, so that the service takes it whole.
-fn frame(k: u32) -> Frame {
-    let position = [0.0, 0.0, -100.0];
-    let attitude = [0.0, 0.0, 0.1];
-    let accel = [0.0, 0.0, -9.807];
-    let mut f = Frame {
+/// A hover frame on the observer's model (the true state and the sensors as they read it, so
+/// that the service takes it whole), built once; [`frame`] stamps it per publish.
+fn hover() -> Frame {
+    let params = observer::params::Params::default();
+    let x = observer::model::hover_state([0.0, 0.0, -100.0], 0.1);
+    let pwm =
+        observer::mixer::Mixer::new(&params).uniform_pwm_for_thrust(params.mass * params.gravity);
+    simulator::model_flight::model_frame(&params, &x, [pwm.round() as u16; 4], 0, 0)
+}
+
+/// `hover` with this count, one period after the previous one.
+fn frame(hover: &Frame, k: u32) -> Frame {
+    Frame {
         frame_count: k,
         time_us: 1_000_000 + u64::from(k) * 833,
-        pwm_count: 16,
-        valid: VALID_TRUE_STATE | VALID_SENSORS,
-        position_ned: position,
-        accel_body: accel,
-        attitude,
-        imu_accel: [accel; 2],
-        gps_position_ned: position,
-        gps_status: gps_status::FIX_3D,
-        baro_altitude: 100.0,
-        ahrs_attitude: attitude,
-        ..Frame::EMPTY
-    };
-    f.pwm[..4].copy_from_slice(&[1619; 4]);
-    f
+        ..*hover
+    }
 }
 
 /// Runs `bench-peer`.
@@ -217,9 +210,10 @@ pub fn run(args: &Args) -> Result<()> {
 
 fn publisher(prefix: &str, load: &Load) -> Result<()> {
     let mut link = ShimLink::open(0, Some(prefix), true, LOCKSTEP_SPIN_US)?;
+    let hover = hover();
     // wait until the answering side is subscribed
     let ready = Instant::now() + Duration::from_secs(10);
-    while !link.publish(&frame(0))? {
+    while !link.publish(&frame(&hover, 0))? {
         if Instant::now() > ready {
             return Err(anyhow!("nobody subscribed to the frames within 10 s"));
         }
@@ -228,7 +222,7 @@ fn publisher(prefix: &str, load: &Load) -> Result<()> {
     let timeout = load.timeout().as_micros() as u64;
     let measured = load.run(|k| {
         let sent = Instant::now();
-        link.publish(&frame(k))?;
+        link.publish(&frame(&hover, k))?;
         Ok(link.wait(k, timeout)?.map(|_| sent.elapsed()))
     })?;
     println!("{}", serde_json::to_string(&measured)?);
