@@ -8,11 +8,13 @@
 //! - [`discrete`]: the exact zero-order-hold discretisation of the observer;
 //! - [`design`]: linearisation, observability and placement of the gain H;
 //! - [`observer`]: the per-frame Luenberger observer and its residual;
+//! - [`detection`]: change-detection tests on the residuals, and isolation (in progress);
 //! - [`schedule`]: re-linearisation at the current yaw as the vehicle turns;
 //! - [`config`]: the vehicle and observer configuration, loadable from TOML.
 
 pub mod config;
 pub mod design;
+pub mod detection;
 pub mod discrete;
 pub mod expm;
 pub mod mixer;
