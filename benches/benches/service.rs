@@ -2,9 +2,12 @@
 //! `cargo bench -p benchmarks --bench service`.
 //!
 //! - `frame_pipeline`: validate, map PWM, step the observer, fill the residual, measuring the 16
-//!   sensor channels (the default) or the report's 12 true states;
-//! - `frame_whole`: that, plus the timing histograms and the residual's publish and wake-up over
-//!   iceoryx2 (to one subscriber), i.e. everything `serve` does per frame but receive;
+//!   sensor channels (the default) or the report's 12 true states, and with the sensors, the
+//!   fault detector of the shipped calibration (`sensors+detection`: its 20 residuals' tests and
+//!   the isolation);
+//! - `frame_whole`: the sensors with detection, plus the timing histograms, the alarm events and
+//!   the residual's publish and wake-up over iceoryx2 (to one subscriber), i.e. everything
+//!   `serve` does per frame but receive;
 //! - `relinearise`: placing H at a new yaw and recomputing the discretisations in use (1 or 4
 //!   frame periods), the work yaw scheduling does between two frames.
 
@@ -47,21 +50,30 @@ impl Frames {
     }
 }
 
-/// A pipeline measuring the `measured` preset that has taken a few frames of `frames` (its frame
-/// period is cached).
+/// A pipeline measuring the `measured` preset (with `+detection`: the sensors, and the shipped
+/// calibration's detector) that has taken `frames` past its detector's warm-up (its frame period
+/// is cached, its tests run).
 fn pipeline(frames: &mut Frames, measured: &str) -> Pipeline {
-    let settings = Settings::from_toml_str(&format!(
-        "[observer]\nrelinearise_yaw_deg = 0\nmeasured = \"{measured}\"\n"
+    let mut settings = Settings::from_toml_str(&format!(
+        "[observer]\nrelinearise_yaw_deg = 0\nmeasured = \"{}\"\n",
+        measured.trim_end_matches("+detection")
     ))
     .unwrap();
+    if measured.ends_with("+detection") {
+        settings.detection = Settings::from_toml_str(service::campaign::SIMULATOR_CALIBRATION)
+            .unwrap()
+            .detection;
+    }
     let mut p = Pipeline::new(&settings).unwrap();
-    for _ in 0..3 {
+    let warm_up = settings.detection.frames(settings.detection.warmup_s) + 10;
+    for _ in 0..warm_up {
         p.process(frames.next());
     }
+    assert_eq!(p.detects(), measured.ends_with("+detection"));
     p
 }
 
-#[divan::bench(sample_count = 1000, sample_size = 100, args = ["sensors", "truth"])]
+#[divan::bench(sample_count = 1000, sample_size = 100, args = ["sensors", "sensors+detection", "truth"])]
 fn frame_pipeline(bencher: Bencher, measured: &str) {
     let mut frames = Frames::new();
     let mut p = pipeline(&mut frames, measured);
@@ -82,7 +94,8 @@ fn frame_whole(bencher: Bencher) {
     let subscriber = transport.residual_subscriber(0).unwrap();
     let _listener = transport.listener(&names.residuals_ready).unwrap();
     let mut frames = Frames::new();
-    let mut p = pipeline(&mut frames, "sensors");
+    let alarms = transport.alarm_publisher(0).unwrap();
+    let mut p = pipeline(&mut frames, "sensors+detection");
     let mut timing = Timing::default();
     let mut k = 0u32;
     bencher.bench_local(|| {
@@ -90,6 +103,11 @@ fn frame_whole(bencher: Bencher) {
         let sample = residuals.loan_uninit().unwrap();
         sample.write_payload(processed.residual).send().unwrap();
         let _ = ready.notify();
+        for event in service::alarms::events(&processed.residual, &processed.decision) {
+            let sample = alarms.loan_uninit().unwrap();
+            sample.write_payload(event).send().unwrap();
+        }
+        timing.record_decision(&processed.decision);
         timing.record_frame(
             &processed.residual,
             processed.lost,
@@ -104,7 +122,7 @@ fn frame_whole(bencher: Bencher) {
             }
         }
     });
-    drop((residuals, ready, subscriber, _listener, transport));
+    drop((residuals, alarms, ready, subscriber, _listener, transport));
     wire::services::remove_setup_files(&prefix);
 }
 

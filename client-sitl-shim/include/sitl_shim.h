@@ -58,6 +58,52 @@
 #define SITL_SHIM_ERR_INTERNAL -5
 
 /**
+ * The fault classes an alarm names, as bits of [`Residual::alarms`]. The detector (the observer
+ * crate's `detection::FaultClass`) raises at most one at a time.
+ */
+enum SitlAlarm
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * A GPS fault (a glitch: the fix jumps).
+   */
+  SITL_ALARM_GPS = (1 << 0),
+  /**
+   * A barometer fault (a drift).
+   */
+  SITL_ALARM_BARO = (1 << 1),
+  /**
+   * A gyro fault (added noise).
+   */
+  SITL_ALARM_GYRO = (1 << 2),
+  /**
+   * An accelerometer fault (a bias).
+   */
+  SITL_ALARM_ACCEL = (1 << 3),
+  /**
+   * The autopilot's attitude estimate disagrees with the model.
+   */
+  SITL_ALARM_ATTITUDE = (1 << 4),
+  /**
+   * A motor or propeller fault (thrust lost).
+   */
+  SITL_ALARM_ACTUATOR = (1 << 5),
+  /**
+   * The residuals break the model with no sensor's signature.
+   */
+  SITL_ALARM_UNEXPLAINED = (1 << 6),
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum SitlAlarm SitlAlarm;
+#else
+typedef uint32_t SitlAlarm;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * What the service did with a frame.
  */
 enum SitlStatus
@@ -383,7 +429,7 @@ typedef struct SitlResidual {
    */
   uint32_t reason;
   /**
-   * Fault alarms, one bit per detector (0: none).
+   * Fault alarms standing after this frame, one [`Alarm`] bit per class (0: none).
    */
   uint64_t alarms;
   /**
@@ -448,6 +494,47 @@ typedef struct SitlShimStats {
    */
   uint64_t foreign;
 } SitlShimStats;
+
+/**
+ * A raise or a clear of an alarm, published on the instance's alarm service
+ * ([`ServiceNames::alarms`](crate::services::ServiceNames)) in the frame where it is decided, so
+ * that a dashboard need not scan every residual.
+ */
+typedef struct SitlAlarmEvent {
+  /**
+   * SITL instance.
+   */
+  uint32_t instance;
+  /**
+   * The `frame_count` of the frame whose residual decided it.
+   */
+  uint32_t frame_count;
+  /**
+   * That frame's physics time, us.
+   */
+  uint64_t time_us;
+  /**
+   * The class, as its [`Alarm`] bit.
+   */
+  uint64_t alarm;
+  /**
+   * 1: raised; 0: cleared.
+   */
+  uint32_t raised;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+  /**
+   * The alarms standing after it (the residual's `alarms`).
+   */
+  uint64_t alarms;
+} SitlAlarmEvent;
+
+/**
+ * Every class, in bit order.
+ */
+#define SitlAlarm_ALL { SitlAlarm_Gps, SitlAlarm_Baro, SitlAlarm_Gyro, SitlAlarm_Accel, SitlAlarm_Attitude, SitlAlarm_Actuator, SitlAlarm_Unexplained, }
 
 #ifdef __cplusplus
 extern "C" {
@@ -554,6 +641,9 @@ SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, xhat) == 40, "SitlResidual.xhat a
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, y) == 136, "SitlResidual.y at 136");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 360, "SitlResidual.r at 360");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 592, "SitlResidual.sequence at 592");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, alarms) == 24, "SitlResidual.alarms at 24");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlAlarmEvent) == 40, "SitlAlarmEvent is 40 bytes");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlAlarmEvent, alarms) == 32, "SitlAlarmEvent.alarms at 32");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimOptions, timeout_us) == 16, "SitlShimOptions.timeout_us at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimStats, published) == 8, "SitlShimStats.published at 8");
 

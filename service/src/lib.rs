@@ -14,6 +14,9 @@
 //! - [`cpu`]: pinning the frame loop to CPUs;
 //! - [`shim_link`]: the shim's C API from Rust, the SITL side of the built-in simulator.
 
+pub mod alarms;
+pub mod calibrate;
+pub mod campaign;
 pub mod cpu;
 pub mod flight;
 pub mod frames_csv;

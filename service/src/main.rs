@@ -29,6 +29,10 @@ enum Command {
     Watch(commands::watch::Args),
     /// Fly the built-in quadrotor's mission with a fault against the observer service, and sum up.
     Demo(commands::demo::Args),
+    /// Learn the fault detector's [detection] table from fault-free flights.
+    Calibrate(commands::calibrate::Args),
+    /// Measure fault detection on a campaign of simulated flights against the autopilot's gate.
+    Evaluate(commands::evaluate::Args),
     /// Run the built-in quadrotor as ArduPilot SITL's JSON physics backend.
     Sim(commands::sim::Args),
     /// Measure the frame round trip through the service against UDP loopback and raw iceoryx2.
@@ -58,6 +62,8 @@ fn main() -> ExitCode {
         Command::Replay(args) => commands::replay::run(&args),
         Command::Watch(args) => commands::watch::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
+        Command::Calibrate(args) => commands::calibrate::run(&args),
+        Command::Evaluate(args) => commands::evaluate::run(&args),
         Command::Sim(args) => commands::sim::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::BenchPeer(args) => commands::bench_peer::run(&args),

@@ -1,12 +1,14 @@
-//! One frame in, its residual out: validation, PWM to virtual inputs, the yaw-scheduled observer.
-//! The same code runs live (`serve`) and offline (`replay`), which is why their residuals agree
-//! bit for bit.
+//! One frame in, its residual out: validation, PWM to virtual inputs, the yaw-scheduled observer,
+//! fault detection. The same code runs live (`serve`) and offline (`replay`), which is why their
+//! residuals (alarms included) agree bit for bit.
 
 use observer::design::DesignError;
+use observer::detection::detector::{Decision, Detector, Sample};
+use observer::detection::settings::DetectionError;
 use observer::mixer::{Mixer, RotorLag};
 use observer::model::StateVector;
 use observer::observer::StepError;
-use observer::output::{N_OUTPUTS, OutputVector};
+use observer::output::{N_OUTPUTS, Output, OutputVector};
 use observer::schedule::{Relinearisation, YawScheduled};
 use wire::{Frame, RejectReason, Residual, Status};
 
@@ -21,6 +23,37 @@ pub struct Processed {
     pub residual: Residual,
     /// Frames that never arrived between the previous frame received and this one.
     pub lost: u32,
+    /// The detector's decision (the alarms are also in the residual).
+    pub decision: Decision,
+    /// Whether the detector's tests took this frame (taken by the observer, airborne).
+    pub tested: bool,
+    /// Whether the tests started again at this frame (the observer (re)initialised, or lift-off).
+    pub restarted: bool,
+}
+
+impl Processed {
+    /// The frame's outcome as the detector took it (to run another detector beside it, or a
+    /// calibration).
+    pub fn sample(&self) -> Sample<'_> {
+        Sample {
+            time_us: self.residual.time_us,
+            tested: self.tested,
+            restarted: self.restarted,
+            y: &self.residual.y,
+            r: &self.residual.r,
+        }
+    }
+}
+
+/// Why a pipeline cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PipelineError {
+    /// The observer cannot be designed.
+    #[error(transparent)]
+    Design(#[from] DesignError),
+    /// The `[detection]` table cannot be used.
+    #[error(transparent)]
+    Detection(#[from] DetectionError),
 }
 
 /// The per-frame pipeline of one vehicle.
@@ -30,6 +63,11 @@ pub struct Pipeline {
     rotors: RotorLag,
     validator: Validator,
     observer: YawScheduled,
+    detector: Detector,
+    /// Height above home above which it is taken to be airborne, m.
+    airborne_height: f64,
+    /// Whether the last frame taken had the vehicle airborne.
+    airborne: bool,
     mask: [bool; N_OUTPUTS],
     /// The last estimate, reported with refused frames (NaN before the first).
     last_state: StateVector,
@@ -39,10 +77,11 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// The pipeline the settings describe; designs the observer (places H) now.
-    pub fn new(settings: &Settings) -> Result<Pipeline, DesignError> {
+    pub fn new(settings: &Settings) -> Result<Pipeline, PipelineError> {
         let config = settings.observer_config();
         let observer = YawScheduled::new(&config)?;
         let measured = &config.observer.measured;
+        let detector = Detector::new(&settings.detection, measured)?;
         let mut mask = [false; N_OUTPUTS];
         measured.iter().for_each(|c| mask[c.index()] = true);
         Ok(Pipeline {
@@ -50,6 +89,9 @@ impl Pipeline {
             rotors: RotorLag::new(config.vehicle.motor_time_constant),
             validator: Validator::new(&config.vehicle, &settings.frames, measured),
             observer,
+            detector,
+            airborne_height: settings.detection.airborne_height,
+            airborne: false,
             mask,
             last_state: StateVector::repeat(f64::NAN),
             last_received: None,
@@ -59,6 +101,11 @@ impl Pipeline {
     /// Yaw of the linearisation point in use, rad.
     pub fn psi0(&self) -> f64 {
         self.observer.psi0()
+    }
+
+    /// Whether the detector tests anything (a calibrated `[detection]` table).
+    pub fn detects(&self) -> bool {
+        self.detector.residues().next().is_some()
     }
 
     /// Discretisations computed so far.
@@ -94,13 +141,39 @@ impl Pipeline {
         }
         residual.status = status as u32;
         residual.reason = reason as u32;
+        // the tests run in flight only: on the ground the model knows no ground reaction; they
+        // start again (after their warm-up) when the vehicle lifts off
+        let taken = status != Status::Rejected;
+        let airborne = if taken {
+            height(&residual.y) > self.airborne_height
+        } else {
+            self.airborne
+        };
+        let restarted = matches!(status, Status::Initialising | Status::Reinitialised)
+            || (airborne && !self.airborne);
+        self.airborne = airborne;
+        let tested = taken && airborne;
+        let decision = self.detector.update(Sample {
+            time_us: frame.time_us,
+            tested,
+            restarted,
+            y: &residual.y,
+            r: &residual.r,
+        });
+        residual.alarms = decision.alarms;
         // only a forward jump loses frames; a restart or a repeat loses none
         let lost = self.last_received.map_or(0, |previous| {
             let advance = frame.frame_count.wrapping_sub(previous) as i32;
             (advance - 1).max(0) as u32
         });
         self.last_received = Some(frame.frame_count);
-        Processed { residual, lost }
+        Processed {
+            residual,
+            lost,
+            decision,
+            tested,
+            restarted,
+        }
     }
 
     /// Re-linearises at the current yaw if the last frame asked for it (allocates: call it after
@@ -143,6 +216,16 @@ impl Pipeline {
         residual.xhat = estimate.state.into();
         residual.r = estimate.residual.into();
         Ok(())
+    }
+}
+
+/// Height above home from the measured channels: the larger of the barometer's and the GPS's
+/// (so that one faulty sensor cannot suspend the tests), infinite when neither is measured.
+fn height(y: &[f64; N_OUTPUTS]) -> f64 {
+    let (baro, gps) = (y[Output::BaroAlt.index()], -y[Output::GpsD.index()]);
+    match (baro.is_nan(), gps.is_nan()) {
+        (true, true) => f64::INFINITY,
+        _ => baro.max(gps),
     }
 }
 

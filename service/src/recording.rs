@@ -18,6 +18,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError, sync_cha
 use std::thread::JoinHandle;
 use std::time::Duration;
 
+use observer::detection::FaultClass;
 use observer::output::Output;
 use observer::state::Channel;
 use wire::{Frame, RejectReason, Residual, Status};
@@ -72,14 +73,18 @@ fn write_values(w: &mut impl Write, values: &[f64], separator: char) -> io::Resu
     Ok(())
 }
 
-/// `residuals.csv`: `time_us,frame_count,status`, then `xhat_*` over the 12 states, `y_*` and
-/// `r_*` over the 28 output channels (NaN where a channel is not measured).
+/// `residuals.csv`: `time_us,frame_count,status,alarms` (the alarms standing, `gps+baro`, `-`
+/// for none), `alarm_*` (1 where that class stands, 0 otherwise), then `xhat_*` over the 12
+/// states, `y_*` and `r_*` over the 28 output channels (NaN where a channel is not measured).
 pub struct ResidualsCsv<W: Write>(W);
 
 impl<W: Write> ResidualsCsv<W> {
     /// Starts the file with its header.
     pub fn new(mut w: W) -> io::Result<Self> {
-        write!(w, "time_us,frame_count,status")?;
+        write!(w, "time_us,frame_count,status,alarms")?;
+        for class in FaultClass::ALL {
+            write!(w, ",alarm_{class}")?;
+        }
         for c in Channel::ALL {
             write!(w, ",xhat_{}", c.name())?;
         }
@@ -94,7 +99,17 @@ impl<W: Write> ResidualsCsv<W> {
 
     /// One row.
     pub fn write(&mut self, r: &Residual) -> io::Result<()> {
-        write!(self.0, "{},{},{}", r.time_us, r.frame_count, status_text(r))?;
+        write!(
+            self.0,
+            "{},{},{},{}",
+            r.time_us,
+            r.frame_count,
+            status_text(r),
+            crate::alarms::names(r.alarms)
+        )?;
+        for class in FaultClass::ALL {
+            write!(self.0, ",{}", u8::from(r.alarms & class.bit() != 0))?;
+        }
         for values in [&r.xhat[..], &r.y, &r.r] {
             write_values(&mut self.0, values, ',')?;
         }

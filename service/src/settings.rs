@@ -1,6 +1,6 @@
 //! The configuration file of `serve`, `replay` and `gain`: the observer's `[vehicle]` and
-//! `[observer]` tables, and the service's own `[frames]` (validation limits) and `[service]`
-//! (how it waits and reports). Every key is optional and defaults to the report's values; an
+//! `[observer]` tables, the detector's `[detection]` (written by `sitl-observer calibrate`), and
+//! the service's own `[frames]` (validation limits) and `[service]` (how it waits and reports). Every key is optional and defaults to the report's values; an
 //! unknown key or a bad value is an error that names it.
 
 use std::path::Path;
@@ -8,6 +8,7 @@ use std::path::Path;
 use anyhow::Context;
 
 use observer::config::{Config, ConfigError, ObserverSettings, parse_toml};
+use observer::detection::settings::{DetectionError, DetectionSettings};
 use observer::params::Params;
 use serde::{Deserialize, Serialize};
 
@@ -51,6 +52,8 @@ pub struct Settings {
     pub vehicle: Params,
     /// The observer's design.
     pub observer: ObserverSettings,
+    /// Fault detection: the tests' shapes and the calibration (none: no alarms).
+    pub detection: DetectionSettings,
     /// What a frame must satisfy to be taken.
     pub frames: FrameLimits,
     /// The running service.
@@ -63,6 +66,9 @@ pub enum SettingsError {
     /// The syntax, or the `[vehicle]` and `[observer]` part, is invalid.
     #[error(transparent)]
     Observer(#[from] ConfigError),
+    /// The `[detection]` table is invalid.
+    #[error(transparent)]
+    Detection(#[from] DetectionError),
     /// A `[frames]` or `[service]` value is invalid (the message names the key).
     #[error("{0}")]
     Value(String),
@@ -90,6 +96,7 @@ impl Settings {
     /// Checks every value the schema cannot.
     pub fn validate(&self) -> Result<(), SettingsError> {
         self.observer_config().validate()?;
+        self.detection.validate()?;
         self.frames.validate().map_err(SettingsError::Value)?;
         let s = self.service.summary_interval_s;
         if !(s.is_finite() && s >= 0.0) {

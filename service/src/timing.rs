@@ -37,6 +37,10 @@ pub struct Timing {
     pub relinearisation_failures: u64,
     /// Frames the service read on the CPU that published them (SITL's).
     pub on_sitl_cpu: u64,
+    /// Alarms raised, per class (`FaultClass::ALL` order).
+    pub alarms_raised: [u64; 7],
+    /// Alarms cleared, per class.
+    pub alarms_cleared: [u64; 7],
 }
 
 fn histogram() -> Histogram<u64> {
@@ -57,6 +61,8 @@ impl Default for Timing {
             deadline_misses: 0,
             publish_failures: 0,
             on_sitl_cpu: 0,
+            alarms_raised: [0; 7],
+            alarms_cleared: [0; 7],
             relinearisations: 0,
             relinearisation_failures: 0,
         }
@@ -64,6 +70,39 @@ impl Default for Timing {
 }
 
 impl Timing {
+    /// Counts a frame's alarm raise and clear.
+    pub fn record_decision(&mut self, decision: &observer::detection::detector::Decision) {
+        if let Some(c) = decision.raised {
+            self.alarms_raised[c as usize] += 1;
+        }
+        if let Some(c) = decision.cleared {
+            self.alarms_cleared[c as usize] += 1;
+        }
+    }
+
+    /// The alarms raised and cleared, per class: `raised 2 (gps 1, baro 1), cleared 1 (gps 1)`.
+    pub fn alarms(&self) -> String {
+        let per_class = |counts: &[u64; 7]| {
+            let total: u64 = counts.iter().sum();
+            let named: Vec<String> = observer::detection::FaultClass::ALL
+                .iter()
+                .zip(counts)
+                .filter(|(_, n)| **n > 0)
+                .map(|(c, n)| format!("{c} {n}"))
+                .collect();
+            if named.is_empty() {
+                total.to_string()
+            } else {
+                format!("{total} ({})", named.join(", "))
+            }
+        };
+        format!(
+            "raised {}, cleared {}",
+            per_class(&self.alarms_raised),
+            per_class(&self.alarms_cleared)
+        )
+    }
+
     /// Records one processed frame: its residual, the frames lost before it, its compute
     /// time, and, when the frame carried a publish stamp, its latency and deadline (ns).
     pub fn record_frame(
@@ -157,6 +196,7 @@ impl Timing {
         let _ = writeln!(s, "deadline misses: {}", self.deadline_misses);
         let _ = writeln!(s, "publish failures: {}", self.publish_failures);
         let _ = writeln!(s, "frames on sitl's cpu: {}", self.on_sitl_cpu);
+        let _ = writeln!(s, "alarms: {}", self.alarms());
         let _ = writeln!(s, "compute: {}", self.compute().long());
         let _ = writeln!(s, "latency: {}", self.latency().long());
         let _ = writeln!(

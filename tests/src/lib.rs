@@ -45,7 +45,7 @@ pub fn binary() -> PathBuf {
             if let Some(newer) = crates
                 .iter()
                 .flat_map(|c| files_below(&root.join(c).join("src")))
-                .chain([root.join("Cargo.lock")])
+                .chain([root.join("Cargo.lock"), root.join("calibration/simulator.toml")])
                 .find(|f| std::fs::metadata(f).and_then(|m| m.modified()).is_ok_and(|t| t > built))
             {
                 panic!(

@@ -22,6 +22,23 @@ fn flagged(stdout: &str, name: &str) -> bool {
         .ends_with("<-")
 }
 
+/// The demo's verdict, checked to say that `kind`'s fault, from `onset` s, raised the alarm of
+/// `class` in the second after it, named right.
+fn detected<'a>(stdout: &'a str, class: &str, kind: &str, onset: &str) -> &'a str {
+    let verdict = stdout
+        .split("verdict of the fault detector:")
+        .nth(1)
+        .expect("a verdict");
+    assert!(
+        verdict.contains(&format!("alarm {class} raised {onset}."))
+            && verdict.contains(&format!(
+                "after the {kind} fault's onset at {onset}.0 s, the right class"
+            )),
+        "{verdict}"
+    );
+    verdict
+}
+
 #[test]
 fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly() {
     let dir = tempfile::tempdir().unwrap();
@@ -80,8 +97,22 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
         "{stdout}"
     );
 
-    // replaying the recording with the settings it ran under reproduces every residual
+    // the verdict: the glitch raised the GPS alarm within a fix of its onset, and its end again
+    let verdict = detected(&stdout, "gps", "gps-glitch", "40");
+    assert!(
+        !verdict.contains("false alarm") && !verdict.contains("missed"),
+        "{verdict}"
+    );
+    assert!(stdout.contains("alarms: raised "), "{stdout}");
+
+    // replaying the recording with the settings it ran under reproduces every residual, alarms
+    // included
     system_tests::assert_replay_reproduces(&record);
+    let residuals = std::fs::read_to_string(record.join("residuals.csv")).unwrap();
+    assert!(
+        residuals.contains(",gps,1,0,0,0,0,0,0,"),
+        "the alarm is in the recording"
+    );
     let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
     assert!(settings.contains("\"gps_n\""), "{settings}");
 }
@@ -126,6 +157,7 @@ fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thr
         "{stdout}"
     );
     assert!(!flagged(&stdout, "baro_alt"), "{stdout}");
+    detected(&stdout, "actuator", "motor", "32");
 }
 
 #[test]

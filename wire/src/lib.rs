@@ -3,7 +3,8 @@
 //!
 //! - [`frame`]: one physics frame, published by SITL: the true state, what the autopilot's
 //!   sensors and estimator read, and its publish stamp;
-//! - [`residual`]: the observer's answer to one frame, published by the service;
+//! - [`residual`]: the observer's answer to one frame, published by the service, and the raise
+//!   and clear events of its alarms;
 //! - [`services`]: the service names per SITL instance, their sizes, and how both sides open them;
 //! - [`claim`]: one observer service per instance;
 //! - [`clock`]: the clock both sides stamp with.
@@ -19,5 +20,5 @@ pub mod residual;
 pub mod services;
 
 pub use frame::{Frame, FrameStamp};
-pub use residual::{RejectReason, Residual, Status};
+pub use residual::{Alarm, AlarmEvent, RejectReason, Residual, Status};
 pub use services::{Transport, TransportError};

@@ -89,6 +89,68 @@ impl RejectReason {
     }
 }
 
+/// The fault classes an alarm names, as bits of [`Residual::alarms`]. The detector (the observer
+/// crate's `detection::FaultClass`) raises at most one at a time.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Alarm {
+    /// A GPS fault (a glitch: the fix jumps).
+    Gps = 1 << 0,
+    /// A barometer fault (a drift).
+    Baro = 1 << 1,
+    /// A gyro fault (added noise).
+    Gyro = 1 << 2,
+    /// An accelerometer fault (a bias).
+    Accel = 1 << 3,
+    /// The autopilot's attitude estimate disagrees with the model.
+    Attitude = 1 << 4,
+    /// A motor or propeller fault (thrust lost).
+    Actuator = 1 << 5,
+    /// The residuals break the model with no sensor's signature.
+    Unexplained = 1 << 6,
+}
+
+impl Alarm {
+    /// Every class, in bit order.
+    pub const ALL: [Alarm; 7] = [
+        Alarm::Gps,
+        Alarm::Baro,
+        Alarm::Gyro,
+        Alarm::Accel,
+        Alarm::Attitude,
+        Alarm::Actuator,
+        Alarm::Unexplained,
+    ];
+
+    /// Its bit in [`Residual::alarms`].
+    pub const fn bit(self) -> u64 {
+        self as u64
+    }
+}
+
+/// A raise or a clear of an alarm, published on the instance's alarm service
+/// ([`ServiceNames::alarms`](crate::services::ServiceNames)) in the frame where it is decided, so
+/// that a dashboard need not scan every residual.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[type_name("sitl_observer::AlarmEvent@1")]
+pub struct AlarmEvent {
+    /// SITL instance.
+    pub instance: u32,
+    /// The `frame_count` of the frame whose residual decided it.
+    pub frame_count: u32,
+    /// That frame's physics time, us.
+    pub time_us: u64,
+    /// The class, as its [`Alarm`] bit.
+    pub alarm: u64,
+    /// 1: raised; 0: cleared.
+    pub raised: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// The alarms standing after it (the residual's `alarms`).
+    pub alarms: u64,
+}
+
 /// The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -104,7 +166,7 @@ pub struct Residual {
     pub status: u32,
     /// A [`RejectReason`] as its `u32` value.
     pub reason: u32,
-    /// Fault alarms, one bit per detector (0: none).
+    /// Fault alarms standing after this frame, one [`Alarm`] bit per class (0: none).
     pub alarms: u64,
     /// The service's compute time for this frame, ns.
     pub compute_ns: u64,
@@ -182,6 +244,21 @@ mod tests {
             unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
             "sitl_observer::Residual@3"
         );
+    }
+
+    #[test]
+    fn alarm_event_layout_is_pinned() {
+        assert_eq!(size_of::<AlarmEvent>(), 40);
+        assert_eq!(offset_of!(AlarmEvent, time_us), 8);
+        assert_eq!(offset_of!(AlarmEvent, alarm), 16);
+        assert_eq!(offset_of!(AlarmEvent, raised), 24);
+        assert_eq!(offset_of!(AlarmEvent, alarms), 32);
+        assert_eq!(
+            unsafe { <AlarmEvent as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "sitl_observer::AlarmEvent@1"
+        );
+        let bits: Vec<u64> = Alarm::ALL.iter().map(|a| a.bit()).collect();
+        assert_eq!(bits, (0..7).map(|i| 1u64 << i).collect::<Vec<_>>());
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! The iceoryx2 services of one SITL instance, their sizes, and how both sides open them.
 //!
 //! Per instance N: `sitl/N/frames` (publish-subscribe of [`Frame`], SITL publishes),
-//! `sitl/N/residuals` (publish-subscribe of [`Residual`], the service publishes), and the event
+//! `sitl/N/residuals` (publish-subscribe of [`Residual`], the service publishes),
+//! `sitl/N/alarms` (publish-subscribe of [`AlarmEvent`], the service publishes), and the event
 //! services `sitl/N/frames/ready` and `sitl/N/residuals/ready` that wake a waiting peer. Both
 //! sides open every service with the same sizes from here, so whichever starts first creates it.
 //! Overflow is safe: a slow subscriber loses its oldest samples, a publisher never blocks.
@@ -18,7 +19,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 
 use crate::claim::{ClaimError, InstanceClaim};
-use crate::{Frame, FrameStamp, Residual};
+use crate::{AlarmEvent, Frame, FrameStamp, Residual};
 
 /// Subscribers a frame service admits: the observer service and a few recorders.
 pub const FRAME_SUBSCRIBERS: usize = 8;
@@ -88,6 +89,8 @@ pub struct ServiceNames {
     pub frames: String,
     /// Residuals from the service.
     pub residuals: String,
+    /// Alarm raises and clears from the service.
+    pub alarms: String,
     /// Wake-up after a frame is published.
     pub frames_ready: String,
     /// Wake-up after a residual is published.
@@ -101,6 +104,7 @@ impl ServiceNames {
         ServiceNames {
             frames: format!("{base}/frames"),
             residuals: format!("{base}/residuals"),
+            alarms: format!("{base}/alarms"),
             frames_ready: format!("{base}/frames/ready"),
             residuals_ready: format!("{base}/residuals/ready"),
         }
@@ -208,6 +212,32 @@ impl Transport {
     ) -> Result<Subscriber<ipc::Service, Residual, ()>, TransportError> {
         let name = ServiceNames::for_instance(instance).residuals;
         let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
+        service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_error("subscriber", &name, e))
+    }
+
+    /// A publisher of alarm events for `instance`.
+    pub fn alarm_publisher(
+        &self,
+        instance: u32,
+    ) -> Result<Publisher<ipc::Service, AlarmEvent, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).alarms;
+        let service = self.publish_subscribe::<AlarmEvent, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
+        service
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_error("publisher", &name, e))
+    }
+
+    /// A subscriber of alarm events for `instance`.
+    pub fn alarm_subscriber(
+        &self,
+        instance: u32,
+    ) -> Result<Subscriber<ipc::Service, AlarmEvent, ()>, TransportError> {
+        let name = ServiceNames::for_instance(instance).alarms;
+        let service = self.publish_subscribe::<AlarmEvent, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
         service
             .subscriber_builder()
             .create()
@@ -396,6 +426,7 @@ mod tests {
         let n = ServiceNames::for_instance(3);
         assert_eq!(n.frames, "sitl/3/frames");
         assert_eq!(n.residuals, "sitl/3/residuals");
+        assert_eq!(n.alarms, "sitl/3/alarms");
         assert_ne!(ServiceNames::for_instance(0).frames, n.frames);
     }
 }

@@ -8,7 +8,7 @@
 //!   catches a bias or a drift that the observer otherwise follows, leaving only a small offset.
 //! - [`Jump`]: a large `|z|` held for a few frames, for a step (a GPS glitch): a shift far beyond
 //!   the CUSUM's design shift is seen within a frame or two.
-//! - [`Variance`]: an exponentially weighted mean of `z^2` against its fault-free level 1, the
+//! - [`Variance`]: an exponentially weighted variance of `z` against its fault-free level 1, the
 //!   generalised likelihood ratio's statistic for a change of variance (M. Basseville and
 //!   I. V. Nikiforov, "Detection of Abrupt Changes", 1993, section 2.2), for added noise (gyro
 //!   noise).
@@ -19,6 +19,15 @@
 
 /// Share of a threshold under which a raised alarm clears.
 pub const CLEAR_SHARE: f64 = 0.5;
+
+/// An exponential mean fed zeros decays through the subnormal numbers, where every operation
+/// takes a hundred cycles (a held sensor does it): below this it is taken as zero.
+const SETTLED: f64 = 1e-200;
+
+/// `x`, or 0 when it is negligibly small.
+pub fn settled(x: f64) -> f64 {
+    if x.abs() < SETTLED { 0.0 } else { x }
+}
 
 /// Page's two-sided CUSUM.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -119,14 +128,17 @@ impl Jump {
     }
 }
 
-/// An exponentially weighted mean of `z^2` against a threshold above its fault-free level 1.
+/// An exponentially weighted variance of `z` about its own weighted mean, against a threshold
+/// above its fault-free level 1: added noise raises it, a drift or a ramp (whose steps have a
+/// mean but no spread) does not.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Variance {
     /// Weight of each new sample (1 / the window in frames).
     pub weight: f64,
-    /// Threshold on the mean of `z^2` (the variance ratio).
+    /// Threshold on the variance ratio.
     pub threshold: f64,
     mean: f64,
+    square: f64,
     alarm: bool,
 }
 
@@ -136,31 +148,34 @@ impl Variance {
         Variance {
             weight: 1.0 / window.max(1.0),
             threshold,
-            mean: 1.0,
+            mean: 0.0,
+            square: 1.0,
             alarm: false,
         }
     }
 
     /// Takes one sample; whether the test stands in alarm.
     pub fn update(&mut self, z: f64) -> bool {
-        self.mean += self.weight * (z * z - self.mean);
+        self.mean = settled(self.mean + self.weight * (z - self.mean));
+        self.square = settled(self.square + self.weight * (z * z - self.square));
         let clear = 1.0 + CLEAR_SHARE * (self.threshold - 1.0);
+        let v = self.statistic();
         self.alarm = if self.alarm {
-            self.mean > clear
+            v > clear
         } else {
-            self.mean > self.threshold
+            v > self.threshold
         };
         self.alarm
     }
 
     /// The current variance ratio.
     pub fn statistic(&self) -> f64 {
-        self.mean
+        self.square - self.mean * self.mean
     }
 
     /// Forgets the past.
     pub fn reset(&mut self) {
-        (self.mean, self.alarm) = (1.0, false);
+        (self.mean, self.square, self.alarm) = (0.0, 1.0, false);
     }
 }
 
@@ -246,5 +261,18 @@ mod tests {
         let found = delay(|z| test.update(z), &loud, |_| 0.0).expect("found");
         // the mean of z^2 moves from 1 towards 9 with time constant 200: past 2 after ~27 frames
         assert!((5..100).contains(&found), "{found}");
+        // a ramp's steps have a mean and no spread: once its start has left the window, no
+        // alarm, however steep
+        let mut ramp = Variance::new(200.0, 2.0);
+        (0..2000).for_each(|_| {
+            ramp.update(40.0);
+        });
+        assert!((0..5000).all(|_| !ramp.update(40.0)));
+        // a held input settles to zero instead of decaying through the subnormals
+        let mut held = Variance::new(24.0, 2.0);
+        (0..100_000).for_each(|_| {
+            held.update(0.0);
+        });
+        assert_eq!(held.statistic(), 0.0);
     }
 }

@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use observer::output::Output;
-use service::flight::{ResidualWindow, fault_window, residuals_in_window};
+use service::flight::{AlarmLog, ResidualWindow, fault_window, residuals_in_window, verdict};
 use service::settings::Settings;
 use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
@@ -69,6 +69,11 @@ pub struct Args {
     /// Seconds between two lines of the watch subscriber.
     #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
     watch_every: f64,
+    /// Configuration whose `[detection]` table the service tests with (as `calibrate` writes
+    /// it; default: the shipped calibration of the built-in simulator). The vehicle stays the
+    /// simulator's.
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
     /// Record the run (as `serve --record`) into DIR.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
@@ -154,14 +159,15 @@ where
 }
 
 /// The settings the demo's service runs with: the defaults (the sensor channels, as the
-/// autopilot reads them), for the vehicle the simulator flies.
-fn service_settings(sim: &SimSettings) -> Settings {
+/// autopilot reads them), for the vehicle the simulator flies, with the detection of `config`.
+fn service_settings(sim: &SimSettings, config: Option<&std::path::Path>) -> Result<Settings> {
     let mut settings = Settings {
         vehicle: sim.airframe.observer_params(),
+        detection: super::evaluate::detection_settings(config)?.detection,
         ..Settings::default()
     };
     settings.service.summary_interval_s = 0.0;
-    settings
+    Ok(settings)
 }
 
 /// Starts `serve` and waits until it listens.
@@ -228,7 +234,7 @@ pub fn run(args: &Args) -> Result<()> {
         wind,
         ..SimSettings::default()
     };
-    let service_settings = service_settings(&settings);
+    let service_settings = service_settings(&settings, args.config.as_deref())?;
     let config = work.join("service.toml");
     std::fs::write(&config, service_settings.to_toml())
         .context("cannot write the service's settings")?;
@@ -274,9 +280,10 @@ pub fn run(args: &Args) -> Result<()> {
         (fault_start, fault_end),
     )
     .context("cannot design the observer")?;
-    let mut sim = Simulation::new(&settings, Mission::new(plan), scenario);
+    let mut sim = Simulation::new(&settings, Mission::new(plan), scenario.clone());
     let (mut before, mut during) = (ResidualWindow::default(), ResidualWindow::default());
     let mut round_trip = Timing::default();
+    let mut alarms = AlarmLog::default();
     let mut phase = sim.phase();
     let started = Instant::now();
     while !sim.finished() && !stop.load(Ordering::Relaxed) {
@@ -295,6 +302,7 @@ pub fn run(args: &Args) -> Result<()> {
             )
         })?;
         round_trip.record_frame(&residual, 0, 0, Some((sent.elapsed().as_nanos() as u64, 0)));
+        alarms.add(t, residual.alarms);
         if residual.status() == Some(Status::Ok) {
             if (fault_start - 30.0..fault_start).contains(&t) {
                 before.add(&residual);
@@ -323,6 +331,10 @@ pub fn run(args: &Args) -> Result<()> {
     print!(
         "{}",
         summary(&sim, wall, windows, measured, &round_trip, &report)
+    );
+    println!(
+        "\nverdict of the fault detector:\n{}",
+        verdict(&alarms, &scenario, sim.time_s())
     );
     Ok(())
 }

@@ -3,7 +3,9 @@
 
 pub mod bench;
 pub mod bench_peer;
+pub mod calibrate;
 pub mod demo;
+pub mod evaluate;
 pub mod gain;
 pub mod place;
 pub mod replay;

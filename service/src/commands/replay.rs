@@ -44,6 +44,7 @@ pub fn run(args: &Args) -> Result<()> {
         out.write(&processed.residual)
             .with_context(|| format!("cannot write {}", args.out.display()))?;
         timing.record_frame(&processed.residual, processed.lost, 0, None);
+        timing.record_decision(&processed.decision);
         if let Some(observer::schedule::Relinearisation::Done(_)) = pipeline.relinearise_if_due() {
             timing.relinearisations += 1;
         }
@@ -51,13 +52,18 @@ pub fn run(args: &Args) -> Result<()> {
     out.finish()
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     println!(
-        "replayed {} frame(s): {} rejected, {} reinitialised, {} lost, {} re-linearisation(s); final psi0 {:.4} rad",
+        "replayed {} frame(s): {} rejected, {} reinitialised, {} lost, {} re-linearisation(s); final psi0 {:.4} rad; alarms {}",
         timing.frames,
         timing.rejected,
         timing.reinitialised,
         timing.lost,
         timing.relinearisations,
-        pipeline.psi0()
+        pipeline.psi0(),
+        if pipeline.detects() {
+            timing.alarms()
+        } else {
+            "off (no calibrated [detection] table)".to_owned()
+        }
     );
     Ok(())
 }

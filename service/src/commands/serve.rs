@@ -81,6 +81,7 @@ struct Ports {
     frames_ready: iceoryx2::port::listener::Listener<ipc::Service>,
     residuals: Publisher<ipc::Service, Residual, ()>,
     residuals_ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    alarms: Publisher<ipc::Service, wire::AlarmEvent, ()>,
 }
 
 impl Ports {
@@ -91,6 +92,7 @@ impl Ports {
             frames_ready: transport.listener(&names.frames_ready)?,
             residuals: transport.residual_publisher(instance)?,
             residuals_ready: transport.notifier(&names.residuals_ready)?,
+            alarms: transport.alarm_publisher(instance)?,
         })
     }
 
@@ -103,6 +105,30 @@ impl Ports {
         // a failed wake-up costs a waiter only its own timeout
         let _ = self.residuals_ready.notify();
         sent
+    }
+
+    /// Publishes an alarm event; false if it could not be sent.
+    fn publish_alarm(&self, event: wire::AlarmEvent) -> bool {
+        self.alarms
+            .loan_uninit()
+            .is_ok_and(|sample| sample.write_payload(event).send().is_ok())
+    }
+}
+
+/// Logs an alarm raise or clear.
+fn log_alarm(event: &wire::AlarmEvent) {
+    let class = service::alarms::names(event.alarm);
+    let t = event.time_us as f64 * 1e-6;
+    if event.raised == 1 {
+        tracing::warn!(
+            "alarm raised: {class} at {t:.3} s (frame {})",
+            event.frame_count
+        );
+    } else {
+        tracing::info!(
+            "alarm cleared: {class} at {t:.3} s (frame {})",
+            event.frame_count
+        );
     }
 }
 
@@ -157,8 +183,13 @@ pub fn run(args: &Args) -> Result<()> {
         [] => String::new(),
         cpus => format!(", on CPU {}", service::cpu::list(cpus)),
     };
+    let detection = if pipeline.detects() {
+        "fault detection on"
+    } else {
+        "fault detection off: no calibrated [detection] table (sitl-observer calibrate)"
+    };
     tracing::info!(
-        "serving SITL instance {instance} ({} wait{placement}, psi0 {:.4} rad): waiting for frames",
+        "serving SITL instance {instance} ({} wait{placement}, psi0 {:.4} rad, {detection}): waiting for frames",
         settings.service.wait.name(),
         pipeline.psi0()
     );
@@ -183,6 +214,13 @@ pub fn run(args: &Args) -> Result<()> {
             if !ports.publish(&processed.residual) {
                 timing.publish_failures += 1;
             }
+            for event in service::alarms::events(&processed.residual, &processed.decision) {
+                if !ports.publish_alarm(event) {
+                    timing.publish_failures += 1;
+                }
+                log_alarm(&event);
+            }
+            timing.record_decision(&processed.decision);
             let now_ns = wire::clock::monotonic_ns();
             let deadline_ns = match (settings.service.deadline_us, previous) {
                 (0, Some((_, t))) => frame.time_us.saturating_sub(t) * 1000,

@@ -54,6 +54,8 @@ struct Window {
     received: u64,
     rejected: u64,
     reinitialised: u64,
+    /// Every alarm bit standing at any residual of the window.
+    alarms: u64,
 }
 
 /// Runs `watch`.
@@ -68,6 +70,7 @@ pub fn run(args: &Args) -> Result<()> {
     let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
     transport.clean_up_dead_peers();
     let residuals = transport.residual_subscriber(args.instance)?;
+    let alarms = transport.alarm_subscriber(args.instance)?;
     let ready = transport.listener(&ServiceNames::for_instance(args.instance).residuals_ready)?;
     let stop = super::stop_flag()?;
     let columns = &args.channels.0;
@@ -88,8 +91,15 @@ pub fn run(args: &Args) -> Result<()> {
                 Some(Status::Reinitialised) => window.reinitialised += 1,
                 _ => {}
             }
+            window.alarms |= sample.alarms;
             window.latest = Some(*sample);
             silence.heard();
+        }
+        while let Some(event) = alarms
+            .receive()
+            .map_err(|e| anyhow!("cannot receive alarm events: {e:?}"))?
+        {
+            println!("{}", alarm_line(&event));
         }
         silence.check();
         if Instant::now() >= next {
@@ -157,20 +167,39 @@ impl Silence {
     }
 }
 
+/// An alarm event as `watch` prints it, between the residual lines.
+fn alarm_line(event: &wire::AlarmEvent) -> String {
+    format!(
+        "{:>10} {:>11.3} alarm {} {}",
+        event.frame_count,
+        event.time_us as f64 * 1e-6,
+        service::alarms::names(event.alarm),
+        if event.raised == 1 {
+            "raised"
+        } else {
+            "cleared"
+        }
+    )
+}
+
 fn header(columns: &[Output]) -> String {
-    let mut s = format!("{:>10} {:>11} {:<18}", "frame", "time_s", "status");
+    let mut s = format!(
+        "{:>10} {:>11} {:<18} {:<12}",
+        "frame", "time_s", "status", "alarms"
+    );
     for c in columns {
         s += &format!(" {:>12}", format!("r_{}", c.name()));
     }
-    s + "  (frames/rejected/reinit since last line)"
+    s + "  (alarms: standing at any frame since the last line; frames/rejected/reinit since it)"
 }
 
 fn line(r: &Residual, window: &Window, columns: &[Output]) -> String {
     let mut s = format!(
-        "{:>10} {:>11.3} {:<18}",
+        "{:>10} {:>11.3} {:<18} {:<12}",
         r.frame_count,
         r.time_us as f64 * 1e-6,
-        status_text(r)
+        status_text(r),
+        service::alarms::names(window.alarms)
     );
     for c in columns {
         s += &format!(" {:>12.2e}", r.r[c.index()]);

@@ -1,0 +1,557 @@
+//! The detector of one vehicle: each residual normalised by its fault-free noise, its three
+//! change tests, and isolation of the sensor at fault from which residuals respond and how.
+//!
+//! Each residual `r` is followed by a slow baseline `b` (the mean of the warm-up, then an
+//! exponential mean over `baseline_s`, frozen while an alarm stands), and the tests see
+//! - the departure `z = (r - b) / sigma_departure`: a step test, for jumps;
+//! - the departure's mean over blocks of `block_s`, normalised by the block means' own sigma:
+//!   Page's CUSUM, for biases and drifts. The residuals are correlated over a few tens of
+//!   milliseconds, so block means are nearly independent, as the CUSUM assumes, and a manoeuvre's
+//!   brief model error weighs less than a bias that stays. The CUSUM restarts when the last
+//!   blocks are back within a sigma, so that its alarm ends with the shift;
+//! - the step `(r_k - r_{k-1}) / sigma_step`, clipped to 4: a variance test, for added noise. The observer's
+//!   residuals move smoothly in fault-free flight (lag-1 autocorrelation 0.97 to 1.0 at 1200 Hz),
+//!   so the frame-to-frame step is where white noise stands out, and a smooth shift (a motor
+//!   losing thrust) adds no spread to it.
+//!
+//! Isolation uses the structure of the residuals (structured residuals, Gertler 1998): which
+//! sensor's residuals respond in the first `decide_s` of an alarm, and by which test, gives the
+//! class by the table of [`FaultClass`]. The class holds until every test has been quiet for
+//! `release_s`: what follows the first frames (the estimate pulled by a faulty sensor, which then
+//! disagrees with the others) is the same fault's consequence. One fault at a time is assumed.
+
+use crate::output::{N_OUTPUTS, Output, Sensor};
+
+use super::FaultClass;
+use super::change::{Cusum, Jump, Variance, settled};
+use super::residue::{Parity, ParityValues, Residue};
+use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
+
+/// One frame's outcome, as the detector takes it.
+#[derive(Debug, Clone, Copy)]
+pub struct Sample<'a> {
+    /// The frame's physics time, us.
+    pub time_us: u64,
+    /// Whether the tests take this frame (the observer took it and the vehicle is airborne): a
+    /// frame they do not take changes nothing.
+    pub tested: bool,
+    /// Whether the tests start again at it (the observer (re)initialised, or the vehicle lifted
+    /// off): they wait out their warm-up.
+    pub restarted: bool,
+    /// The measurement over all output channels (NaN where not measured).
+    pub y: &'a [f64; N_OUTPUTS],
+    /// The residual over all output channels (NaN where not measured).
+    pub r: &'a [f64; N_OUTPUTS],
+}
+
+/// Which tests of a residual stand in alarm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Evidence {
+    /// The step test on the departure.
+    pub jump: bool,
+    /// The CUSUM of the departure's block means.
+    pub shift: bool,
+    /// The variance test on the frame-to-frame step.
+    pub noise: bool,
+    /// A single frame-to-frame step beyond its threshold (the onset of a bias or of a lost
+    /// thrust, which the observer then follows).
+    pub onset: bool,
+}
+
+impl Evidence {
+    /// Whether any test stands.
+    pub fn any(self) -> bool {
+        self.jump || self.shift || self.noise || self.onset
+    }
+
+    fn or(self, other: Evidence) -> Evidence {
+        Evidence {
+            jump: self.jump || other.jump,
+            shift: self.shift || other.shift,
+            noise: self.noise || other.noise,
+            onset: self.onset || other.onset,
+        }
+    }
+}
+
+/// The tests' statistics after the last sample, for calibration and display.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Statistics {
+    /// Samples taken since the detector was built.
+    pub count: u64,
+    /// The residual's value.
+    pub value: f64,
+    /// The departure from the baseline, in the residual's unit.
+    pub departure: f64,
+    /// The change since the previous sample, in the residual's unit (NaN for the first).
+    pub step: f64,
+    /// The departure's mean over the block this sample ended, in the residual's unit (NaN when
+    /// it ended none).
+    pub block: f64,
+    /// `|departure| / sigma_departure`.
+    pub z: f64,
+    /// The CUSUM's larger sum.
+    pub cusum: f64,
+    /// The variance ratio of the normalised step.
+    pub variance: f64,
+    /// `|step| / sigma_step`.
+    pub step_z: f64,
+}
+
+/// One residual's baseline and tests.
+#[derive(Debug, Clone)]
+struct Monitor {
+    residue: Residue,
+    calibration: ChannelCalibration,
+    /// 1 / sigma_departure, 1 / sigma_block, 1 / sigma_step, 1 / block_len.
+    inverse: [f64; 4],
+    baseline_weight: f64,
+    baseline: f64,
+    previous: f64,
+    block_len: u32,
+    block_n: u32,
+    block_sum: f64,
+    jump: Jump,
+    cusum: Cusum,
+    /// Whether the CUSUM stood in alarm at the last block's end.
+    shift: bool,
+    /// The last few block means, block sigmas (an exponential mean over [`RECENT_S`]).
+    recent: f64,
+    recent_weight: f64,
+    /// Whether added noise is a fault of this residual's sensor (not of the AHRS attitude: its
+    /// steps follow the autopilot's own fusion, not a sensor's noise).
+    noise_tested: bool,
+    noise: Variance,
+    statistics: Statistics,
+}
+
+impl Monitor {
+    fn new(residue: Residue, c: ChannelCalibration, settings: &DetectionSettings) -> Monitor {
+        // a GPS step comes once per fix: one sample above is a jump
+        // the structured residuals come once per GPS fix: one sample above is a jump, and each
+        // sample is its own block
+        let per_fix = matches!(residue, Residue::GpsStep(_) | Residue::BaroGps);
+        let (persistence, samples_per_s, block_len) = if per_fix {
+            (1, GPS_FIXES_PER_S, 1)
+        } else {
+            (
+                settings.persistence,
+                settings.rate_hz,
+                settings.frames(settings.block_s),
+            )
+        };
+        Monitor {
+            residue,
+            calibration: c,
+            inverse: [
+                c.sigma_departure.recip(),
+                c.sigma_block.recip(),
+                c.sigma_step.recip(),
+                f64::from(block_len).recip(),
+            ],
+            baseline_weight: 1.0 / (settings.baseline_s * samples_per_s).max(1.0),
+            baseline: f64::NAN,
+            previous: f64::NAN,
+            block_len,
+            block_n: 0,
+            block_sum: 0.0,
+            jump: Jump::new(c.jump, persistence, 1),
+            cusum: Cusum::new(settings.cusum_k, c.cusum),
+            shift: false,
+            recent: 0.0,
+            recent_weight: 1.0 - (-f64::from(block_len) / samples_per_s / RECENT_S).exp(),
+            noise_tested: !matches!(residue, Residue::Sensor(o) if o.sensor() == Sensor::Ahrs),
+            noise: Variance::new(settings.variance_s * samples_per_s, c.variance),
+            statistics: Statistics::default(),
+        }
+    }
+
+    fn reset(&mut self) {
+        self.baseline = f64::NAN;
+        self.previous = f64::NAN;
+        (self.block_n, self.block_sum) = (0, 0.0);
+        self.jump.reset();
+        self.cusum.reset();
+        (self.shift, self.recent) = (false, 0.0);
+        self.noise.reset();
+    }
+
+    /// Takes one sample of the warm-up: the baseline starts as the warm-up's mean.
+    fn warm(&mut self, r: f64) {
+        if self.baseline.is_nan() {
+            (self.baseline, self.block_n) = (r, 1);
+        } else {
+            self.block_n += 1;
+            self.baseline += (r - self.baseline) / f64::from(self.block_n);
+        }
+        self.previous = r;
+    }
+
+    /// Takes one sample; `adapt`: whether the baseline may follow it (when no test flags it).
+    fn update(&mut self, r: f64, adapt: bool) -> Evidence {
+        if self.baseline.is_nan() {
+            self.baseline = r;
+        }
+        let departure = r - self.baseline;
+        let step = r - self.previous;
+        self.previous = r;
+        // reciprocals, so that a frame divides nothing
+        let [per_departure, per_block, per_step, per_block_len] = self.inverse;
+        let z = departure * per_departure;
+        self.block_sum += departure;
+        self.block_n += 1;
+        let block = if self.block_n == self.block_len {
+            let mean = self.block_sum * per_block_len;
+            (self.block_n, self.block_sum) = (0, 0.0);
+            let zb = mean * per_block;
+            self.recent = settled(self.recent + self.recent_weight * (zb - self.recent));
+            // Page's scheme restarts once the shift it signalled is gone, instead of waiting for
+            // its sums to drain at k per block (minutes after a large fault)
+            self.shift = self.cusum.update(zb);
+            if self.shift && self.recent.abs() < RECENT_FLOOR {
+                self.cusum.reset();
+                self.shift = false;
+            }
+            mean
+        } else {
+            f64::NAN
+        };
+        let step_n = step * per_step;
+        let step_z = step_n.abs();
+        let evidence = Evidence {
+            onset: step_z > self.calibration.onset,
+            jump: self.jump.update(z),
+            shift: self.shift,
+            noise: self.noise_tested
+                && step.is_finite()
+                && self.noise.update(step_n.clamp(-STEP_CLIP, STEP_CLIP)),
+        };
+        // the baseline follows the fault-free residual only: not a sample any test flags
+        if adapt && !evidence.any() {
+            self.baseline += self.baseline_weight * departure;
+        }
+        self.statistics = Statistics {
+            count: self.statistics.count + 1,
+            value: r,
+            departure,
+            step,
+            block,
+            z: z.abs(),
+            cusum: self.cusum.statistic(),
+            variance: self.noise.statistic(),
+            step_z: if step_z.is_nan() { 0.0 } else { step_z },
+        };
+        evidence
+    }
+}
+
+/// Time constant of the recent block mean that tells whether a signalled shift still stands, s.
+const RECENT_S: f64 = 0.125;
+/// A signalled shift whose recent block mean is back within this many block sigmas is gone.
+const RECENT_FLOOR: f64 = 1.0;
+
+/// The variance test takes each normalised step clipped to this many sigmas: sustained noise
+/// fills its window with large steps, a single step (the onset of a bias, of a lost motor's
+/// torque) adds only one.
+const STEP_CLIP: f64 = 4.0;
+
+/// Nominal GPS fixes per second, for the windows of the structured residuals.
+const GPS_FIXES_PER_S: f64 = 5.0;
+
+/// What the detector decided at one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Decision {
+    /// The alarms standing after this frame, one bit per class ([`FaultClass::bit`]).
+    pub alarms: u64,
+    /// The class raised at this frame.
+    pub raised: Option<FaultClass>,
+    /// The class cleared at this frame.
+    pub cleared: Option<FaultClass>,
+}
+
+impl Decision {
+    /// The decision of a frame that moved the standing alarm from `before` to `now`.
+    pub fn between(before: Option<FaultClass>, now: Option<FaultClass>) -> Decision {
+        Decision {
+            alarms: now.map_or(0, FaultClass::bit),
+            raised: now.filter(|_| before != now),
+            cleared: before.filter(|_| before != now),
+        }
+    }
+}
+
+/// Evidence gathered per sensor over an alarm's first frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Signature {
+    gps: Evidence,
+    gps_step: Evidence,
+    baro: Evidence,
+    baro_gps: Evidence,
+    gyro: Evidence,
+    accel: Evidence,
+    ahrs: Evidence,
+}
+
+impl Signature {
+    fn add(&mut self, residue: Residue, e: Evidence) {
+        let slot = match residue {
+            Residue::GpsStep(_) => &mut self.gps_step,
+            Residue::BaroGps => &mut self.baro_gps,
+            Residue::Sensor(output) => match output.sensor() {
+                Sensor::Gps => &mut self.gps,
+                Sensor::Baro => &mut self.baro,
+                Sensor::Gyro => &mut self.gyro,
+                Sensor::Accel => &mut self.accel,
+                Sensor::Ahrs | Sensor::Truth => &mut self.ahrs,
+            },
+        };
+        *slot = slot.or(e);
+    }
+
+    fn groups(&mut self) -> [&mut Evidence; 7] {
+        [
+            &mut self.gps,
+            &mut self.gps_step,
+            &mut self.baro,
+            &mut self.baro_gps,
+            &mut self.gyro,
+            &mut self.accel,
+            &mut self.ahrs,
+        ]
+    }
+
+    /// Both signatures' evidence together.
+    fn or(mut self, other: Signature) -> Signature {
+        let mut other = other;
+        for (mine, theirs) in self.groups().into_iter().zip(other.groups()) {
+            *mine = mine.or(*theirs);
+        }
+        self
+    }
+
+    /// This signature with the noise flags of `now`.
+    fn with_noise_of(mut self, now: &Signature) -> Signature {
+        let mut now = *now;
+        for (mine, theirs) in self.groups().into_iter().zip(now.groups()) {
+            mine.noise = theirs.noise;
+        }
+        self
+    }
+
+    fn any(&self) -> bool {
+        [
+            self.gps,
+            self.gps_step,
+            self.baro,
+            self.baro_gps,
+            self.gyro,
+            self.accel,
+            self.ahrs,
+        ]
+        .iter()
+        .any(|e| e.any())
+    }
+
+    /// The class this signature points to (the table of [`FaultClass`]).
+    fn class(&self) -> FaultClass {
+        if self.gps_step.any() {
+            FaultClass::Gps
+        } else if self.gyro.noise && !self.accel.any() {
+            FaultClass::Gyro
+        } else if self.gyro.any() {
+            FaultClass::Actuator
+        } else if self.accel.any() {
+            FaultClass::Accel
+        } else if self.baro.any() || self.baro_gps.any() {
+            FaultClass::Baro
+        } else if self.gps.any() {
+            FaultClass::Gps
+        } else if self.ahrs.any() {
+            FaultClass::Attitude
+        } else {
+            FaultClass::Unexplained
+        }
+    }
+}
+
+/// Where the detector stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    /// Frames left before the tests run after a (re)initialisation.
+    WarmingUp(u32),
+    /// No alarm.
+    Quiet,
+    /// A test stands; the signature is gathered until the class is decided.
+    Deciding { frames: u32, signature: Signature },
+    /// An alarm stands; `quiet` frames in a row without evidence.
+    Alarm { class: FaultClass, quiet: u32 },
+}
+
+/// The detector of one vehicle. Built once (allocates); [`Detector::update`] never allocates.
+#[derive(Debug, Clone)]
+pub struct Detector {
+    monitors: Vec<Monitor>,
+    parity: Parity,
+    parity_values: Option<ParityValues>,
+    phase: Phase,
+    warmup: u32,
+    decide: u32,
+    release: u32,
+}
+
+impl Detector {
+    /// The detector the settings describe, over the residuals `measured` makes available and the
+    /// calibration covers. With settings that are not [`DetectionSettings::enabled`], it never
+    /// raises an alarm.
+    pub fn new(
+        settings: &DetectionSettings,
+        measured: &[Output],
+    ) -> Result<Detector, DetectionError> {
+        settings.validate()?;
+        let monitors: Vec<Monitor> = if settings.enabled() {
+            Residue::ALL
+                .into_iter()
+                .filter(|r| r.available(measured))
+                .filter_map(|r| {
+                    let c = settings.channel.get(r.name())?;
+                    Some(Monitor::new(r, *c, settings))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let warmup = settings.frames(settings.warmup_s);
+        Ok(Detector {
+            monitors,
+            parity: Parity::new(settings.gps_lag_s),
+            parity_values: None,
+            phase: Phase::WarmingUp(warmup),
+            warmup,
+            decide: settings.frames(settings.decide_s),
+            release: settings.frames(settings.release_s),
+        })
+    }
+
+    /// The residuals tested.
+    pub fn residues(&self) -> impl Iterator<Item = Residue> + '_ {
+        self.monitors.iter().map(|m| m.residue)
+    }
+
+    /// Each tested residual's statistics after the last frame, in [`Detector::residues`] order.
+    pub fn statistics(&self) -> impl Iterator<Item = Statistics> + '_ {
+        self.monitors.iter().map(|m| m.statistics)
+    }
+
+    /// The structured residuals of the last frame the tests took.
+    pub fn parity(&self) -> Option<ParityValues> {
+        self.parity_values
+    }
+
+    /// The alarm standing, if any.
+    pub fn alarm(&self) -> Option<FaultClass> {
+        match self.phase {
+            Phase::Alarm { class, .. } => Some(class),
+            _ => None,
+        }
+    }
+
+    /// Takes one frame's outcome and decides.
+    pub fn update(&mut self, sample: Sample) -> Decision {
+        let Sample {
+            time_us,
+            tested,
+            restarted,
+            y,
+            r,
+        } = sample;
+        let standing = self.alarm();
+        if restarted {
+            self.restart();
+        }
+        self.parity_values = None;
+        if !tested || self.monitors.is_empty() {
+            return self.decision(standing);
+        }
+        let parity = self.parity.update(time_us, y);
+        self.parity_values = Some(parity);
+        let value = |residue: Residue| match residue {
+            Residue::Sensor(o) => r[o.index()],
+            Residue::GpsStep(axis) => parity.gps_step[axis],
+            Residue::BaroGps => parity.baro_gps,
+        };
+        if let Phase::WarmingUp(left) = self.phase {
+            for m in &mut self.monitors {
+                let v = value(m.residue);
+                if v.is_finite() {
+                    m.warm(v);
+                }
+            }
+            self.phase = if left > 1 {
+                Phase::WarmingUp(left - 1)
+            } else {
+                // the blocks start afresh
+                self.monitors.iter_mut().for_each(|m| m.block_n = 0);
+                Phase::Quiet
+            };
+            return self.decision(standing);
+        }
+        let adapt = matches!(self.phase, Phase::Quiet);
+        let mut signature = Signature::default();
+        for m in &mut self.monitors {
+            let v = value(m.residue);
+            if v.is_finite() {
+                signature.add(m.residue, m.update(v, adapt));
+            }
+        }
+        self.phase = match self.phase {
+            Phase::Quiet if signature.any() => self.decided(1, signature, signature),
+            Phase::Deciding {
+                frames,
+                signature: gathered,
+            } => self.decided(frames + 1, gathered.or(signature), signature),
+            Phase::Alarm { class, quiet } if !signature.any() => {
+                if quiet + 1 >= self.release {
+                    Phase::Quiet
+                } else {
+                    Phase::Alarm {
+                        class,
+                        quiet: quiet + 1,
+                    }
+                }
+            }
+            Phase::Alarm { class, .. } => Phase::Alarm { class, quiet: 0 },
+            other => other,
+        };
+        self.decision(standing)
+    }
+
+    /// The phase after `frames` frames of gathering `signature`, `now` the last frame's:
+    /// decided after `decide_s`, or at once when the signature is conclusive (a GPS step names
+    /// the GPS whatever follows). Jumps, shifts and onsets count from any frame of the window;
+    /// added noise only if it still stands at its end, so that a burst of a few frames confirms
+    /// nothing; a window left with no evidence raises no alarm.
+    fn decided(&self, frames: u32, signature: Signature, now: Signature) -> Phase {
+        if frames < self.decide && !signature.gps_step.any() {
+            return Phase::Deciding { frames, signature };
+        }
+        let confirmed = signature.with_noise_of(&now);
+        if confirmed.any() {
+            Phase::Alarm {
+                class: confirmed.class(),
+                quiet: 0,
+            }
+        } else {
+            Phase::Quiet
+        }
+    }
+
+    fn restart(&mut self) {
+        self.monitors.iter_mut().for_each(Monitor::reset);
+        self.parity.reset();
+        self.phase = Phase::WarmingUp(self.warmup);
+    }
+
+    fn decision(&self, before: Option<FaultClass>) -> Decision {
+        Decision::between(before, self.alarm())
+    }
+}

@@ -1,0 +1,393 @@
+//! The detector on synthetic flights whose residuals and measurements are built here: a vehicle
+//! on a steady climbing track, a 5 Hz GPS with lag, a barometer, and each sensor channel's
+//! residual as correlated noise of its own level. Calibrated from fault-free flights with the
+//! calibration's own two passes, it must stay quiet on other fault-free flights, raise each fault
+//! within its window and name its class, and the calibration must refuse bad flights.
+
+use observer::detection::FaultClass;
+use observer::detection::calibration::{Calibration, CalibrationError};
+use observer::detection::detector::{Detector, Sample};
+use observer::detection::gate::Gate;
+use observer::detection::settings::DetectionSettings;
+use observer::output::{N_OUTPUTS, Output};
+
+const RATE: f64 = 1200.0;
+const FIX_EVERY: u64 = 240;
+const GPS_LAG_S: f64 = 0.2;
+
+/// A deterministic normal stream (xorshift and Box-Muller).
+struct Normal(u64);
+
+impl Normal {
+    fn new(seed: u64) -> Normal {
+        Normal(seed.wrapping_add(1).wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1)
+    }
+
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        ((self.0 >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    fn next(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+/// What is injected, from `onset` s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Injected {
+    None,
+    GpsGlitch,
+    BaroDrift,
+    AccelBias,
+    GyroNoise,
+    Motor,
+    AhrsOffset,
+}
+
+/// The fault-free residual level of a sensor channel.
+fn sigma(o: Output) -> f64 {
+    use observer::output::Sensor::*;
+    match o.sensor() {
+        Gps => 0.3,
+        Baro => 0.15,
+        Gyro => 0.002,
+        Accel => 0.1,
+        Ahrs => 0.004,
+        Truth => unreachable!(),
+    }
+}
+
+/// One synthetic flight of `seconds`, with `fault` over `window` s, frame by frame.
+fn flight(
+    seed: u64,
+    seconds: f64,
+    fault: Injected,
+    window: (f64, f64),
+    mut each: impl FnMut(u64, &[f64; N_OUTPUTS], &[f64; N_OUTPUTS]),
+) {
+    let (onset, end) = window;
+    let mut noise = Normal::new(seed);
+    let frames = (seconds * RATE) as u64;
+    // a track that speeds up and slows down on each axis, climbing and sinking
+    let (mean, swing, omega) = ([3.0, -2.0, -0.8], [4.0, 3.0, 2.5], [0.21, 0.13, 0.3]);
+    let position = |t: f64| -> [f64; 3] {
+        std::array::from_fn(|i| mean[i] * t + swing[i] * (omega[i] * t).sin())
+    };
+    let velocity = |t: f64| -> [f64; 3] {
+        std::array::from_fn(|i| mean[i] + swing[i] * omega[i] * (omega[i] * t).cos())
+    };
+    let start = [10.0, -5.0, -30.0];
+    let mut correlated = [0.0; 16];
+    let (mut gps_p, mut gps_v) = ([f64::NAN; 3], [f64::NAN; 3]);
+    let mut glitched = false;
+    for k in 0..frames {
+        let t = k as f64 / RATE;
+        let active = (onset..end).contains(&t);
+        let since = (t - onset).max(0.0);
+        let mut y = [f64::NAN; N_OUTPUTS];
+        let mut r = [f64::NAN; N_OUTPUTS];
+        if k % FIX_EVERY == 0 {
+            let (p, v) = (position(t - GPS_LAG_S), velocity(t - GPS_LAG_S));
+            for i in 0..3 {
+                gps_p[i] = start[i] + p[i] + 0.15 * noise.next();
+                gps_v[i] = v[i] + 0.05 * noise.next();
+            }
+            glitched = active && fault == Injected::GpsGlitch;
+            if glitched {
+                gps_p[0] += 5.0;
+            }
+        }
+        y[..3].copy_from_slice(&gps_p);
+        y[3..6].copy_from_slice(&gps_v);
+        let d = start[2] + position(t)[2];
+        y[Output::BaroAlt.index()] = -d
+            + 0.1 * noise.next()
+            + if active && fault == Injected::BaroDrift {
+                0.5 * since
+            } else {
+                0.0
+            };
+        for (i, o) in Output::SENSORS.iter().enumerate() {
+            // lag-1 correlation 0.97, stationary level sigma(o)
+            correlated[i] = 0.97 * correlated[i] + (1.0f64 - 0.97 * 0.97).sqrt() * noise.next();
+            r[i] = sigma(*o) * correlated[i];
+            if o.sensor() != observer::output::Sensor::Baro
+                && o.sensor() != observer::output::Sensor::Gps
+            {
+                y[i] = 0.0;
+            }
+        }
+        if active {
+            match fault {
+                // the observer's estimate follows the glitch half-way
+                Injected::GpsGlitch if glitched => r[0] -= 2.5,
+                Injected::BaroDrift => r[Output::BaroAlt.index()] -= 0.25 * since,
+                Injected::AccelBias => r[Output::AccelX.index()] -= 1.0,
+                Injected::GyroNoise => {
+                    for o in [Output::GyroX, Output::GyroY, Output::GyroZ] {
+                        r[o.index()] += 0.05 * noise.next();
+                    }
+                }
+                Injected::Motor => {
+                    r[Output::GyroX.index()] += 0.1 * (since / 0.05).min(1.0);
+                    r[Output::AccelZ.index()] += 0.7;
+                }
+                Injected::AhrsOffset => r[Output::AhrsRoll.index()] += 0.05,
+                _ => {}
+            }
+        }
+        each(k * 1_000_000 / RATE as u64, &y, &r);
+    }
+}
+
+/// A frame the observer took.
+fn taken<'a>(
+    t: u64,
+    restarted: bool,
+    y: &'a [f64; N_OUTPUTS],
+    r: &'a [f64; N_OUTPUTS],
+) -> Sample<'a> {
+    Sample {
+        time_us: t,
+        tested: true,
+        restarted,
+        y,
+        r,
+    }
+}
+
+/// No fault.
+const NEVER: (f64, f64) = (f64::INFINITY, f64::INFINITY);
+
+/// The calibration of three fault-free flights of 60 s. Three minutes of flight show less of the
+/// tails than the shipped calibration's five hours: their thresholds take a wider margin.
+fn calibrated() -> DetectionSettings {
+    let shape = DetectionSettings {
+        margin: 1.5,
+        ..DetectionSettings::default()
+    };
+    let mut c = Calibration::new(&shape, RATE, Output::SENSORS).unwrap();
+    for pass in 0..2 {
+        if pass == 1 {
+            c.second_pass().unwrap();
+        }
+        for seed in 0..3 {
+            flight(seed, 60.0, Injected::None, NEVER, |t, y, r| {
+                c.add(taken(t, t == 0, y, r))
+            });
+            c.end_flight();
+        }
+    }
+    c.finish().unwrap()
+}
+
+/// The alarms a detector raised in a flight: (time s, class).
+fn raised(
+    settings: &DetectionSettings,
+    seed: u64,
+    fault: Injected,
+    onset: f64,
+) -> Vec<(f64, FaultClass)> {
+    let mut detector = Detector::new(settings, Output::SENSORS).unwrap();
+    let mut out = Vec::new();
+    flight(seed, 40.0, fault, (onset, f64::INFINITY), |t, y, r| {
+        if let Some(c) = detector.update(taken(t, t == 0, y, r)).raised {
+            out.push((t as f64 * 1e-6, c));
+        }
+    });
+    out
+}
+
+#[test]
+fn calibration_learns_levels_and_the_gps_lag() {
+    let s = calibrated();
+    assert_eq!(s.rate_hz, RATE);
+    assert_eq!(
+        s.channel.len(),
+        20,
+        "16 sensor channels and 4 structured residuals"
+    );
+    let gyro = s.channel["gyro_x"];
+    assert!((gyro.sigma / 0.002 - 1.0).abs() < 0.1, "{}", gyro.sigma);
+    assert!(
+        (s.gps_lag_s - GPS_LAG_S).abs() < 0.03,
+        "lag {}",
+        s.gps_lag_s
+    );
+    // thresholds are the fault-free maxima times the margin, above the floors
+    assert!(s.channel.values().all(|c| c.jump >= 4.0 && c.cusum >= 10.0));
+    s.validate().unwrap();
+}
+
+#[test]
+fn fault_free_flights_raise_no_alarm() {
+    let s = calibrated();
+    for seed in 10..16 {
+        let alarms = raised(&s, seed, Injected::None, f64::INFINITY);
+        assert!(alarms.is_empty(), "seed {seed}: {alarms:?}");
+    }
+}
+
+#[test]
+fn each_fault_is_raised_within_its_window_and_named() {
+    let s = calibrated();
+    let onset = 20.0;
+    for (fault, class, within) in [
+        (Injected::GpsGlitch, FaultClass::Gps, 0.3),
+        (Injected::BaroDrift, FaultClass::Baro, 5.0),
+        (Injected::AccelBias, FaultClass::Accel, 0.5),
+        (Injected::GyroNoise, FaultClass::Gyro, 0.25),
+        (Injected::Motor, FaultClass::Actuator, 0.3),
+        (Injected::AhrsOffset, FaultClass::Attitude, 0.5),
+    ] {
+        for seed in [21, 22] {
+            let alarms = raised(&s, seed, fault, onset);
+            let first = alarms.first().copied();
+            let Some((t, named)) = first else {
+                panic!("{fault:?} seed {seed}: no alarm");
+            };
+            assert!(
+                (onset..onset + within).contains(&t),
+                "{fault:?} seed {seed}: raised at {t} s"
+            );
+            assert_eq!(named, class, "{fault:?} seed {seed}");
+        }
+    }
+}
+
+#[test]
+fn an_alarm_clears_after_its_release_and_the_bits_say_the_class() {
+    let s = calibrated();
+    let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+    let (mut rose, mut cleared) = (None, None);
+    flight(30, 40.0, Injected::GyroNoise, (20.0, 25.0), |t, y, r| {
+        let d = detector.update(taken(t, t == 0, y, r));
+        if d.raised.is_some() {
+            rose = Some((t, d.alarms));
+        }
+        if d.cleared.is_some() {
+            cleared = Some(t);
+        }
+    });
+    let (t, alarms) = rose.expect("raised");
+    assert_eq!(alarms, FaultClass::Gyro.bit());
+    let cleared = cleared.expect("cleared") as f64 * 1e-6;
+    assert!(t as f64 * 1e-6 > 20.0);
+    assert!((25.0..27.5).contains(&cleared), "cleared at {cleared} s");
+}
+
+#[test]
+fn the_tests_wait_out_their_warm_up_and_start_again_at_a_restart() {
+    let s = calibrated();
+    let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+    let mut raised_at = Vec::new();
+    // the bias is there from the first frame and restarts come every 2 s: never warmed up
+    flight(
+        40,
+        30.0,
+        Injected::AccelBias,
+        (0.0, f64::INFINITY),
+        |t, y, r| {
+            let restart = t % 2_000_000 < 1_000;
+            if detector.update(taken(t, restart, y, r)).raised.is_some() {
+                raised_at.push(t);
+            }
+        },
+    );
+    assert!(raised_at.is_empty(), "{raised_at:?}");
+    // frames the observer did not take change nothing
+    let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+    let nan = [f64::NAN; N_OUTPUTS];
+    for k in 0..100_000 {
+        let d = detector.update(Sample {
+            tested: false,
+            ..taken(k * 833, false, &nan, &nan)
+        });
+        assert_eq!(d.alarms, 0);
+    }
+}
+
+#[test]
+fn an_uncalibrated_detector_never_alarms() {
+    let mut detector = Detector::new(&DetectionSettings::default(), Output::SENSORS).unwrap();
+    assert_eq!(detector.residues().count(), 0);
+    flight(
+        50,
+        30.0,
+        Injected::GyroNoise,
+        (5.0, f64::INFINITY),
+        |t, y, r| {
+            assert_eq!(detector.update(taken(t, t == 0, y, r)).alarms, 0);
+        },
+    );
+}
+
+#[test]
+fn the_autopilot_gate_needs_a_second_outside_five_sigma() {
+    let s = calibrated();
+    let mut gate = Gate::new(&s, Output::SENSORS).unwrap();
+    let mut first = None;
+    let onset = 10.0;
+    flight(
+        60,
+        20.0,
+        Injected::AccelBias,
+        (onset, f64::INFINITY),
+        |t, y, r| {
+            if let Some(c) = gate.update(taken(t, t == 0, y, r)).raised {
+                first.get_or_insert((t as f64 * 1e-6, c));
+            }
+        },
+    );
+    let (t, class) = first.expect("the 10-sigma bias fails the gate");
+    assert_eq!(class, FaultClass::Accel);
+    assert!((onset + 0.99..onset + 1.05).contains(&t), "{t}");
+}
+
+#[test]
+fn calibration_refuses_short_faulty_and_foreign_flights() {
+    let learn = |flights: &[(u64, f64, Injected, f64)]| {
+        let mut c = Calibration::new(&DetectionSettings::default(), RATE, Output::SENSORS).unwrap();
+        for &(seed, seconds, fault, bias) in flights {
+            flight(seed, seconds, fault, (0.0, f64::INFINITY), |t, y, r| {
+                let mut r = *r;
+                r[Output::AccelZ.index()] += bias;
+                c.add(taken(t, t == 0, y, &r))
+            });
+            c.end_flight();
+        }
+        c.second_pass()
+    };
+    let ok = (1, 40.0, Injected::None, 0.0);
+    assert!(learn(&[ok, ok, ok]).is_ok());
+    match learn(&[ok, (2, 10.0, Injected::None, 0.0)]) {
+        Err(CalibrationError::TooShort { flight: 2, seconds }) => {
+            assert!(
+                (6.0..8.0).contains(&seconds),
+                "{seconds} (10 s less the warm-up)"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    match learn(&[ok, (3, 40.0, Injected::GyroNoise, 0.0), ok]) {
+        Err(e @ CalibrationError::Faulty { flight: 2, .. }) => {
+            let text = e.to_string();
+            assert!(text.contains("flight 2: the gyro_"), "{text}");
+            assert!(text.contains("contains a fault"), "{text}");
+        }
+        other => panic!("{other:?}"),
+    }
+    match learn(&[(4, 40.0, Injected::None, 3.0)]) {
+        Err(e @ CalibrationError::AnotherVehicle { flight: 1, .. }) => {
+            assert!(
+                e.to_string().contains("accel_z residual averages 3.0"),
+                "{e}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}

@@ -1,0 +1,262 @@
+//! Fault detection across processes: `serve` with the shipped calibration raises a GPS alarm in
+//! the residual of the frame where it decides it, publishes its raise and clear on the alarm
+//! service, logs them, counts them in its report, records them in residuals.csv, and `replay`
+//! reproduces them bit for bit; `calibrate` learns from recordings and refuses bad ones in one
+//! line.
+
+use std::path::{Path, PathBuf};
+
+use observer::detection::FaultClass;
+use service::campaign::SIMULATOR_CALIBRATION;
+use service::frames_csv::FramesCsv;
+use service::settings::Settings;
+use simulator::mission::{Mission, Plan};
+use simulator::scenario::{Fault, FaultKind, Scenario};
+use simulator::simulation::{SimSettings, Simulation};
+use system_tests::{Service, Setup, Sitl, assert_refused, run, run_ok};
+use wire::{Alarm, Frame};
+
+/// `seconds` of the built-in hover mission under `scenario`, frame by frame.
+fn hover(seconds: f64, scenario: Scenario, seed: u64) -> Vec<Frame> {
+    let settings = SimSettings {
+        seed,
+        ..SimSettings::default()
+    };
+    let mut sim = Simulation::new(
+        &settings,
+        Mission::new(Plan::builtin("hover", 0).unwrap()),
+        scenario,
+    );
+    (0..(seconds * 1200.0) as usize)
+        .map(|_| sim.step())
+        .collect()
+}
+
+fn fault(kind: FaultKind, value: [f64; 3], start_s: f64, end_s: f64) -> Scenario {
+    Scenario {
+        fault: vec![Fault {
+            kind,
+            value,
+            start_s,
+            ramp_s: 0.0,
+            end_s: Some(end_s),
+        }],
+    }
+}
+
+fn write(path: &Path, text: &str) -> PathBuf {
+    std::fs::write(path, text).unwrap();
+    path.to_path_buf()
+}
+
+#[test]
+fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduces() {
+    let setup = Setup::new("alarm");
+    let dir = tempfile::tempdir().unwrap();
+    let config = write(&dir.path().join("calibrated.toml"), SIMULATOR_CALIBRATION);
+    let record = dir.path().join("run");
+    let transport = wire::Transport::new(Some(&setup.0)).unwrap();
+    let events = transport.alarm_subscriber(0).unwrap();
+    let service = Service::start(
+        &setup,
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--record",
+            record.to_str().unwrap(),
+        ],
+    );
+    let frames = hover(
+        20.0,
+        fault(FaultKind::GpsGlitch, [8.0, -6.0, 0.0], 12.0, 15.0),
+        3,
+    );
+    let answers = Sitl::open(&setup.0).fly(&frames);
+    let mut received = Vec::new();
+    while let Some(event) = events.receive().unwrap() {
+        received.push(*event);
+    }
+    let (report, log) = service.stop_with_log();
+
+    // the alarm stands in the residuals from the frame that decided it: at the glitch's onset,
+    // within a fix, and at its end (the observer follows a constant offset of the only
+    // horizontal position sensor, so the alarm clears in between)
+    let gps = Alarm::Gps.bit();
+    assert!(
+        answers.iter().all(|a| a.alarms == 0 || a.alarms == gps),
+        "only the GPS is named"
+    );
+    let changes: Vec<usize> = (1..answers.len())
+        .filter(|&k| answers[k].alarms != answers[k - 1].alarms)
+        .collect();
+    let at = |k: usize| answers[k].time_us as f64 * 1e-6;
+    assert_eq!(
+        changes.len(),
+        4,
+        "{:?}",
+        changes.iter().map(|&k| at(k)).collect::<Vec<_>>()
+    );
+    let [rise, fall, rise_again, fall_again] = [changes[0], changes[1], changes[2], changes[3]];
+    assert_eq!(answers[rise].alarms, gps);
+    for (k, window) in [
+        (rise, 12.0..12.25),
+        (fall, 13.0..15.0),
+        (rise_again, 15.0..15.25),
+        (fall_again, 16.0..18.0),
+    ] {
+        assert!(
+            window.contains(&at(k)),
+            "{} at {} s",
+            answers[k].alarms,
+            at(k)
+        );
+    }
+
+    // each raise and clear on the alarm service, in the frames the residuals say
+    let expected: Vec<(u32, u64, u32)> = changes
+        .iter()
+        .map(|&k| {
+            (
+                answers[k].frame_count,
+                gps,
+                u32::from(answers[k].alarms != 0),
+            )
+        })
+        .collect();
+    let got: Vec<(u32, u64, u32)> = received
+        .iter()
+        .map(|e| (e.frame_count, e.alarm, e.raised))
+        .collect();
+    assert_eq!(got, expected);
+    assert!(
+        received
+            .iter()
+            .all(|e| e.alarms == u64::from(e.raised) * gps)
+    );
+
+    // logged with its time, and counted in the report
+    assert!(log.contains("fault detection on"), "{log}");
+    for (k, word) in [(rise, "raised"), (fall, "cleared")] {
+        let line = format!(
+            "alarm {word}: gps at {:.3} s (frame {})",
+            at(k),
+            answers[k].frame_count
+        );
+        assert!(log.contains(&line), "{line} not in {log}");
+    }
+    assert!(
+        report.contains("alarms: raised 2 (gps 2), cleared 2 (gps 2)"),
+        "{report}"
+    );
+
+    // residuals.csv carries them, and the replay reproduces the run with them
+    let csv = std::fs::read_to_string(record.join("residuals.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (names, gps_column) = (column("alarms"), column("alarm_gps"));
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let flagged = rows.iter().filter(|r| r[gps_column] == "1").count();
+    assert_eq!(flagged, answers.iter().filter(|a| a.alarms == gps).count());
+    assert_eq!(rows[rise][names], "gps");
+    assert_eq!(rows[0][names], "-");
+    assert_eq!(
+        rows.iter()
+            .filter(|r| r[column("alarm_baro")] == "1")
+            .count(),
+        0
+    );
+    system_tests::assert_replay_reproduces(&record);
+}
+
+/// A recording directory as `serve --record` leaves it, of `frames` flown with `settings`.
+fn recording(root: &Path, name: &str, frames: &[Frame], settings: &Settings) -> PathBuf {
+    let dir = root.join(name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = std::fs::File::create(dir.join("frames.csv")).unwrap();
+    let mut csv = FramesCsv::new(std::io::BufWriter::new(file)).unwrap();
+    frames.iter().for_each(|f| csv.write(f).unwrap());
+    csv.finish().unwrap();
+    write(&dir.join("settings.toml"), &settings.to_toml());
+    dir
+}
+
+#[test]
+fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let flown = Settings {
+        vehicle: SimSettings::default().airframe.observer_params(),
+        ..Settings::default()
+    };
+    let good: Vec<PathBuf> = (0..3)
+        .map(|seed| {
+            recording(
+                root,
+                &format!("good{seed}"),
+                &hover(45.0, Scenario::default(), seed),
+                &flown,
+            )
+        })
+        .collect();
+    let out = root.join("learnt.toml");
+    let mut args: Vec<&str> = vec!["calibrate", "--out", out.to_str().unwrap(), "--recording"];
+    args.extend(good.iter().map(|p| p.to_str().unwrap()));
+    let said = run_ok(&args);
+    assert!(
+        said.contains("calibrated 20 residual(s) from 3 recording(s)"),
+        "{said}"
+    );
+    let learnt = Settings::load(Some(&out)).unwrap();
+    assert!(learnt.detection.enabled());
+    assert_eq!(learnt.vehicle, flown.vehicle);
+    assert_eq!(learnt.detection.rate_hz, 1200.0);
+    assert!(
+        (learnt.detection.gps_lag_s - 0.2).abs() < 0.05,
+        "{}",
+        learnt.detection.gps_lag_s
+    );
+
+    let refused = |extra: &Path, needle: &str| {
+        let mut args: Vec<&str> = vec!["calibrate", "--out", out.to_str().unwrap(), "--recording"];
+        args.extend(good[..2].iter().map(|p| p.to_str().unwrap()));
+        args.push(extra.to_str().unwrap());
+        assert_refused(&run(&args), needle);
+    };
+    let short = recording(root, "short", &hover(8.0, Scenario::default(), 5), &flown);
+    refused(&short, "flight 3 has");
+    let noisy = recording(
+        root,
+        "noisy",
+        &hover(
+            45.0,
+            fault(FaultKind::GyroNoise, [20.0, 0.0, 0.0], 20.0, 40.0),
+            6,
+        ),
+        &flown,
+    );
+    refused(&noisy, "flight 3: the gyro_");
+    let mut heavier = flown.clone();
+    heavier.vehicle.mass *= 1.5;
+    let foreign = recording(
+        root,
+        "foreign",
+        &hover(45.0, Scenario::default(), 7),
+        &heavier,
+    );
+    refused(&foreign, "another vehicle");
+    // a recording without its settings needs --config
+    std::fs::remove_file(foreign.join("settings.toml")).unwrap();
+    assert_refused(
+        &run(&[
+            "calibrate",
+            "--out",
+            out.to_str().unwrap(),
+            "--recording",
+            foreign.to_str().unwrap(),
+        ]),
+        "no settings.toml",
+    );
+    // the class names agree with the C header's bits
+    assert_eq!(FaultClass::Actuator.bit(), Alarm::Actuator.bit());
+}
