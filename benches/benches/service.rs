@@ -60,7 +60,7 @@ fn pipeline(frames: &mut Frames, measured: &str) -> Pipeline {
     ))
     .unwrap();
     if measured.ends_with("+detection") {
-        settings.detection = Settings::from_toml_str(service::campaign::SIMULATOR_CALIBRATION)
+        settings.detection = Settings::from_toml_str(service::settings::SIMULATOR_CALIBRATION)
             .unwrap()
             .detection;
     }

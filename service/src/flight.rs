@@ -1,15 +1,19 @@
-//! Flights of the built-in simulator through the pipeline, in-process, and what the demo's summary
-//! measures a fault by: the residual statistics of a time window (RMS and largest residual per
-//! channel, with the fault and without it), and the alarms against the fault's true window.
+//! Flights of the built-in simulator through the pipeline, in-process: a campaign's flights (with
+//! the autopilot-like gate beside the detector), and what the demo's summary measures a fault by:
+//! the residual statistics of a time window (RMS and largest residual per channel, with the fault
+//! and without it), and the alarms against the fault's true window.
 
+use campaign::flights::{FAULT_S, FlightSpec};
+use campaign::score::{DETECTION_WINDOW_S, FlightOutcome, Raised};
 use observer::detection::FaultClass;
+use observer::detection::gate::Gate;
 use observer::output::N_OUTPUTS;
 use simulator::mission::Mission;
 use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::simulation::{SimSettings, Simulation};
 use wire::{Residual, Status};
 
-use crate::pipeline::{Pipeline, PipelineError};
+use crate::pipeline::{Pipeline, PipelineError, Processed};
 use crate::settings::Settings;
 
 /// Residual statistics of one time window, per output channel, over the frames taken.
@@ -232,6 +236,79 @@ pub fn verdict(log: &AlarmLog, scenario: &Scenario, flown_s: f64) -> String {
         ));
     }
     lines.join("\n")
+}
+
+/// The service settings of a campaign's flights: `base` for the simulated vehicle.
+pub fn flight_settings(base: &Settings, sim: &SimSettings) -> Settings {
+    Settings {
+        vehicle: sim.airframe.observer_params(),
+        ..base.clone()
+    }
+}
+
+/// Flies one flight through a pipeline of `service` (its vehicle set to the simulator's), and
+/// calls `each` with every frame's outcome.
+pub fn fly_with(
+    spec: &FlightSpec,
+    service: &Settings,
+    mut each: impl FnMut(&Simulation, &Processed),
+) -> Result<(), PipelineError> {
+    let sim = SimSettings {
+        seed: spec.seed,
+        wind: spec.wind.clone(),
+        ..SimSettings::default()
+    };
+    let settings = flight_settings(service, &sim);
+    let scenario = Scenario {
+        fault: spec.fault.iter().map(|(_, f)| f.clone()).collect(),
+    };
+    let stop_s = spec
+        .fault
+        .as_ref()
+        .map_or(f64::INFINITY, |(_, f)| f.start_s + FAULT_S + 2.0);
+    let mut pipeline = Pipeline::new(&settings)?;
+    let mut flight = Simulation::new(&sim, Mission::new(spec.plan.clone()), scenario);
+    while !flight.finished() && flight.time_s() < stop_s {
+        let frame = flight.step();
+        let processed = pipeline.process(&frame);
+        pipeline.relinearise_if_due();
+        each(&flight, &processed);
+    }
+    Ok(())
+}
+
+/// Flies one flight and gathers its alarms.
+pub fn fly(spec: &FlightSpec, service: &Settings) -> Result<FlightOutcome, PipelineError> {
+    let measured = service.observer.measured.clone();
+    let mut gate = Gate::new(&service.detection, &measured)?;
+    let onset = spec
+        .fault
+        .as_ref()
+        .map_or(f64::INFINITY, |(_, f)| f.start_s);
+    let frame_s = 1.0 / SimSettings::default().rate_hz as f64;
+    let mut outcome = FlightOutcome {
+        spec: spec.clone(),
+        fault_free_s: 0.0,
+        detector: Vec::new(),
+        gate: Vec::new(),
+        flown_through: false,
+    };
+    let mut last_time = 0.0;
+    fly_with(spec, service, |flight, processed| {
+        let t = flight.time_s();
+        last_time = t;
+        if let Some(class) = processed.decision.raised {
+            outcome.detector.push(Raised { time_s: t, class });
+        }
+        if let Some(class) = gate.update(processed.sample()).raised {
+            outcome.gate.push(Raised { time_s: t, class });
+        }
+        if t < onset && processed.tested {
+            outcome.fault_free_s += frame_s;
+        }
+    })?;
+    outcome.flown_through = last_time >= onset + DETECTION_WINDOW_S;
+    Ok(outcome)
 }
 
 #[cfg(test)]

@@ -16,7 +16,6 @@
 
 pub mod alarms;
 pub mod calibrate;
-pub mod campaign;
 pub mod cpu;
 pub mod flight;
 pub mod frames_csv;

@@ -15,6 +15,10 @@ use serde::{Deserialize, Serialize};
 use crate::validate::FrameLimits;
 use crate::wait::WaitStrategy;
 
+/// The calibration of the built-in simulator the repository ships (`calibration/simulator.toml`,
+/// made by `sitl-observer calibrate --simulated 100`): a whole settings file.
+pub const SIMULATOR_CALIBRATION: &str = include_str!("../../calibration/simulator.toml");
+
 /// Settings of the running service.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -3,11 +3,12 @@
 //! flights raise nothing, and the autopilot-like gate, flown beside, cannot name an actuator.
 //! The simulation is deterministic, so the result is the same at every run.
 
+use campaign::flights::{CASES, FlightSpec};
+use campaign::run::fly_all;
+use campaign::score::report;
 use observer::detection::FaultClass;
-use service::campaign::{
-    CASES, FlightSpec, SIMULATOR_CALIBRATION, fly_all, poisson_upper_95, report,
-};
-use service::settings::Settings;
+use service::flight::fly;
+use service::settings::{SIMULATOR_CALIBRATION, Settings};
 
 /// The cases with a goal, and the goal's delay, s.
 const GOALS: [(f64, f64); 5] = [
@@ -33,7 +34,7 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
     for &case in &cases {
         specs.extend((0..2).map(|i| FlightSpec::faulty(7_000 + 10 * case as u64 + i, case)));
     }
-    let outcomes = fly_all(&specs, &settings, 0, |_| {}).unwrap();
+    let outcomes = fly_all(&specs, 0, |spec| fly(spec, &settings), |_| {}).unwrap();
     for o in &outcomes[..2] {
         assert!(
             o.detector.is_empty(),
@@ -67,16 +68,4 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         assert!(json["detector"]["cases"][0].get(key).is_some(), "{key}");
     }
     assert!(json["gate"]["false_alarms"]["upper_95"].is_number());
-}
-
-#[test]
-fn the_poisson_upper_bound_matches_the_tables() {
-    // chi-square tables: 0.5 * chi2(0.95; 2k + 2)
-    for (k, bound) in [(0, 2.9957), (1, 4.7439), (5, 10.5130)] {
-        assert!(
-            (poisson_upper_95(k) - bound).abs() < 1e-3,
-            "{k}: {}",
-            poisson_upper_95(k)
-        );
-    }
 }

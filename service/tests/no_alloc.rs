@@ -31,7 +31,7 @@ fn the_frame_path_does_not_allocate() {
     }
     // scheduling off: a re-linearisation allocates, and runs after the frame's answer is out
     let mut settings = Settings::from_toml_str("[observer]\nrelinearise_yaw_deg = 0\n").unwrap();
-    settings.detection = Settings::from_toml_str(service::campaign::SIMULATOR_CALIBRATION)
+    settings.detection = Settings::from_toml_str(service::settings::SIMULATOR_CALIBRATION)
         .unwrap()
         .detection;
     settings.detection.warmup_s = 0.1;

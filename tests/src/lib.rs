@@ -41,7 +41,14 @@ pub fn binary() -> PathBuf {
                     )
                 });
             let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-            let crates = ["observer", "wire", "simulator", "client-sitl-shim", "service"];
+            let crates = [
+                "observer",
+                "wire",
+                "simulator",
+                "client-sitl-shim",
+                "campaign",
+                "service",
+            ];
             if let Some(newer) = crates
                 .iter()
                 .flat_map(|c| files_below(&root.join(c).join("src")))

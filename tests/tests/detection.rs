@@ -7,9 +7,8 @@
 use std::path::{Path, PathBuf};
 
 use observer::detection::FaultClass;
-use service::campaign::SIMULATOR_CALIBRATION;
 use service::frames_csv::FramesCsv;
-use service::settings::Settings;
+use service::settings::{SIMULATOR_CALIBRATION, Settings};
 use simulator::mission::{Mission, Plan};
 use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::simulation::{SimSettings, Simulation};
@@ -259,4 +258,35 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
     );
     // the class names agree with the C header's bits
     assert_eq!(FaultClass::Actuator.bit(), Alarm::Actuator.bit());
+}
+
+#[test]
+fn evaluate_runs_a_campaign_as_tables_or_one_json_object_and_needs_a_calibration() {
+    let json: serde_json::Value = serde_json::from_str(&run_ok(&[
+        "evaluate",
+        "--flights",
+        "1",
+        "--fault-free",
+        "1",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(json["flights"], 14);
+    assert_eq!(json["fault_free_flights"], 1);
+    for side in ["detector", "gate"] {
+        assert_eq!(json[side]["cases"].as_array().unwrap().len(), 13, "{side}");
+        assert!(json[side]["false_alarms"]["upper_95"].is_number(), "{side}");
+    }
+    let tables = run_ok(&["evaluate", "--flights", "1", "--fault-free", "1"]);
+    assert!(tables.contains("| gps-glitch | 15 m | 1 |"), "{tables}");
+    assert!(
+        tables.contains("False alarms in fault-free flight"),
+        "{tables}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let plain = write(&dir.path().join("plain.toml"), "");
+    assert_refused(
+        &run(&["evaluate", "--config", plain.to_str().unwrap()]),
+        "no calibrated [detection] table",
+    );
 }

@@ -6,8 +6,9 @@ use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use campaign::flights::FlightSpec;
 use service::calibrate::calibrate;
-use service::campaign::{FlightSpec, flight_settings, fly_with};
+use service::flight::{flight_settings, fly_with};
 use service::frames_csv::FramesReader;
 use service::pipeline::Pipeline;
 use service::settings::Settings;

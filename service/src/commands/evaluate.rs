@@ -6,11 +6,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use campaign::flights::{CASES, FlightSpec};
+use campaign::run::fly_all;
+use campaign::score::{FalseAlarms, Report, Scores, report};
 use observer::detection::FaultClass;
-use service::campaign::{
-    CASES, FlightSpec, Report, SIMULATOR_CALIBRATION, Scores, fly_all, report,
-};
-use service::settings::Settings;
+use service::flight::fly;
+use service::settings::{SIMULATOR_CALIBRATION, Settings};
 
 /// The shipped calibration, or the file given.
 pub fn detection_settings(path: Option<&std::path::Path>) -> Result<Settings> {
@@ -68,7 +69,8 @@ pub fn run(args: &Args) -> Result<()> {
     let specs = flights(args.seed, args.fault_free, args.flights);
     let started = Instant::now();
     let total = specs.len();
-    let outcomes = fly_all(&specs, &settings, args.threads, |done| {
+    let fly = |spec: &FlightSpec| fly(spec, &settings);
+    let outcomes = fly_all(&specs, args.threads, fly, |done| {
         if done % 50 == 0 || done == total {
             eprint!("\rflown {done}/{total} flights");
             let _ = std::io::stderr().flush();
@@ -163,9 +165,7 @@ pub fn tables(report: &Report, args: &Args) -> String {
     line(format!("| | all | {} |", header.join(" | ")));
     line(format!("| --- | --- |{}", " --- |".repeat(header.len())));
     for (name, scores) in [("detector", &report.detector), ("gate", &report.gate)] {
-        let cell = |f: &service::campaign::FalseAlarms| {
-            format!("{:.2} ({}; {:.2})", f.per_hour, f.count, f.upper_95)
-        };
+        let cell = |f: &FalseAlarms| format!("{:.2} ({}; {:.2})", f.per_hour, f.count, f.upper_95);
         let cells: Vec<String> = header
             .iter()
             .map(|c| cell(&scores.false_alarms_by_class[c]))

@@ -1,0 +1,254 @@
+//! Scoring a campaign: per fault and size the detection rate within [`DETECTION_WINDOW_S`] of
+//! onset, the delays, the classes named; the false alarms per flight hour in fault-free flight
+//! with their 95 % upper bound.
+
+use std::collections::BTreeMap;
+
+use observer::detection::FaultClass;
+use serde::Serialize;
+
+use crate::flights::{CASES, Case, FlightSpec, class_name};
+
+/// An alarm raised later than this after onset counts as a missed detection, s.
+pub const DETECTION_WINDOW_S: f64 = 5.0;
+
+/// An alarm raised in a flight.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Raised {
+    /// Flight time, s.
+    pub time_s: f64,
+    /// The class named.
+    #[serde(serialize_with = "class_name")]
+    pub class: FaultClass,
+}
+
+/// What became of one flight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlightOutcome {
+    /// The flight.
+    pub spec: FlightSpec,
+    /// Seconds of flight without a fault during which the tests ran (airborne, warmed up).
+    pub fault_free_s: f64,
+    /// The detector's alarms.
+    pub detector: Vec<Raised>,
+    /// The autopilot-like gate's alarms.
+    pub gate: Vec<Raised>,
+    /// Whether the vehicle was still flying when the fault's detection window ended.
+    pub flown_through: bool,
+}
+
+/// Delays of the detected flights, s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Delays {
+    /// Median.
+    pub median: f64,
+    /// 95th percentile.
+    pub p95: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// One case's score.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CaseScore {
+    /// The fault and size.
+    pub case: Case,
+    /// Flights flown through the detection window.
+    pub flights: usize,
+    /// Flights with an alarm raised within the window.
+    pub detected: usize,
+    /// `detected / flights`.
+    pub detection_rate: f64,
+    /// Delays from onset to the first alarm, over the detected flights (none: none detected).
+    pub delay_s: Option<Delays>,
+    /// The class the first alarm named, per class name, and `missed`: a confusion matrix row.
+    pub named: BTreeMap<&'static str, usize>,
+    /// Share of the detected flights whose first alarm named the right class.
+    pub isolation_rate: f64,
+}
+
+/// False alarms in fault-free flight, of one class or all.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FalseAlarms {
+    /// Alarms raised.
+    pub count: usize,
+    /// Per flight hour.
+    pub per_hour: f64,
+    /// The one-sided 95 % upper bound of the rate per flight hour (Poisson).
+    pub upper_95: f64,
+}
+
+/// One detector's scores over a campaign.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Scores {
+    /// Per case, in [`CASES`] order.
+    pub cases: Vec<CaseScore>,
+    /// False alarms of all classes.
+    pub false_alarms: FalseAlarms,
+    /// False alarms per class name.
+    pub false_alarms_by_class: BTreeMap<&'static str, FalseAlarms>,
+}
+
+/// A campaign's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Flights flown.
+    pub flights: usize,
+    /// Fault-free flights (flown to their landing).
+    pub fault_free_flights: usize,
+    /// Hours of fault-free flight the tests ran in (fault-free flights, and faulty ones before
+    /// their onset).
+    pub fault_free_hours: f64,
+    /// Faulty flights that landed before their detection window ended (not scored).
+    pub not_flown_through: usize,
+    /// The detector.
+    pub detector: Scores,
+    /// The autopilot-like gate (5 sigma, 1 s).
+    pub gate: Scores,
+}
+
+/// The one-sided 95 % upper bound of a Poisson mean after `count` events: the mean whose
+/// probability of `count` events or fewer is 5 % (bisection on the Poisson distribution).
+pub fn poisson_upper_95(count: usize) -> f64 {
+    let below = |mean: f64| {
+        let (mut term, mut sum) = ((-mean).exp(), 0.0);
+        for k in 0..=count {
+            if k > 0 {
+                term *= mean / k as f64;
+            }
+            sum += term;
+        }
+        sum
+    };
+    let (mut lo, mut hi) = (0.0, 10.0 + 3.0 * count as f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if below(mid) > 0.05 {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let rank = (q * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Scores one detector's alarms (`alarms` picks them from an outcome).
+pub fn score(outcomes: &[FlightOutcome], alarms: impl Fn(&FlightOutcome) -> &[Raised]) -> Scores {
+    let hours: f64 = outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0;
+    let rate = |count: usize| FalseAlarms {
+        count,
+        per_hour: count as f64 / hours.max(f64::MIN_POSITIVE),
+        upper_95: poisson_upper_95(count) / hours.max(f64::MIN_POSITIVE),
+    };
+    let mut false_by_class = BTreeMap::new();
+    let mut false_total = 0;
+    let mut cases: Vec<(Vec<f64>, CaseScore)> = CASES
+        .iter()
+        .map(|&case| {
+            let named = FaultClass::ALL
+                .iter()
+                .map(|c| (c.name(), 0))
+                .chain([("missed", 0)])
+                .collect();
+            let score = CaseScore {
+                case,
+                flights: 0,
+                detected: 0,
+                detection_rate: 0.0,
+                delay_s: None,
+                named,
+                isolation_rate: 0.0,
+            };
+            (Vec::new(), score)
+        })
+        .collect();
+    for o in outcomes {
+        let onset = o
+            .spec
+            .fault
+            .as_ref()
+            .map_or(f64::INFINITY, |(_, f)| f.start_s);
+        for a in alarms(o).iter().filter(|a| a.time_s < onset) {
+            false_total += 1;
+            *false_by_class.entry(a.class.name()).or_insert(0) += 1;
+        }
+        let Some((case, _)) = o.spec.fault else {
+            continue;
+        };
+        if !o.flown_through {
+            continue;
+        }
+        let (delays, s) = &mut cases[case];
+        s.flights += 1;
+        let first = alarms(o)
+            .iter()
+            .find(|a| (onset..=onset + DETECTION_WINDOW_S).contains(&a.time_s));
+        match first {
+            Some(a) => {
+                s.detected += 1;
+                delays.push(a.time_s - onset);
+                *s.named.get_mut(a.class.name()).expect("every class") += 1;
+            }
+            None => *s.named.get_mut("missed").expect("listed") += 1,
+        }
+    }
+    let cases = cases
+        .into_iter()
+        .map(|(mut delays, mut s)| {
+            s.detection_rate = s.detected as f64 / s.flights.max(1) as f64;
+            s.isolation_rate = s.named[s.case.class.name()] as f64 / s.detected.max(1) as f64;
+            delays.sort_by(f64::total_cmp);
+            s.delay_s = (!delays.is_empty()).then(|| Delays {
+                median: quantile(&delays, 0.5),
+                p95: quantile(&delays, 0.95),
+                max: delays[delays.len() - 1],
+            });
+            s
+        })
+        .collect();
+    Scores {
+        cases,
+        false_alarms: rate(false_total),
+        false_alarms_by_class: FaultClass::ALL
+            .iter()
+            .map(|c| (c.name(), rate(*false_by_class.get(c.name()).unwrap_or(&0))))
+            .collect(),
+    }
+}
+
+/// The report of a campaign's outcomes.
+pub fn report(outcomes: &[FlightOutcome]) -> Report {
+    Report {
+        flights: outcomes.len(),
+        fault_free_flights: outcomes.iter().filter(|o| o.spec.fault.is_none()).count(),
+        fault_free_hours: outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0,
+        not_flown_through: outcomes
+            .iter()
+            .filter(|o| o.spec.fault.is_some() && !o.flown_through)
+            .count(),
+        detector: score(outcomes, |o| &o.detector),
+        gate: score(outcomes, |o| &o.gate),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_poisson_upper_bound_matches_the_tables() {
+        // chi-square tables: 0.5 * chi2(0.95; 2k + 2)
+        for (k, bound) in [(0, 2.9957), (1, 4.7439), (5, 10.5130)] {
+            assert!(
+                (poisson_upper_95(k) - bound).abs() < 1e-3,
+                "{k}: {}",
+                poisson_upper_95(k)
+            );
+        }
+    }
+}
