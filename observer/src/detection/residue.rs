@@ -13,7 +13,7 @@
 
 use std::fmt;
 
-use crate::output::{N_OUTPUTS, Output, Sensor};
+use crate::output::{N_OUTPUTS, Output};
 
 /// The sensor channels the detector can test (the observer's first 16 outputs).
 pub const SENSOR_CHANNELS: usize = 16;
@@ -60,22 +60,6 @@ impl Residue {
     /// The residual of that name.
     pub fn named(name: &str) -> Option<Residue> {
         Residue::ALL.into_iter().find(|r| r.name() == name)
-    }
-
-    /// The sensors whose measurements it uses.
-    pub fn sensors(self) -> &'static [Sensor] {
-        match self {
-            Residue::Sensor(output) => match output.sensor() {
-                Sensor::Gps => &[Sensor::Gps],
-                Sensor::Baro => &[Sensor::Baro],
-                Sensor::Gyro => &[Sensor::Gyro],
-                Sensor::Accel => &[Sensor::Accel],
-                Sensor::Ahrs => &[Sensor::Ahrs],
-                Sensor::Truth => &[Sensor::Truth],
-            },
-            Residue::GpsStep(_) => &[Sensor::Gps],
-            Residue::BaroGps => &[Sensor::Baro, Sensor::Gps],
-        }
     }
 
     /// Whether it can be evaluated when the observer measures `measured`.
