@@ -46,6 +46,8 @@ enum Injected {
     GyroNoise,
     Motor,
     AhrsOffset,
+    /// The model itself wrong: the GPS, barometer and accelerometer residuals shift together.
+    Broken,
 }
 
 /// The fault-free residual level of a sensor channel.
@@ -137,6 +139,11 @@ fn flight(
                     r[Output::AccelZ.index()] += 0.7;
                 }
                 Injected::AhrsOffset => r[Output::AhrsRoll.index()] += 0.05,
+                Injected::Broken => {
+                    r[Output::GpsVn.index()] += 1.5;
+                    r[Output::BaroAlt.index()] += 2.0;
+                    r[Output::AccelX.index()] += 1.0;
+                }
                 _ => {}
             }
         }
@@ -243,6 +250,7 @@ fn each_fault_is_raised_within_its_window_and_named() {
         (Injected::GyroNoise, FaultClass::Gyro, 0.25),
         (Injected::Motor, FaultClass::Actuator, 0.3),
         (Injected::AhrsOffset, FaultClass::Attitude, 0.5),
+        (Injected::Broken, FaultClass::Unexplained, 0.5),
     ] {
         for seed in [21, 22] {
             let alarms = raised(&s, seed, fault, onset);

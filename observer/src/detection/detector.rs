@@ -354,7 +354,17 @@ impl Signature {
 
     /// The class this signature points to (the table of [`FaultClass`]).
     fn class(&self) -> FaultClass {
-        if self.gps_step.any() {
+        // the sensors that measure the vehicle (the AHRS follows them): one fault moves one, or
+        // two for a motor (the rates and the thrust); three at once fit no sensor's signature
+        let sensors = [
+            self.gps.any() || self.gps_step.any(),
+            self.baro.any() || self.baro_gps.any(),
+            self.gyro.any(),
+            self.accel.any(),
+        ];
+        if sensors.iter().filter(|s| **s).count() >= 3 {
+            FaultClass::Unexplained
+        } else if self.gps_step.any() {
             FaultClass::Gps
         } else if self.gyro.noise && !self.accel.any() {
             FaultClass::Gyro
@@ -366,10 +376,8 @@ impl Signature {
             FaultClass::Baro
         } else if self.gps.any() {
             FaultClass::Gps
-        } else if self.ahrs.any() {
-            FaultClass::Attitude
         } else {
-            FaultClass::Unexplained
+            FaultClass::Attitude
         }
     }
 }

@@ -20,13 +20,13 @@ use std::fmt;
 ///
 /// | class | signature |
 /// | --- | --- |
+/// | unexplained | three or more of the GPS, the barometer, the gyro and the accelerometer respond at once: no single sensor's fault (nor a motor's, which moves two) does that; the model itself is broken (another vehicle, a collision, a disturbance beyond it) |
 /// | GPS | a GPS fix's step disagrees with its velocity; or only GPS residuals respond |
 /// | gyro | the gyro residuals' frame-to-frame spread grows (noise), the accelerometer's do not |
 /// | actuator | the gyro residuals shift (an unmodelled torque), with or without the accelerometer's (lost thrust) |
 /// | accelerometer | the accelerometer residuals respond, the gyros do not |
 /// | barometer | the barometer residual or its disagreement with GPS height responds |
 /// | attitude | only the AHRS attitude residuals respond |
-/// | unexplained | never reached by a sensor's signature (reserved for residuals outside the table) |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum FaultClass {
     /// A GPS fault (a glitch).
