@@ -11,8 +11,9 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
+use campaign::verdict::{AlarmLog, verdict};
 use observer::output::Output;
-use service::flight::{AlarmLog, ResidualWindow, fault_window, residuals_in_window, verdict};
+use service::flight::{ResidualWindow, fault_window, residuals_in_window};
 use service::settings::Settings;
 use service::shim_link::{LOCKSTEP_SPIN_US, ShimLink};
 use service::timing::Timing;
