@@ -1,0 +1,7 @@
+//! Dashboards and exporters of the observer's residuals, all subscribers outside the frame loop.
+//!
+//! - [`buckets`]: at 1200 Hz no browser draws every sample; each channel is sent as its minimum,
+//!   maximum and last value per time bucket (about 30 a second), so that a one-frame spike is
+//!   never lost while full resolution stays in the recordings.
+
+pub mod buckets;
