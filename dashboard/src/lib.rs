@@ -1,9 +1,215 @@
-//! Dashboards and exporters of the observer's residuals, all subscribers outside the frame loop.
+//! Dashboards and exporters of the observer's residuals, all subscribers outside the frame loop:
+//! nothing they do (a browser, a recorder, a network) can slow the service.
 //!
-//! - [`buckets`]: at 1200 Hz no browser draws every sample; each channel is sent as its minimum,
-//!   maximum and last value per time bucket (about 30 a second), so that a one-frame spike is
-//!   never lost while full resolution stays in the recordings;
-//! - [`plotjuggler`]: a residual as the JSON datagram PlotJuggler's UDP server reads.
+//! - [`feed`]: drains one instance's residuals and alarm events, keeps counts, compute-time
+//!   quantiles and whether the service is alive, and ticks about 30 times a second;
+//! - [`buckets`]: each tick carries every channel's minimum, maximum and last value since the
+//!   previous one, so that a one-frame spike is never lost while full resolution stays in the
+//!   recordings;
+//! - [`web`]: the live page and its WebSocket, for many viewers at once;
+//! - [`foxglove`]: the Foxglove WebSocket protocol and MCAP recording, every frame;
+//! - [`plotjuggler`]: JSON datagrams for PlotJuggler's UDP server;
+//! - [`layout`]: the channels shown, their panels and alarm bands.
 
 pub mod buckets;
+pub mod feed;
+pub mod foxglove;
+mod json;
+pub mod layout;
 pub mod plotjuggler;
+pub mod web;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use wire::{AlarmEvent, Residual, Transport};
+
+use crate::feed::{Counts, Feed, Outputs, Tick};
+use crate::layout::Layout;
+use crate::web::Hub;
+
+/// Why a dashboard could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum DashboardError {
+    /// The shared-memory transport refused.
+    #[error(transparent)]
+    Transport(#[from] wire::TransportError),
+    /// Receiving from a service failed.
+    #[error("cannot receive from the observer service: {0}")]
+    Receive(String),
+    /// A server could not listen.
+    #[error("cannot start the {what} on {addr}: {reason}")]
+    Bind {
+        /// Which server.
+        what: &'static str,
+        /// The address asked for.
+        addr: SocketAddr,
+        /// What the system said.
+        reason: String,
+    },
+    /// The MCAP recording could not be created or completed.
+    #[error("cannot record MCAP to {}: {reason}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What the writer said.
+        reason: String,
+    },
+    /// A Foxglove channel could not be made.
+    #[error("cannot open a Foxglove channel: {0}")]
+    Foxglove(String),
+    /// The runtime of the servers could not start.
+    #[error("cannot start the dashboard's network runtime: {0}")]
+    Runtime(std::io::Error),
+}
+
+/// What a dashboard serves, and where.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// The instance and its channels.
+    pub layout: Layout,
+    /// iceoryx2 prefix of the setup.
+    pub prefix: Option<String>,
+    /// The page's address.
+    pub web: SocketAddr,
+    /// The Foxglove WebSocket server's address, if one runs.
+    pub foxglove: Option<SocketAddr>,
+    /// An MCAP file to record into (it must not exist).
+    pub mcap: Option<PathBuf>,
+    /// A PlotJuggler UDP server to send to, if any, and at most how many datagrams a second
+    /// (0: every residual).
+    pub plotjuggler: Option<(SocketAddr, f64)>,
+    /// Seconds of physics time a new viewer gets at once.
+    pub history_s: f64,
+    /// Time between two ticks.
+    pub tick: Duration,
+    /// Viewers served at once; more are refused.
+    pub max_viewers: usize,
+}
+
+/// Where the servers listen, once bound.
+#[derive(Debug, Clone, Copy)]
+pub struct Endpoints {
+    /// The page.
+    pub web: SocketAddr,
+    /// The Foxglove server, if one runs.
+    pub foxglove: Option<SocketAddr>,
+}
+
+/// What a dashboard did, when it stops.
+#[derive(Debug, Clone, Copy)]
+pub struct Summary {
+    /// The feed's counts.
+    pub counts: Counts,
+    /// Viewers dropped for a stalled socket.
+    pub viewers_dropped: usize,
+    /// Datagrams sent to PlotJuggler, and refused.
+    pub plotjuggler: Option<(u64, u64)>,
+}
+
+/// The outputs the feed hands to.
+struct Sinks {
+    hub: Arc<Hub>,
+    foxglove: Option<foxglove::Foxglove>,
+    plotjuggler: Option<plotjuggler::Sender>,
+}
+
+impl Outputs<28> for Sinks {
+    fn residual(&mut self, residual: &Residual) {
+        if let Some(f) = &mut self.foxglove {
+            f.residual(residual);
+        }
+        if let Some(p) = &mut self.plotjuggler {
+            p.offer(residual);
+        }
+    }
+
+    fn event(&mut self, event: &AlarmEvent) {
+        if let Some(f) = &mut self.foxglove {
+            f.event(event);
+        }
+    }
+
+    fn tick(&mut self, tick: &Tick<28>) {
+        self.hub.tick(tick);
+    }
+}
+
+/// Runs a dashboard until `stop` says so; `ready` is told where it listens once it does.
+pub fn run(
+    options: Options,
+    stop: &dyn Fn() -> bool,
+    ready: impl FnOnce(&Endpoints),
+) -> Result<Summary, DashboardError> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("dashboard-net")
+        .enable_all()
+        .build()
+        .map_err(DashboardError::Runtime)?;
+    let hub = Hub::new(
+        &options.layout,
+        options.history_s,
+        options.tick,
+        options.max_viewers,
+    );
+    let (web, serve) = runtime
+        .block_on(web::bind(options.web, Arc::clone(&hub)))
+        .map_err(|e| DashboardError::Bind {
+            what: "dashboard's web server",
+            addr: options.web,
+            reason: e.to_string(),
+        })?;
+    let server = runtime.spawn(serve);
+    let foxglove = match (options.foxglove, &options.mcap) {
+        (None, None) => None,
+        (addr, mcap) => Some(foxglove::Foxglove::start(
+            &options.layout,
+            addr.map(|a| (a, runtime.handle())),
+            mcap.as_deref(),
+        )?),
+    };
+    let foxglove_addr = options
+        .foxglove
+        .zip(foxglove.as_ref().and_then(foxglove::Foxglove::port))
+        .map(|(a, port)| SocketAddr::new(a.ip(), port));
+    let plotjuggler = match options.plotjuggler {
+        Some((addr, rate)) => {
+            Some(
+                plotjuggler::Sender::new(addr, rate).map_err(|e| DashboardError::Bind {
+                    what: "PlotJuggler sender",
+                    addr,
+                    reason: e.to_string(),
+                })?,
+            )
+        }
+        None => None,
+    };
+    let transport = Transport::new(options.prefix.as_deref())?;
+    transport.clean_up_dead_peers();
+    ready(&Endpoints {
+        web,
+        foxglove: foxglove_addr,
+    });
+    let mut sinks = Sinks {
+        hub: Arc::clone(&hub),
+        foxglove,
+        plotjuggler,
+    };
+    let feed = Feed::new(options.layout.clone());
+    let counts = feed::run(&transport, feed, options.tick, &mut sinks, stop);
+    server.abort();
+    let plotjuggler = sinks.plotjuggler.as_ref().map(|p| (p.sent, p.refused));
+    if let Some(f) = sinks.foxglove.take() {
+        f.finish()?;
+    }
+    runtime.shutdown_timeout(Duration::from_secs(1));
+    Ok(Summary {
+        counts: counts?,
+        viewers_dropped: hub.dropped.load(Ordering::Relaxed),
+        plotjuggler,
+    })
+}

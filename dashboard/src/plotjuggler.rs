@@ -6,11 +6,15 @@
 //! 1.5 KB, under the 2 KB a datagram may safely carry.
 
 use std::fmt::Write as _;
+use std::io;
+use std::net::{SocketAddr, UdpSocket};
 
 use observer::detection::FaultClass;
 use observer::output::Output;
 use observer::state::Channel;
 use wire::Residual;
+
+use crate::json::object;
 
 /// The largest datagram sent, bytes.
 pub const MAX_DATAGRAM: usize = 2048;
@@ -47,15 +51,62 @@ pub fn datagram(residual: &Residual, out: &mut String) -> bool {
     true
 }
 
-/// `,"key":{"name":value,...}` over the finite values.
-fn object<'a>(out: &mut String, key: &str, values: impl Iterator<Item = (&'a str, f64)>) {
-    let _ = write!(out, ",\"{key}\":{{");
-    let mut first = true;
-    for (name, v) in values.filter(|(_, v)| v.is_finite()) {
-        let _ = write!(out, "{}\"{name}\":{v}", if first { "" } else { "," });
-        first = false;
+/// Sends residuals to a PlotJuggler UDP server at most `rate_hz` times a second (every
+/// residual at 0), each as one [`datagram`]; a datagram the network refuses is counted, not
+/// retried.
+pub struct Sender {
+    socket: UdpSocket,
+    period_us: u64,
+    next_us: Option<u64>,
+    text: String,
+    /// Datagrams sent.
+    pub sent: u64,
+    /// Datagrams refused: too large, or the send failed (nobody listens, a full buffer).
+    pub refused: u64,
+}
+
+impl Sender {
+    /// A sender to `target` from an ephemeral port on the matching loopback or any address.
+    pub fn new(target: SocketAddr, rate_hz: f64) -> io::Result<Sender> {
+        let local: SocketAddr = if target.is_ipv4() {
+            "0.0.0.0:0".parse().expect("an address")
+        } else {
+            "[::]:0".parse().expect("an address")
+        };
+        let socket = UdpSocket::bind(local)?;
+        socket.connect(target)?;
+        socket.set_nonblocking(true)?;
+        let period_us = if rate_hz > 0.0 {
+            (1e6 / rate_hz) as u64
+        } else {
+            0
+        };
+        Ok(Sender {
+            socket,
+            period_us,
+            next_us: None,
+            text: String::with_capacity(MAX_DATAGRAM),
+            sent: 0,
+            refused: 0,
+        })
     }
-    out.push('}');
+
+    /// Sends `residual` if its physics time is due (a time going back starts the schedule again).
+    pub fn offer(&mut self, residual: &Residual) {
+        let t = residual.time_us;
+        if let Some(next) = self.next_us
+            && t < next
+            && next - t <= self.period_us
+        {
+            return;
+        }
+        self.next_us = Some(t + self.period_us);
+        if datagram(residual, &mut self.text) && self.socket.send(self.text.as_bytes()).is_ok() {
+            self.sent += 1;
+        } else {
+            self.refused += 1;
+        }
+    }
 }
 
 #[cfg(test)]

@@ -27,6 +27,8 @@ enum Command {
     Replay(commands::replay::Args),
     /// Print a SITL instance's residuals at a readable rate.
     Watch(commands::watch::Args),
+    /// Serve a SITL instance's live web page; optionally Foxglove, MCAP and PlotJuggler too.
+    Dashboard(commands::dashboard::Args),
     /// Fly the built-in quadrotor's mission with a fault against the observer service, and sum up.
     Demo(commands::demo::Args),
     /// Learn the fault detector's [detection] table from fault-free flights.
@@ -61,6 +63,7 @@ fn main() -> ExitCode {
         Command::Serve(args) => commands::serve::run(&args),
         Command::Replay(args) => commands::replay::run(&args),
         Command::Watch(args) => commands::watch::run(&args),
+        Command::Dashboard(args) => commands::dashboard::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Calibrate(args) => commands::calibrate::run(&args),
         Command::Evaluate(args) => commands::evaluate::run(&args),

@@ -21,7 +21,7 @@ use std::time::Duration;
 use observer::detection::FaultClass;
 use observer::output::Output;
 use observer::state::Channel;
-use wire::{Frame, RejectReason, Residual, Status};
+use wire::{Frame, Residual, Status};
 
 use crate::frames_csv::FramesCsv;
 use crate::pipeline::Processed;
@@ -29,42 +29,6 @@ use crate::pipeline::Processed;
 const QUEUE: usize = 4096;
 /// How often the recorder's thread looks at its queue.
 const POLL: Duration = Duration::from_millis(5);
-
-/// The name of a status, as `residuals.csv` writes it.
-pub fn status_name(status: Status) -> &'static str {
-    match status {
-        Status::Initialising => "initialising",
-        Status::Ok => "ok",
-        Status::Rejected => "rejected",
-        Status::Reinitialised => "reinitialised",
-    }
-}
-
-/// The name of a reason, as `residuals.csv` and the report write it.
-pub fn reason_name(reason: RejectReason) -> &'static str {
-    match reason {
-        RejectReason::None => "none",
-        RejectReason::NonFinite => "non-finite",
-        RejectReason::PwmOutOfRange => "pwm-out-of-range",
-        RejectReason::UndrivenMotor => "undriven-motor",
-        RejectReason::TimeBackwards => "time-backwards",
-        RejectReason::FrameCountDecreased => "frame-count-decreased",
-        RejectReason::FrameGap => "frame-gap",
-        RejectReason::Repeated => "repeated",
-        RejectReason::SensorMissing => "sensor-missing",
-    }
-}
-
-/// A residual's status column: the status, then `/reason` when there is one (`ok`,
-/// `rejected/pwm-out-of-range`, `ok/frame-gap`).
-pub fn status_text(residual: &Residual) -> String {
-    let status = residual.status().map_or("unknown", status_name);
-    match residual.reason() {
-        Some(RejectReason::None) => status.to_owned(),
-        Some(reason) => format!("{status}/{}", reason_name(reason)),
-        None => format!("{status}/unknown"),
-    }
-}
 
 fn write_values(w: &mut impl Write, values: &[f64], separator: char) -> io::Result<()> {
     for v in values {
@@ -104,7 +68,7 @@ impl<W: Write> ResidualsCsv<W> {
             "{},{},{},{}",
             r.time_us,
             r.frame_count,
-            status_text(r),
+            r.status_text(),
             crate::alarms::names(r.alarms)
         )?;
         for class in FaultClass::ALL {

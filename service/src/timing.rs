@@ -189,7 +189,7 @@ impl Timing {
             if count > 0
                 && let Some(reason) = RejectReason::from_raw(raw as u32)
             {
-                let _ = writeln!(s, "  {}: {count}", crate::recording::reason_name(reason));
+                let _ = writeln!(s, "  {}: {count}", reason.name());
             }
         }
         let _ = writeln!(s, "lost: {}", self.lost);

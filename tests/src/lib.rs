@@ -14,6 +14,8 @@ use std::process::{Child, Command, Output, Stdio};
 use service::shim_link::ShimLink;
 use wire::{Frame, Residual};
 
+pub mod browser;
+
 /// The directory cargo builds into for this profile (`target/debug`), from this test's own path.
 pub fn build_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("the test knows its path");
@@ -47,11 +49,14 @@ pub fn binary() -> PathBuf {
                 "simulator",
                 "client-sitl-shim",
                 "campaign",
+                "dashboard",
+                "figures",
                 "service",
             ];
             if let Some(newer) = crates
                 .iter()
                 .flat_map(|c| files_below(&root.join(c).join("src")))
+                .chain(files_below(&root.join("dashboard/assets")))
                 .chain([root.join("Cargo.lock"), root.join("calibration/simulator.toml")])
                 .find(|f| std::fs::metadata(f).and_then(|m| m.modified()).is_ok_and(|t| t > built))
             {
@@ -219,10 +224,13 @@ impl Drop for Reaped {
     }
 }
 
-/// A running `serve`, ready once it logged that it waits for frames.
+/// A running `serve` (or another long-running command), ready once it logged that it is.
 pub struct Service {
     /// The process.
     pub child: Reaped,
+    /// The log line that said it was ready.
+    pub ready: String,
+    command: String,
     log: std::thread::JoinHandle<String>,
 }
 
@@ -238,29 +246,41 @@ impl Service {
         extra: &[&str],
         prepare: impl FnOnce(&mut Command),
     ) -> Service {
+        Self::launch(setup, "serve", extra, "waiting for frames", prepare)
+    }
+
+    /// Starts `sitl-observer COMMAND --iceoryx-prefix P extra...` and waits until it logs a line
+    /// containing `ready`.
+    pub fn launch(
+        setup: &Setup,
+        subcommand: &str,
+        extra: &[&str],
+        ready: &str,
+        prepare: impl FnOnce(&mut Command),
+    ) -> Service {
         let mut command = sitl_observer();
         command
-            .args(["serve", "--iceoryx-prefix", &setup.0])
+            .args([subcommand, "--iceoryx-prefix", &setup.0])
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped());
         prepare(&mut command);
-        let mut child = command.spawn().expect("serve starts");
+        let mut child = command.spawn().expect("the command starts");
         let stderr = child.stderr.take().unwrap();
         let mut lines = BufReader::new(stderr).lines();
         let mut log = String::new();
-        loop {
+        let ready = loop {
             let Some(Ok(line)) = lines.next() else {
                 let _ = child.kill();
-                panic!("serve ended before it was ready:\n{log}");
+                panic!("{subcommand} ended before it was ready:\n{log}");
             };
             log += &line;
             log += "\n";
-            if line.contains("waiting for frames") {
-                break;
+            if line.contains(ready) {
+                break line;
             }
-        }
-        // keep reading the log, so that the service never blocks on a full pipe
+        };
+        // keep reading the log, so that the process never blocks on a full pipe
         let log = std::thread::spawn(move || {
             lines
                 .map_while(Result::ok)
@@ -268,6 +288,8 @@ impl Service {
         });
         Service {
             child: Reaped(child),
+            ready,
+            command: subcommand.to_owned(),
             log,
         }
     }
@@ -286,7 +308,11 @@ impl Service {
     pub fn stop_with_log(mut self) -> (String, String) {
         self.signal(libc::SIGTERM);
         let status = self.child.0.wait().unwrap();
-        assert!(status.success(), "serve exits cleanly on SIGTERM: {status}");
+        assert!(
+            status.success(),
+            "{} exits cleanly on SIGTERM: {status}",
+            self.command
+        );
         let mut report = String::new();
         self.child
             .0

@@ -70,7 +70,34 @@ impl Status {
     }
 }
 
+impl Status {
+    /// Its name, as `residuals.csv` and the dashboards write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Initialising => "initialising",
+            Status::Ok => "ok",
+            Status::Rejected => "rejected",
+            Status::Reinitialised => "reinitialised",
+        }
+    }
+}
+
 impl RejectReason {
+    /// Its name, as `residuals.csv`, the report and the dashboards write it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RejectReason::None => "none",
+            RejectReason::NonFinite => "non-finite",
+            RejectReason::PwmOutOfRange => "pwm-out-of-range",
+            RejectReason::UndrivenMotor => "undriven-motor",
+            RejectReason::TimeBackwards => "time-backwards",
+            RejectReason::FrameCountDecreased => "frame-count-decreased",
+            RejectReason::FrameGap => "frame-gap",
+            RejectReason::Repeated => "repeated",
+            RejectReason::SensorMissing => "sensor-missing",
+        }
+    }
+
     /// The reason a raw wire value stands for, if any.
     pub fn from_raw(raw: u32) -> Option<RejectReason> {
         [
@@ -216,6 +243,17 @@ impl Residual {
     /// The reason, if the raw value is a known one.
     pub fn reason(&self) -> Option<RejectReason> {
         RejectReason::from_raw(self.reason)
+    }
+
+    /// The status, then `/reason` when there is one (`ok`, `rejected/pwm-out-of-range`,
+    /// `ok/frame-gap`), as `residuals.csv` and `watch` write it.
+    pub fn status_text(&self) -> String {
+        let status = self.status().map_or("unknown", Status::name);
+        match self.reason() {
+            Some(RejectReason::None) => status.to_owned(),
+            Some(reason) => format!("{status}/{}", reason.name()),
+            None => format!("{status}/unknown"),
+        }
     }
 }
 

@@ -218,6 +218,14 @@ impl Transport {
             .map_err(|e| port_error("subscriber", &name, e))
     }
 
+    /// How many publishers the residual service of `instance` has: 0 when no observer service
+    /// serves it (a dashboard's "service gone").
+    pub fn residual_publishers(&self, instance: u32) -> Result<usize, TransportError> {
+        let name = ServiceNames::for_instance(instance).residuals;
+        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
+        Ok(service.dynamic_config().number_of_publishers())
+    }
+
     /// A publisher of alarm events for `instance`.
     pub fn alarm_publisher(
         &self,

@@ -32,6 +32,15 @@ pub struct ChannelCalibration {
     pub variance: f64,
 }
 
+impl ChannelCalibration {
+    /// The band `[low, high]` of the residual outside which the step test raises at once: its
+    /// threshold in departures' sigmas around the calibrated mean (what dashboards draw).
+    pub fn alarm_band(&self) -> [f64; 2] {
+        let half = self.jump * self.sigma_departure;
+        [self.mean - half, self.mean + half]
+    }
+}
+
 /// The `[detection]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod bench_peer;
 pub mod calibrate;
+pub mod dashboard;
 pub mod demo;
 pub mod evaluate;
 pub mod gain;

@@ -5,7 +5,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
 use observer::output::Output;
-use service::recording::status_text;
 use wire::services::ServiceNames;
 use wire::services::sleep_on;
 use wire::{Residual, Status, Transport};
@@ -198,7 +197,7 @@ fn line(r: &Residual, window: &Window, columns: &[Output]) -> String {
         "{:>10} {:>11.3} {:<18} {:<12}",
         r.frame_count,
         r.time_us as f64 * 1e-6,
-        status_text(r),
+        r.status_text(),
         service::alarms::names(window.alarms)
     );
     for c in columns {

@@ -1,0 +1,283 @@
+//! The dashboard's subscriber: it drains one instance's residuals and alarm events, keeps the
+//! counts, the compute-time quantiles and whether the service is alive, closes a bucket per tick,
+//! and hands each residual, event and tick to the outputs. It runs on its own thread, never in
+//! the frame loop: when it falls behind, the service's bounded subscriber queue drops the oldest
+//! residuals for this subscriber alone (counted as lost).
+
+use std::collections::VecDeque;
+use std::time::{Duration, Instant};
+
+use observer::detection::FaultClass;
+use serde::Serialize;
+use wire::{AlarmEvent, Residual, Status, Transport};
+
+use crate::DashboardError;
+use crate::buckets::{Bucket, Buckets};
+use crate::layout::Layout;
+
+/// How long without a residual before the service's frames are said to have stopped.
+pub const SILENCE: Duration = Duration::from_secs(2);
+/// How often the feed looks for residuals (the service's queue holds 64: 53 ms at 1200 Hz).
+const POLL: Duration = Duration::from_millis(4);
+/// How often it asks whether a service still publishes, while residuals are missing.
+const PRESENCE: Duration = Duration::from_millis(500);
+/// Compute times kept for the quantiles (1 s at 1200 Hz).
+const COMPUTE_WINDOW: usize = 1200;
+
+/// Whether frames and the service are alive, as the page shows it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Liveness {
+    /// No residual yet, and no service publishing them.
+    Waiting,
+    /// Residuals arrive.
+    Live,
+    /// A service publishes, but no residual came for [`SILENCE`] (SITL stopped, or paused).
+    NoFrames,
+    /// No service publishes residuals any more.
+    ServiceGone,
+}
+
+/// Counts since the dashboard started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Counts {
+    /// Residuals received.
+    pub frames: u64,
+    /// Frames whose residual this dashboard never saw (gaps in `frame_count`).
+    pub lost: u64,
+    /// Residuals of refused frames.
+    pub rejected: u64,
+    /// Residuals of frames that re-initialised the observer.
+    pub reinitialised: u64,
+}
+
+/// One alarm in the log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AlarmRecord {
+    /// The class.
+    pub class: &'static str,
+    /// Physics time of the raise, s.
+    pub raised_s: f64,
+    /// Physics time of the clear, s (`None` while it stands).
+    pub cleared_s: Option<f64>,
+    /// The frame of the raise.
+    pub frame: u32,
+}
+
+/// What one tick shows: the bucket of residuals it closed (if any) and the state at its end.
+#[derive(Debug, Clone)]
+pub struct Tick<const N: usize> {
+    /// The residuals gathered since the previous tick.
+    pub bucket: Option<Bucket<N>>,
+    /// The bucket follows a restarted simulation (time went back): earlier data is another run.
+    pub restart: bool,
+    /// The last residual received, if any.
+    pub latest: Option<Residual>,
+    /// Alarm bits standing at any residual of the bucket.
+    pub alarms: u64,
+    /// The counts so far.
+    pub counts: Counts,
+    /// The service's compute time over the last second, p50 and p99, us.
+    pub compute_us: [f64; 2],
+    /// Frames and the service.
+    pub liveness: Liveness,
+    /// Seconds since the last residual (0 while live).
+    pub silent_s: f64,
+    /// Alarm events since the previous tick.
+    pub events: Vec<AlarmEvent>,
+}
+
+/// Where the feed hands what it receives.
+pub trait Outputs<const N: usize> {
+    /// Each residual, in order.
+    fn residual(&mut self, residual: &Residual);
+    /// Each alarm event, in order.
+    fn event(&mut self, event: &AlarmEvent);
+    /// Each tick.
+    fn tick(&mut self, tick: &Tick<N>);
+}
+
+/// The state the feed keeps between residuals.
+pub struct Feed {
+    layout: Layout,
+    buckets: Buckets<28>,
+    counts: Counts,
+    alarms: u64,
+    last_frame: Option<u32>,
+    latest: Option<Residual>,
+    compute: VecDeque<u64>,
+    heard: Option<Instant>,
+    started: Instant,
+    publishers: usize,
+    asked: Option<Instant>,
+    restart: bool,
+    events: Vec<AlarmEvent>,
+}
+
+impl Feed {
+    /// A feed of `layout`'s instance.
+    pub fn new(layout: Layout) -> Feed {
+        Feed {
+            layout,
+            buckets: Buckets::new(),
+            counts: Counts::default(),
+            alarms: 0,
+            last_frame: None,
+            latest: None,
+            compute: VecDeque::with_capacity(COMPUTE_WINDOW),
+            heard: None,
+            started: Instant::now(),
+            publishers: 0,
+            asked: None,
+            restart: false,
+            events: Vec::new(),
+        }
+    }
+
+    /// The layout it shows.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Takes one residual.
+    pub fn residual(&mut self, r: &Residual) -> Option<Tick<28>> {
+        let c = &mut self.counts;
+        c.frames += 1;
+        match r.status() {
+            Some(Status::Rejected) => c.rejected += 1,
+            Some(Status::Reinitialised) => c.reinitialised += 1,
+            _ => {}
+        }
+        if let Some(last) = self.last_frame
+            && r.frame_count > last
+        {
+            c.lost += u64::from(r.frame_count - last - 1);
+        }
+        self.last_frame = Some(r.frame_count);
+        if self.compute.len() == COMPUTE_WINDOW {
+            self.compute.pop_front();
+        }
+        self.compute.push_back(r.compute_ns);
+        // a restarted run (time went back): the old run's bucket is sent on its own
+        let went_back = self.latest.is_some_and(|l| r.time_us < l.time_us);
+        let before = if went_back {
+            let bucket = self.buckets.take();
+            let tick = bucket.map(|b| self.tick_of(Some(b), Instant::now()));
+            self.restart = true;
+            tick
+        } else {
+            None
+        };
+        self.heard = Some(Instant::now());
+        self.latest = Some(*r);
+        self.buckets.push(r.time_us, &r.r);
+        self.alarms |= r.alarms;
+        before
+    }
+
+    /// Takes one alarm event.
+    pub fn event(&mut self, e: &AlarmEvent) {
+        self.events.push(*e);
+    }
+
+    /// Closes the tick at `now`.
+    pub fn tick(&mut self, now: Instant) -> Tick<28> {
+        let bucket = self.buckets.take();
+        self.tick_of(bucket, now)
+    }
+
+    /// Whether it is time to ask how many services publish (while residuals are missing).
+    pub fn should_ask(&self, now: Instant) -> bool {
+        let silent = self.heard.is_none_or(|h| now - h >= SILENCE);
+        silent && self.asked.is_none_or(|a| now - a >= PRESENCE)
+    }
+
+    /// How many services publish residuals, as last asked.
+    pub fn publishers(&mut self, count: usize, now: Instant) {
+        (self.publishers, self.asked) = (count, Some(now));
+    }
+
+    fn tick_of(&mut self, bucket: Option<Bucket<28>>, now: Instant) -> Tick<28> {
+        let silent = now - self.heard.unwrap_or(self.started);
+        let liveness = match (self.heard, silent < SILENCE, self.publishers) {
+            (Some(_), true, _) => Liveness::Live,
+            (None, _, 0) => Liveness::Waiting,
+            (_, _, 0) => Liveness::ServiceGone,
+            _ => Liveness::NoFrames,
+        };
+        let mut sorted: Vec<u64> = self.compute.iter().copied().collect();
+        sorted.sort_unstable();
+        let quantile = |q: f64| {
+            sorted
+                .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
+                .map_or(f64::NAN, |&ns| ns as f64 * 1e-3)
+        };
+        let tick = Tick {
+            bucket,
+            restart: std::mem::take(&mut self.restart),
+            latest: self.latest,
+            alarms: std::mem::take(&mut self.alarms),
+            counts: self.counts,
+            compute_us: [quantile(0.5), quantile(0.99)],
+            liveness,
+            silent_s: if liveness == Liveness::Live {
+                0.0
+            } else {
+                silent.as_secs_f64()
+            },
+            events: std::mem::take(&mut self.events),
+        };
+        if let Some(latest) = self.latest {
+            self.alarms = latest.alarms;
+        }
+        tick
+    }
+}
+
+/// Runs the feed of `feed`'s instance until `stop` says so, ticking every `tick`.
+pub fn run<O: Outputs<28>>(
+    transport: &Transport,
+    mut feed: Feed,
+    tick: Duration,
+    outputs: &mut O,
+    stop: &dyn Fn() -> bool,
+) -> Result<Counts, DashboardError> {
+    let instance = feed.layout().instance;
+    let residuals = transport.residual_subscriber(instance)?;
+    let alarms = transport.alarm_subscriber(instance)?;
+    let mut next = Instant::now() + tick;
+    while !stop() {
+        while let Some(sample) = residuals
+            .receive()
+            .map_err(|e| DashboardError::Receive(format!("{e:?}")))?
+        {
+            if let Some(before) = feed.residual(&sample) {
+                outputs.tick(&before);
+            }
+            outputs.residual(&sample);
+        }
+        while let Some(event) = alarms
+            .receive()
+            .map_err(|e| DashboardError::Receive(format!("{e:?}")))?
+        {
+            feed.event(&event);
+            outputs.event(&event);
+        }
+        let now = Instant::now();
+        if feed.should_ask(now) {
+            transport.clean_up_dead_peers();
+            feed.publishers(transport.residual_publishers(instance)?, now);
+        }
+        if now >= next {
+            next = (next + tick).max(now);
+            outputs.tick(&feed.tick(now));
+        }
+        std::thread::sleep(POLL.min(next.saturating_duration_since(Instant::now())));
+    }
+    Ok(feed.counts)
+}
+
+/// The class names of `alarms`' bits.
+pub fn class_names(alarms: u64) -> Vec<&'static str> {
+    FaultClass::in_bits(alarms).map(FaultClass::name).collect()
+}

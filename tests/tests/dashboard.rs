@@ -1,0 +1,332 @@
+//! `sitl-observer dashboard` as its users see it: a headless Chromium opens the page while the
+//! test publishes residuals and alarm events as the observer service would, and reads what the
+//! page shows: the values, a one-frame spike, an alarm logged and shaded, eight pages at once
+//! beside a stalled viewer, frames stopping, the service going and coming back.
+
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::prelude::ipc;
+use observer::output::Output;
+use serde_json::Value;
+use system_tests::browser::{Browser, Page};
+use system_tests::{Service, Setup, build_dir};
+use wire::{Alarm, AlarmEvent, Residual, Status, Transport};
+
+/// What the test publishes on the measured channels: channel k reads this residual.
+fn value(k: usize) -> f64 {
+    if k == 0 {
+        0.25
+    } else {
+        0.001 * (k as f64 + 1.0)
+    }
+}
+
+/// The index of `gyro_x` among the 16 sensor channels, and the spike it gets in one frame.
+const SPIKE_CHANNEL: usize = 7;
+const SPIKE: f64 = 0.0625;
+
+/// The observer service's side of the wire, played by the test.
+struct FakeService {
+    residuals: Publisher<ipc::Service, Residual, ()>,
+    alarms: Publisher<ipc::Service, AlarmEvent, ()>,
+    frame: u32,
+    _transport: Transport,
+}
+
+impl FakeService {
+    fn new(setup: &Setup) -> FakeService {
+        let transport = Transport::new(Some(&setup.0)).unwrap();
+        FakeService {
+            residuals: transport.residual_publisher(0).unwrap(),
+            alarms: transport.alarm_publisher(0).unwrap(),
+            frame: 0,
+            _transport: transport,
+        }
+    }
+
+    fn time_us(&self) -> u64 {
+        u64::from(self.frame) * 1_000_000 / 1200
+    }
+
+    /// Publishes `seconds` of residuals at 1200 Hz in real time, with `alarms` standing; the
+    /// frame `spike` (if any) carries the spike.
+    fn fly(&mut self, seconds: f64, alarms: u64, spike: Option<u32>) {
+        let start = Instant::now();
+        let frames = (seconds * 1200.0) as u32;
+        for k in 0..frames {
+            self.frame += 1;
+            let mut r = Residual::pending(0, self.frame, self.time_us());
+            r.status = Status::Ok as u32;
+            r.alarms = alarms;
+            r.compute_ns = 2500;
+            for (i, c) in Output::SENSORS.iter().enumerate() {
+                r.r[c.index()] = value(i);
+                r.y[c.index()] = 10.0 + i as f64;
+            }
+            if spike == Some(self.frame) {
+                r.r[Output::SENSORS[SPIKE_CHANNEL].index()] = SPIKE;
+            }
+            r.xhat = [0.5; 12];
+            self.residuals.send_copy(r).unwrap();
+            let due = start + Duration::from_secs_f64(f64::from(k + 1) / 1200.0);
+            if k % 12 == 11 {
+                std::thread::sleep(due.saturating_duration_since(Instant::now()));
+            }
+        }
+    }
+
+    fn event(&mut self, alarm: Alarm, raised: bool) {
+        self.alarms
+            .send_copy(AlarmEvent {
+                instance: 0,
+                frame_count: self.frame,
+                time_us: self.time_us(),
+                alarm: alarm.bit(),
+                raised: u32::from(raised),
+                reserved: 0,
+                alarms: if raised { alarm.bit() } else { 0 },
+            })
+            .unwrap();
+    }
+}
+
+fn text(browser: &mut Browser, page: &Page, id: &str) -> String {
+    let v = browser.evaluate(
+        page,
+        &format!("document.getElementById('{id}').textContent"),
+    );
+    v.as_str().unwrap_or_default().to_owned()
+}
+
+fn wait_text(browser: &mut Browser, page: &Page, id: &str, want: &str) {
+    let (v, ok) = browser.wait_for(
+        page,
+        &format!("document.getElementById('{id}').textContent.includes('{want}') && document.getElementById('{id}').textContent"),
+        Duration::from_secs(10),
+    );
+    assert!(ok, "#{id} never read {want:?}: {v}");
+}
+
+/// Pixels of the panel's canvas near `rgb` (within `tolerance` per component).
+fn pixels(browser: &mut Browser, page: &Page, panel: &str, rgb: [u8; 3], tolerance: u8) -> u64 {
+    let [r, g, b] = rgb;
+    let script = format!(
+        "(() => {{ const c = document.querySelector('#panel-{panel} canvas'); \
+         const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0; \
+         for (let i = 0; i < d.length; i += 4) {{ \
+           if (Math.abs(d[i] - {r}) <= {tolerance} && Math.abs(d[i + 1] - {g}) <= {tolerance} && Math.abs(d[i + 2] - {b}) <= {tolerance}) n++; }} \
+         return n; }})()"
+    );
+    browser.evaluate(page, &script).as_u64().unwrap()
+}
+
+/// The frames count the page's header shows.
+fn frames_shown(browser: &mut Browser, page: &Page) -> u64 {
+    let counts = text(browser, page, "counts");
+    counts
+        .strip_prefix("frames ")
+        .and_then(|s| s.split(',').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no frames count in {counts:?}"))
+}
+
+/// A raw HTTP request; returns the status line.
+fn request(port: u16, head: &str) -> String {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    s.write_all(head.as_bytes()).unwrap();
+    let mut reply = String::new();
+    let _ = s.read_to_string(&mut reply);
+    reply.lines().next().unwrap_or_default().to_owned()
+}
+
+/// A client that opens the live socket and then never reads: a stalled browser.
+fn stalled_viewer(port: u16) -> TcpStream {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    write!(
+        s,
+        "GET /live HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    )
+    .unwrap();
+    s
+}
+
+#[test]
+fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survives_a_restart() {
+    let setup = Setup::new("dashweb");
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &["--bind", "127.0.0.1:0"],
+        "dashboard of SITL instance 0 at http://",
+        |_| {},
+    );
+    let url = dashboard
+        .ready
+        .split("at ")
+        .nth(1)
+        .unwrap()
+        .trim()
+        .to_owned();
+    let port: u16 = url
+        .trim_start_matches("http://127.0.0.1:")
+        .trim_end_matches('/')
+        .parse()
+        .unwrap();
+
+    // only its own paths, only GET, no cross-origin socket; the vendored licence is served
+    assert_eq!(
+        request(port, "GET /nope HTTP/1.1\r\n\r\n"),
+        "HTTP/1.1 404 Not Found"
+    );
+    assert_eq!(
+        request(port, "POST / HTTP/1.1\r\n\r\n"),
+        "HTTP/1.1 405 Method Not Allowed"
+    );
+    assert_eq!(
+        request(
+            port,
+            &format!(
+                "GET /live HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nOrigin: http://evil.example\r\nUpgrade: websocket\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\r\n"
+            )
+        ),
+        "HTTP/1.1 403 Forbidden"
+    );
+    assert_eq!(
+        request(port, "GET /vendor/uplot/LICENSE HTTP/1.1\r\n\r\n"),
+        "HTTP/1.1 200 OK"
+    );
+
+    let mut browser = Browser::launch();
+    let page = browser.open(&url, 1400, 1000);
+    wait_text(
+        &mut browser,
+        &page,
+        "liveness",
+        "waiting for the observer service",
+    );
+
+    // residuals arrive: the page goes live and shows what was published
+    let mut service = FakeService::new(&setup);
+    service.fly(2.0, 0, Some(1500));
+    wait_text(&mut browser, &page, "liveness", "live");
+    for (k, c) in Output::SENSORS.iter().enumerate() {
+        let shown = browser.evaluate(
+            &page,
+            &format!(
+                "document.querySelector('tr[data-channel={}] .last').textContent",
+                c.name()
+            ),
+        );
+        let shown: f64 = shown.as_str().unwrap().parse().unwrap();
+        assert!(
+            (shown - value(k)).abs() <= 1e-3 * value(k).abs(),
+            "{c}: the page shows {shown}, the service published {}",
+            value(k)
+        );
+    }
+    assert!(frames_shown(&mut browser, &page) >= 2000);
+    wait_text(&mut browser, &page, "compute", "p50 2.500 us");
+    // the one-frame spike among 40 frames a tick survives into the plotted maxima
+    let maxima = browser.evaluate(&page, &format!("window.dashboard.hi[{SPIKE_CHANNEL}]"));
+    let maxima: Vec<f64> = maxima
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert_eq!(
+        maxima.iter().filter(|&&m| m == SPIKE).count(),
+        1,
+        "exactly one tick holds the spike"
+    );
+    // the plots are drawn: gps_n's colour fills the position panel
+    let ink = pixels(&mut browser, &page, "position", [0x15, 0x65, 0xc0], 12);
+    assert!(ink > 300, "only {ink} pixels of gps_n's trace");
+
+    // an alarm: logged, named in the header while it stands, shaded
+    // the canvas is transparent: a shaded pixel holds the fill's own colour, at its alpha
+    let shade = [229, 57, 53];
+    let unshaded = pixels(&mut browser, &page, "position", shade, 8);
+    service.event(Alarm::Gps, true);
+    let raised_s = service.time_us() as f64 * 1e-6;
+    service.fly(0.3, Alarm::Gps.bit(), None);
+    wait_text(&mut browser, &page, "alarms", "alarms gps");
+    service.fly(0.9, Alarm::Gps.bit(), None);
+    service.event(Alarm::Gps, false);
+    let cleared_s = service.time_us() as f64 * 1e-6;
+    service.fly(1.0, 0, None);
+    wait_text(&mut browser, &page, "alarm-log", &format!("{cleared_s:.3}"));
+    let log = text(&mut browser, &page, "alarm-log");
+    assert!(
+        log.contains(&format!("gps{raised_s:.3}{cleared_s:.3}")),
+        "the alarm log reads {log:?}"
+    );
+    wait_text(&mut browser, &page, "alarms", "alarms -");
+    let shaded = pixels(&mut browser, &page, "position", shade, 8);
+    assert!(
+        shaded > unshaded + 500,
+        "the alarm's 1.2 s are not shaded: {shaded} pixels against {unshaded} before"
+    );
+    let shot = build_dir().join("dashboard.png");
+    browser.screenshot(&page, &shot);
+    assert!(std::fs::metadata(&shot).unwrap().len() > 20_000);
+    eprintln!("the page as it looked: {}", shot.display());
+
+    // eight pages at once, and a viewer that never reads, which delays nobody
+    let _stalled = stalled_viewer(port);
+    let mut pages = vec![page.clone()];
+    for _ in 1..8 {
+        pages.push(browser.open(&url, 1000, 800));
+    }
+    service.fly(1.0, 0, None);
+    for p in &pages {
+        wait_text(&mut browser, p, "liveness", "live");
+        wait_text(&mut browser, p, "alarm-log", &format!("{raised_s:.3}"));
+    }
+    let before: Vec<u64> = pages
+        .iter()
+        .map(|p| frames_shown(&mut browser, p))
+        .collect();
+    service.fly(1.5, 0, None);
+    let published = u64::from(service.frame);
+    for (p, before) in pages.iter().zip(before) {
+        let (v, ok) = browser.wait_for(
+            p,
+            &format!(
+                "parseInt(document.getElementById('counts').textContent.slice(7)) >= {published}"
+            ),
+            Duration::from_secs(5),
+        );
+        assert!(
+            ok,
+            "a page stopped at {v} of {published} frames (it had {before})"
+        );
+    }
+
+    // frames stop; then the service goes; then it comes back with a new run
+    std::thread::sleep(Duration::from_millis(2500));
+    wait_text(&mut browser, &page, "liveness", "no frames for 2 s");
+    drop(service);
+    wait_text(&mut browser, &page, "liveness", "service gone");
+    let mut service = FakeService::new(&setup);
+    service.fly(1.0, 0, None);
+    for p in &pages {
+        wait_text(&mut browser, p, "liveness", "live");
+    }
+    let (t, ok) = browser.wait_for(
+        &page,
+        "window.dashboard.t.length > 5 && Math.max(...window.dashboard.t) < 2 && window.dashboard.t.length",
+        Duration::from_secs(5),
+    );
+    assert!(
+        ok,
+        "the plots did not start again with the new run: first t {t}"
+    );
+    drop(pages);
+    drop(browser);
+    let report = dashboard.stop();
+    assert!(report.starts_with("dashboard: "), "{report}");
+}
