@@ -427,3 +427,72 @@ pub fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
     assert!(status.success(), "{compiler} failed on {source}");
     out
 }
+
+/// The observer service's side of the wire, played by a test: residuals and alarm events of
+/// instance 0, published in real time.
+pub struct FakeService {
+    residuals: iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, Residual, ()>,
+    alarms:
+        iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, wire::AlarmEvent, ()>,
+    /// The last frame published.
+    pub frame: u32,
+    _transport: wire::Transport,
+}
+
+impl FakeService {
+    /// Publishers on `setup`, starting at frame 1 (physics time 0).
+    pub fn new(setup: &Setup) -> FakeService {
+        let transport = wire::Transport::new(Some(&setup.0)).unwrap();
+        FakeService {
+            residuals: transport.residual_publisher(0).unwrap(),
+            alarms: transport.alarm_publisher(0).unwrap(),
+            frame: 0,
+            _transport: transport,
+        }
+    }
+
+    /// Physics time of the last frame, us (1200 frames a second).
+    pub fn time_us(&self) -> u64 {
+        u64::from(self.frame) * 1_000_000 / 1200
+    }
+
+    /// Publishes `seconds` of residuals at 1200 Hz in real time, status ok, with `alarms`
+    /// standing, a compute time of 2.5 us, measurements `10 + k` and estimates 0.5; `fill` sets
+    /// the residuals.
+    pub fn fly(&mut self, seconds: f64, alarms: u64, fill: impl Fn(&mut Residual)) {
+        let start = std::time::Instant::now();
+        let frames = (seconds * 1200.0) as u32;
+        for k in 0..frames {
+            self.frame += 1;
+            let mut r = Residual::pending(0, self.frame, self.time_us());
+            r.status = wire::Status::Ok as u32;
+            r.alarms = alarms;
+            r.compute_ns = 2500;
+            for (i, c) in observer::output::Output::SENSORS.iter().enumerate() {
+                r.y[c.index()] = 10.0 + i as f64;
+            }
+            r.xhat = [0.5; 12];
+            fill(&mut r);
+            self.residuals.send_copy(r).unwrap();
+            if k % 12 == 11 {
+                let due = start + std::time::Duration::from_secs_f64(f64::from(k + 1) / 1200.0);
+                std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
+            }
+        }
+    }
+
+    /// Publishes the raise or the clear of `alarm` at the last frame.
+    pub fn event(&mut self, alarm: wire::Alarm, raised: bool) {
+        self.alarms
+            .send_copy(wire::AlarmEvent {
+                instance: 0,
+                frame_count: self.frame,
+                time_us: self.time_us(),
+                alarm: alarm.bit(),
+                raised: u32::from(raised),
+                reserved: 0,
+                alarms: if raised { alarm.bit() } else { 0 },
+            })
+            .unwrap();
+    }
+}

@@ -5,15 +5,13 @@
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::prelude::ipc;
 use observer::output::Output;
 use serde_json::Value;
 use system_tests::browser::{Browser, Page};
-use system_tests::{Service, Setup, build_dir};
-use wire::{Alarm, AlarmEvent, Residual, Status, Transport};
+use system_tests::{FakeService, Service, Setup, build_dir};
+use wire::{Alarm, Residual};
 
 /// What the test publishes on the measured channels: channel k reads this residual.
 fn value(k: usize) -> f64 {
@@ -28,68 +26,15 @@ fn value(k: usize) -> f64 {
 const SPIKE_CHANNEL: usize = 7;
 const SPIKE: f64 = 0.0625;
 
-/// The observer service's side of the wire, played by the test.
-struct FakeService {
-    residuals: Publisher<ipc::Service, Residual, ()>,
-    alarms: Publisher<ipc::Service, AlarmEvent, ()>,
-    frame: u32,
-    _transport: Transport,
-}
-
-impl FakeService {
-    fn new(setup: &Setup) -> FakeService {
-        let transport = Transport::new(Some(&setup.0)).unwrap();
-        FakeService {
-            residuals: transport.residual_publisher(0).unwrap(),
-            alarms: transport.alarm_publisher(0).unwrap(),
-            frame: 0,
-            _transport: transport,
+/// Residuals as the test publishes them, with the spike in frame `spike`.
+fn fill(spike: Option<u32>) -> impl Fn(&mut Residual) {
+    move |r| {
+        for (i, c) in Output::SENSORS.iter().enumerate() {
+            r.r[c.index()] = value(i);
         }
-    }
-
-    fn time_us(&self) -> u64 {
-        u64::from(self.frame) * 1_000_000 / 1200
-    }
-
-    /// Publishes `seconds` of residuals at 1200 Hz in real time, with `alarms` standing; the
-    /// frame `spike` (if any) carries the spike.
-    fn fly(&mut self, seconds: f64, alarms: u64, spike: Option<u32>) {
-        let start = Instant::now();
-        let frames = (seconds * 1200.0) as u32;
-        for k in 0..frames {
-            self.frame += 1;
-            let mut r = Residual::pending(0, self.frame, self.time_us());
-            r.status = Status::Ok as u32;
-            r.alarms = alarms;
-            r.compute_ns = 2500;
-            for (i, c) in Output::SENSORS.iter().enumerate() {
-                r.r[c.index()] = value(i);
-                r.y[c.index()] = 10.0 + i as f64;
-            }
-            if spike == Some(self.frame) {
-                r.r[Output::SENSORS[SPIKE_CHANNEL].index()] = SPIKE;
-            }
-            r.xhat = [0.5; 12];
-            self.residuals.send_copy(r).unwrap();
-            let due = start + Duration::from_secs_f64(f64::from(k + 1) / 1200.0);
-            if k % 12 == 11 {
-                std::thread::sleep(due.saturating_duration_since(Instant::now()));
-            }
+        if spike == Some(r.frame_count) {
+            r.r[Output::SENSORS[SPIKE_CHANNEL].index()] = SPIKE;
         }
-    }
-
-    fn event(&mut self, alarm: Alarm, raised: bool) {
-        self.alarms
-            .send_copy(AlarmEvent {
-                instance: 0,
-                frame_count: self.frame,
-                time_us: self.time_us(),
-                alarm: alarm.bit(),
-                raised: u32::from(raised),
-                reserved: 0,
-                alarms: if raised { alarm.bit() } else { 0 },
-            })
-            .unwrap();
     }
 }
 
@@ -210,7 +155,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
 
     // residuals arrive: the page goes live and shows what was published
     let mut service = FakeService::new(&setup);
-    service.fly(2.0, 0, Some(1500));
+    service.fly(2.0, 0, fill(Some(1500)));
     wait_text(&mut browser, &page, "liveness", "live");
     for (k, c) in Output::SENSORS.iter().enumerate() {
         let shown = browser.evaluate(
@@ -252,12 +197,12 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     let unshaded = pixels(&mut browser, &page, "position", shade, 8);
     service.event(Alarm::Gps, true);
     let raised_s = service.time_us() as f64 * 1e-6;
-    service.fly(0.3, Alarm::Gps.bit(), None);
+    service.fly(0.3, Alarm::Gps.bit(), fill(None));
     wait_text(&mut browser, &page, "alarms", "alarms gps");
-    service.fly(0.9, Alarm::Gps.bit(), None);
+    service.fly(0.9, Alarm::Gps.bit(), fill(None));
     service.event(Alarm::Gps, false);
     let cleared_s = service.time_us() as f64 * 1e-6;
-    service.fly(1.0, 0, None);
+    service.fly(1.0, 0, fill(None));
     wait_text(&mut browser, &page, "alarm-log", &format!("{cleared_s:.3}"));
     let log = text(&mut browser, &page, "alarm-log");
     assert!(
@@ -281,7 +226,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     for _ in 1..8 {
         pages.push(browser.open(&url, 1000, 800));
     }
-    service.fly(1.0, 0, None);
+    service.fly(1.0, 0, fill(None));
     for p in &pages {
         wait_text(&mut browser, p, "liveness", "live");
         wait_text(&mut browser, p, "alarm-log", &format!("{raised_s:.3}"));
@@ -290,7 +235,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         .iter()
         .map(|p| frames_shown(&mut browser, p))
         .collect();
-    service.fly(1.5, 0, None);
+    service.fly(1.5, 0, fill(None));
     let published = u64::from(service.frame);
     for (p, before) in pages.iter().zip(before) {
         let (v, ok) = browser.wait_for(
@@ -312,7 +257,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     drop(service);
     wait_text(&mut browser, &page, "liveness", "service gone");
     let mut service = FakeService::new(&setup);
-    service.fly(1.0, 0, None);
+    service.fly(1.0, 0, fill(None));
     for p in &pages {
         wait_text(&mut browser, p, "liveness", "live");
     }

@@ -1,0 +1,323 @@
+//! The dashboard's exporters from outside: a Foxglove WebSocket client speaking the protocol
+//! (`foxglove.sdk.v1`), the MCAP recording parsed record by record from the format's
+//! specification, and a UDP listener in PlotJuggler's place, each checked against the residuals
+//! and alarm events the test published.
+
+use std::collections::BTreeMap;
+use std::net::UdpSocket;
+use std::sync::mpsc;
+use std::time::Duration;
+
+use observer::output::Output;
+use serde_json::{Value, json};
+use system_tests::{FakeService, Service, Setup};
+use tungstenite::Message;
+use tungstenite::client::IntoClientRequest;
+use wire::{Alarm, Residual};
+
+/// The residual the test publishes on gps_n at `frame`.
+fn gps_n(frame: u32) -> f64 {
+    f64::from(frame) * 1e-3
+}
+
+fn fill(r: &mut Residual) {
+    r.r[Output::GpsN.index()] = gps_n(r.frame_count);
+    r.r[Output::BaroAlt.index()] = -0.5;
+}
+
+/// One record of an MCAP file: its opcode and content.
+fn records(mut bytes: &[u8]) -> Vec<(u8, Vec<u8>)> {
+    let mut out = Vec::new();
+    while bytes.len() >= 9 {
+        let op = bytes[0];
+        let len = u64::from_le_bytes(bytes[1..9].try_into().unwrap()) as usize;
+        out.push((op, bytes[9..9 + len].to_vec()));
+        bytes = &bytes[9 + len..];
+    }
+    assert!(bytes.is_empty(), "a record is cut short");
+    out
+}
+
+/// A reader of MCAP's little-endian primitive fields.
+struct Fields<'a>(&'a [u8]);
+
+impl Fields<'_> {
+    fn take(&mut self, n: usize) -> &[u8] {
+        let (head, rest) = self.0.split_at(n);
+        self.0 = rest;
+        head
+    }
+    fn u16(&mut self) -> u16 {
+        u16::from_le_bytes(self.take(2).try_into().unwrap())
+    }
+    fn u32(&mut self) -> u32 {
+        u32::from_le_bytes(self.take(4).try_into().unwrap())
+    }
+    fn u64(&mut self) -> u64 {
+        u64::from_le_bytes(self.take(8).try_into().unwrap())
+    }
+    fn string(&mut self) -> String {
+        let n = self.u32() as usize;
+        String::from_utf8(self.take(n).to_vec()).unwrap()
+    }
+}
+
+/// What an MCAP file holds: topic -> (schema name, schema encoding, message encoding), and per
+/// topic its messages as (log time, JSON).
+type Mcap = (
+    BTreeMap<String, (String, String, String)>,
+    BTreeMap<String, Vec<(u64, Value)>>,
+);
+
+/// Parses an MCAP file by the specification (magic, records, uncompressed chunks).
+fn read_mcap(bytes: &[u8]) -> Mcap {
+    const MAGIC: &[u8] = b"\x89MCAP0\r\n";
+    assert!(
+        bytes.starts_with(MAGIC) && bytes.ends_with(MAGIC),
+        "MCAP magic at both ends"
+    );
+    let mut flat = Vec::new();
+    for (op, content) in records(&bytes[8..bytes.len() - 8]) {
+        if op == 0x06 {
+            let mut f = Fields(&content);
+            f.take(8 + 8 + 8 + 4);
+            assert_eq!(f.string(), "", "chunks are uncompressed");
+            let n = f.u64() as usize;
+            flat.extend(records(f.take(n)));
+        } else {
+            flat.push((op, content));
+        }
+    }
+    let (mut schemas, mut channels, mut topics) =
+        (BTreeMap::new(), BTreeMap::new(), BTreeMap::new());
+    let mut messages: BTreeMap<String, Vec<(u64, Value)>> = BTreeMap::new();
+    for (op, content) in flat {
+        let mut f = Fields(&content);
+        match op {
+            0x03 => {
+                let id = f.u16();
+                let name = f.string();
+                let encoding = f.string();
+                let n = f.u32() as usize;
+                let data: Value = serde_json::from_slice(f.take(n)).expect("a JSON schema");
+                schemas.insert(id, (name, encoding, data));
+            }
+            0x04 => {
+                let id = f.u16();
+                let schema = f.u16();
+                let topic = f.string();
+                let encoding = f.string();
+                let (name, schema_encoding, _) = schemas[&schema].clone();
+                topics.insert(topic.clone(), (name, schema_encoding, encoding));
+                channels.insert(id, topic);
+            }
+            0x05 => {
+                let channel = f.u16();
+                let _sequence = f.u32();
+                let log_time = f.u64();
+                let _publish_time = f.u64();
+                let json: Value = serde_json::from_slice(f.0).expect("a JSON message");
+                messages
+                    .entry(channels[&channel].clone())
+                    .or_default()
+                    .push((log_time, json));
+            }
+            _ => {}
+        }
+    }
+    (topics, messages)
+}
+
+#[test]
+fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time() {
+    let setup = Setup::new("dashexp");
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("run.mcap");
+    let udp = UdpSocket::bind("127.0.0.1:0").unwrap();
+    udp.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
+    let udp_addr = udp.local_addr().unwrap().to_string();
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &[
+            "--bind",
+            "127.0.0.1:0",
+            "--foxglove",
+            "127.0.0.1:0",
+            "--mcap",
+            mcap.to_str().unwrap(),
+            "--plotjuggler",
+            &udp_addr,
+            "--plotjuggler-rate",
+            "0",
+        ],
+        "dashboard of SITL instance 0 at http://",
+        |_| {},
+    );
+    let foxglove = dashboard
+        .ready
+        .split("Foxglove at ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .unwrap_or_else(|| panic!("no Foxglove address in {:?}", dashboard.ready))
+        .to_owned();
+
+    // a Foxglove client: the subprotocol, the server's advertisement, a subscription
+    let mut request = foxglove.as_str().into_client_request().unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+    let (mut client, response) = tungstenite::connect(request).expect("a Foxglove connection");
+    assert_eq!(
+        response.headers()["sec-websocket-protocol"],
+        "foxglove.sdk.v1"
+    );
+    let mut advertised = BTreeMap::new();
+    while advertised.len() < 5 {
+        let Message::Text(text) = client.read().unwrap() else {
+            continue;
+        };
+        let m: Value = serde_json::from_str(&text).unwrap();
+        if m["op"] == "advertise" {
+            for c in m["channels"].as_array().unwrap() {
+                advertised.insert(c["topic"].as_str().unwrap().to_owned(), c.clone());
+            }
+        }
+    }
+    let residual = &advertised["/sitl/0/residual"];
+    assert_eq!(
+        (
+            residual["encoding"].as_str(),
+            residual["schemaEncoding"].as_str()
+        ),
+        (Some("json"), Some("jsonschema"))
+    );
+    let schema: Value = serde_json::from_str(residual["schema"].as_str().unwrap()).unwrap();
+    assert_eq!(
+        schema["properties"]["gps_n"]["type"], "number",
+        "the Plot panel finds gps_n"
+    );
+    let ids: BTreeMap<u64, &str> = [("/sitl/0/residual", 1), ("/sitl/0/alarms", 2)]
+        .into_iter()
+        .map(|(topic, sub)| {
+            let channel = advertised[topic]["id"].as_u64().unwrap();
+            client
+                .send(Message::text(
+                    json!({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channel}]})
+                        .to_string(),
+                ))
+                .unwrap();
+            (sub, topic)
+        })
+        .collect();
+    let (tx, received) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        while let Ok(m) = client.read() {
+            if let Message::Binary(b) = m {
+                assert_eq!(b[0], 0x01, "message data");
+                let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
+                let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                let json: Value = serde_json::from_slice(&b[13..]).unwrap();
+                if tx.send((u64::from(sub), time, json)).is_err() {
+                    break;
+                }
+            }
+        }
+    });
+    let (udp_tx, datagrams) = mpsc::channel();
+    let listener = std::thread::spawn(move || {
+        let mut buf = [0u8; 65536];
+        while let Ok(n) = udp.recv(&mut buf) {
+            let _ = udp_tx.send(buf[..n].to_vec());
+        }
+    });
+    std::thread::sleep(Duration::from_millis(300));
+
+    let mut service = FakeService::new(&setup);
+    service.fly(1.0, 0, fill);
+    service.event(Alarm::Baro, true);
+    service.fly(0.5, Alarm::Baro.bit(), fill);
+    service.event(Alarm::Baro, false);
+    service.fly(0.5, 0, fill);
+    let frames = service.frame;
+    std::thread::sleep(Duration::from_millis(500));
+    let report = dashboard.stop();
+    assert!(
+        report.contains(&format!("PlotJuggler datagrams: {frames} sent, 0 refused")),
+        "{report}"
+    );
+
+    // live: every residual, stamped with its physics time, and both events
+    let live: Vec<_> = received.try_iter().collect();
+    let residuals: Vec<_> = live
+        .iter()
+        .filter(|(s, ..)| ids[s] == "/sitl/0/residual")
+        .collect();
+    assert_eq!(
+        residuals.len(),
+        frames as usize,
+        "every frame reaches the Foxglove client"
+    );
+    for (_, time, m) in &residuals {
+        let frame = m["frame"].as_u64().unwrap() as u32;
+        assert_eq!(*time, u64::from(frame) * 1_000_000 / 1200 * 1000);
+        assert_eq!(m["gps_n"].as_f64(), Some(gps_n(frame)));
+        assert_eq!(m["baro_alt"].as_f64(), Some(-0.5));
+        assert!(m.get("n").is_none(), "an unmeasured channel is left out");
+    }
+    let events: Vec<_> = live
+        .iter()
+        .filter(|(s, ..)| ids[s] == "/sitl/0/alarms")
+        .map(|(_, _, m)| m["raised"].as_u64())
+        .collect();
+    assert_eq!(events, [Some(1), Some(0)]);
+    drop(reader);
+
+    // the recording: five channels with JSON schemas, every frame on each, in order
+    let (topics, messages) = read_mcap(&std::fs::read(&mcap).unwrap());
+    assert_eq!(topics.len(), 5, "{topics:?}");
+    for (topic, (name, schema_encoding, encoding)) in &topics {
+        assert!(name.starts_with("sitl_observer."), "{topic}: {name}");
+        assert_eq!(
+            (schema_encoding.as_str(), encoding.as_str()),
+            ("jsonschema", "json")
+        );
+    }
+    for topic in ["residual", "measurement", "estimate", "status"] {
+        let m = &messages[&format!("/sitl/0/{topic}")];
+        assert_eq!(m.len(), frames as usize, "{topic}");
+        assert!(
+            m.windows(2).all(|w| w[0].0 < w[1].0),
+            "{topic} in time order"
+        );
+    }
+    let recorded = &messages["/sitl/0/residual"];
+    assert!(recorded.iter().all(|(t, m)| {
+        let frame = m["frame"].as_u64().unwrap() as u32;
+        *t == u64::from(frame) * 1_000_000 / 1200 * 1000
+            && m["gps_n"].as_f64() == Some(gps_n(frame))
+    }));
+    let status = &messages["/sitl/0/status"];
+    assert_eq!(status.iter().filter(|(_, m)| m["baro"] == 1).count(), 600);
+    assert_eq!(messages["/sitl/0/estimate"][0].1["yaw"].as_f64(), Some(0.5));
+    assert_eq!(
+        messages["/sitl/0/measurement"][0].1["gyro_x"].as_f64(),
+        Some(17.0)
+    );
+    assert_eq!(messages["/sitl/0/alarms"].len(), 2);
+
+    // PlotJuggler: one JSON object per datagram, under 2 KB, a numeric timestamp, the values
+    let datagrams: Vec<Vec<u8>> = datagrams.try_iter().collect();
+    assert_eq!(datagrams.len(), frames as usize);
+    for d in &datagrams {
+        assert!(d.len() < 2048, "{} bytes", d.len());
+        let m: Value = serde_json::from_slice(d).expect("one JSON object");
+        let frame = m["frame"].as_u64().unwrap() as u32;
+        assert_eq!(
+            m["timestamp"].as_f64(),
+            Some((u64::from(frame) * 1_000_000 / 1200) as f64 * 1e-6)
+        );
+        assert_eq!(m["r"]["gps_n"].as_f64(), Some(gps_n(frame)));
+    }
+    drop(listener);
+}
