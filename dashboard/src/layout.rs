@@ -1,7 +1,7 @@
 //! What a dashboard shows: the measured channels, each with its unit, the panel it is drawn in
 //! and the band outside which its residual raises an alarm at once.
 
-use observer::output::Output;
+use observer::output::{Output, Quantity};
 use serde::Serialize;
 
 /// One measured channel as the dashboards describe it.
@@ -11,7 +11,7 @@ pub struct ChannelView {
     pub name: &'static str,
     /// Its unit.
     pub unit: &'static str,
-    /// The panel it is drawn in ([`panel`]).
+    /// The panel it is drawn in: the quantity it reads ([`Output::quantity`]).
     pub panel: &'static str,
     /// The residual's alarm band `[low, high]`, where the detector is calibrated (the step
     /// test's threshold around the calibrated mean).
@@ -42,7 +42,7 @@ impl Layout {
             .map(|&c| ChannelView {
                 name: c.name(),
                 unit: c.unit(),
-                panel: panel(c),
+                panel: c.quantity().name(),
                 band: band(c),
                 index: c.index(),
             })
@@ -51,21 +51,14 @@ impl Layout {
     }
 }
 
-/// The panel a channel is drawn in: position, velocity, rates, acceleration or attitude, with
-/// the true state's channels beside the sensors that read the same quantity.
-pub fn panel(channel: Output) -> &'static str {
-    use Output::*;
-    match channel {
-        GpsN | GpsE | GpsD | BaroAlt | N | E | D => "position",
-        GpsVn | GpsVe | GpsVd | Vn | Ve | Vd => "velocity",
-        GyroX | GyroY | GyroZ | P | Q | R => "rates",
-        AccelX | AccelY | AccelZ => "acceleration",
-        AhrsRoll | AhrsPitch | AhrsYaw | Roll | Pitch | Yaw => "attitude",
-    }
-}
-
-/// The panels in the order the page draws them.
-pub const PANELS: [&str; 5] = ["position", "velocity", "rates", "acceleration", "attitude"];
+/// The panels in the order the page draws them: the quantities the channels read.
+pub const PANELS: [&str; 5] = [
+    Quantity::ALL[0].name(),
+    Quantity::ALL[1].name(),
+    Quantity::ALL[2].name(),
+    Quantity::ALL[3].name(),
+    Quantity::ALL[4].name(),
+];
 
 #[cfg(test)]
 mod tests {
@@ -75,13 +68,13 @@ mod tests {
     #[test]
     fn every_channel_has_a_drawn_panel_and_sensors_keep_their_own() {
         for c in Output::ALL {
-            assert!(PANELS.contains(&panel(c)), "{c}");
+            assert!(PANELS.contains(&c.quantity().name()), "{c}");
         }
         assert!(
             Output::ALL
                 .iter()
                 .filter(|c| c.sensor() == Sensor::Accel)
-                .all(|&c| panel(c) == "acceleration")
+                .all(|&c| c.quantity() == Quantity::Acceleration)
         );
         let layout = Layout::new(3, Output::SENSORS, |c| {
             (c == Output::GpsN).then_some([-1.0, 1.0])

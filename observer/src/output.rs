@@ -65,6 +65,43 @@ impl Sensor {
     }
 }
 
+/// What an output channel reads, the way dashboards and figures group channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Quantity {
+    /// A position or height, m.
+    Position,
+    /// A velocity, m/s.
+    Velocity,
+    /// An angular rate, rad/s.
+    Rates,
+    /// A specific force, m/s^2.
+    Acceleration,
+    /// An attitude angle, rad.
+    Attitude,
+}
+
+impl Quantity {
+    /// Every quantity, in the order dashboards and figures show them.
+    pub const ALL: [Quantity; 5] = [
+        Quantity::Position,
+        Quantity::Velocity,
+        Quantity::Rates,
+        Quantity::Acceleration,
+        Quantity::Attitude,
+    ];
+
+    /// Lowercase name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Quantity::Position => "position",
+            Quantity::Velocity => "velocity",
+            Quantity::Rates => "rates",
+            Quantity::Acceleration => "acceleration",
+            Quantity::Attitude => "attitude",
+        }
+    }
+}
+
 /// One output channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -163,6 +200,18 @@ impl Output {
             AccelX | AccelY | AccelZ => Sensor::Accel,
             AhrsRoll | AhrsPitch | AhrsYaw => Sensor::Ahrs,
             _ => Sensor::Truth,
+        }
+    }
+
+    /// The quantity it reads (a truth channel reads the same quantity as its sensors).
+    pub const fn quantity(self) -> Quantity {
+        use Output::*;
+        match self {
+            GpsN | GpsE | GpsD | BaroAlt | N | E | D => Quantity::Position,
+            GpsVn | GpsVe | GpsVd | Vn | Ve | Vd => Quantity::Velocity,
+            GyroX | GyroY | GyroZ | P | Q | R => Quantity::Rates,
+            AccelX | AccelY | AccelZ => Quantity::Acceleration,
+            AhrsRoll | AhrsPitch | AhrsYaw | Roll | Pitch | Yaw => Quantity::Attitude,
         }
     }
 

@@ -29,6 +29,8 @@ enum Command {
     Watch(commands::watch::Args),
     /// Serve a SITL instance's live web page; optionally Foxglove, MCAP and PlotJuggler too.
     Dashboard(commands::dashboard::Args),
+    /// Draw a recording's figures: measurement, estimate and residual per channel, faults and alarms shaded.
+    Plot(commands::plot::Args),
     /// Fly the built-in quadrotor's mission with a fault against the observer service, and sum up.
     Demo(commands::demo::Args),
     /// Learn the fault detector's [detection] table from fault-free flights.
@@ -64,6 +66,7 @@ fn main() -> ExitCode {
         Command::Replay(args) => commands::replay::run(&args),
         Command::Watch(args) => commands::watch::run(&args),
         Command::Dashboard(args) => commands::dashboard::run(&args),
+        Command::Plot(args) => commands::plot::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Calibrate(args) => commands::calibrate::run(&args),
         Command::Evaluate(args) => commands::evaluate::run(&args),

@@ -8,7 +8,7 @@
 //! `SITL_FUZZ_CASES=1000000 cargo test --workspace --release --test bad_input`, and
 //! `SITL_FUZZ_SEED=N` explores another sequence (the failing seed is in every message).
 
-use std::ffi::{CStr, CString};
+use std::ffi::{CStr, CString, OsStr};
 
 use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
@@ -399,5 +399,56 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
             assert_code(code, "a call on an open shim", &context);
         }
         unsafe { sitl_shim_close(shim) };
+    }
+}
+
+#[test]
+fn a_bad_recording_or_dashboard_flag_is_refused_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nothing");
+    assert_refused(
+        &run(&[OsStr::new("plot"), missing.as_os_str()]),
+        "residuals.csv",
+    );
+    let header = "time_us,frame_count,status,alarms,y_gps_n,r_gps_n";
+    for (body, needle) in [
+        (
+            "1000,1,ok,-,0.5,0.1\n2000,2,ok,-,0.5,x\n",
+            "residuals.csv:3: `x` is not a number",
+        ),
+        ("1000,1,ok,-,0.5\n", "residuals.csv:2: 5 fields"),
+        (
+            "1000,1,rejected/non-finite,-,NaN,NaN\n",
+            "no frame the observer took",
+        ),
+    ] {
+        std::fs::write(
+            dir.path().join("residuals.csv"),
+            format!("{header}\n{body}"),
+        )
+        .unwrap();
+        assert_refused(&run(&[OsStr::new("plot"), dir.path().as_os_str()]), needle);
+    }
+    std::fs::write(dir.path().join("residuals.csv"), "time_us,status\n").unwrap();
+    assert_refused(
+        &run(&[OsStr::new("plot"), dir.path().as_os_str()]),
+        "no `alarms` column",
+    );
+    let exists = dir.path().join("residuals.csv");
+    for (args, needle) in [
+        (
+            vec!["dashboard", "--rate", "0"],
+            "--rate 0 must be a positive number",
+        ),
+        (
+            vec!["dashboard", "--mcap", exists.to_str().unwrap()],
+            "exists",
+        ),
+        (
+            vec!["dashboard", "--plotjuggler-rate=-1"],
+            "--plotjuggler-rate",
+        ),
+    ] {
+        assert_refused(&run(&args), needle);
     }
 }

@@ -49,12 +49,15 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     )
     .unwrap();
     let record = dir.path().join("run");
+    let plots = dir.path().join("plots");
     let stdout = demo(
         &[
             OsStr::new("--scenario"),
             scenario.as_os_str(),
             OsStr::new("--record"),
             record.as_os_str(),
+            OsStr::new("--plots"),
+            plots.as_os_str(),
         ],
         &["take-off", "waypoint 1", "waypoint 4", "landing", "landed"],
     );
@@ -115,6 +118,35 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
     );
     let settings = std::fs::read_to_string(record.join("settings.toml")).unwrap();
     assert!(settings.contains("\"gps_n\""), "{settings}");
+
+    // the figures: one per quantity, a row per sensor channel, listed at the end
+    for (name, rows) in [
+        ("position", 4),
+        ("velocity", 3),
+        ("rates", 3),
+        ("acceleration", 3),
+        ("attitude", 3),
+    ] {
+        let path = plots.join(format!("{name}.png"));
+        assert!(stdout.contains(&path.display().to_string()), "{stdout}");
+        let decoder =
+            png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+        let info = decoder.read_info().unwrap().info().clone();
+        assert_eq!((info.width, info.height), (1800, 50 + 260 * rows), "{name}");
+    }
+    // `plot` draws the recording again, as SVG, with the fault's window the demo left beside it
+    let svg = dir.path().join("svg");
+    let listed = system_tests::run_ok(&[
+        OsStr::new("plot"),
+        record.as_os_str(),
+        OsStr::new("--format"),
+        OsStr::new("svg"),
+        OsStr::new("--out"),
+        svg.as_os_str(),
+    ]);
+    assert_eq!(listed.lines().count(), 5, "{listed}");
+    let position = std::fs::read_to_string(svg.join("position.svg")).unwrap();
+    assert!(position.contains("fault (true window)") && position.contains("alarm band"));
 }
 
 #[test]

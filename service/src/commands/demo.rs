@@ -75,9 +75,13 @@ pub struct Args {
     /// simulator's.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
-    /// Record the run (as `serve --record`) into DIR.
+    /// Record the run (as `serve --record`) into DIR, with the scenario (`scenario.toml`) that
+    /// `plot` shades.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
+    /// Write the run's figures (as `plot`, PNG) into DIR at the end.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
     #[command(flatten)]
     shm: Shm,
 }
@@ -240,7 +244,12 @@ pub fn run(args: &Args) -> Result<()> {
     std::fs::write(&config, service_settings.to_toml())
         .context("cannot write the service's settings")?;
 
-    let service = start_service(&exe, &prefix, &config, args.record.as_ref())?;
+    // the figures are drawn from a recording: the one asked for, or one of the demo's own
+    let record = args
+        .record
+        .clone()
+        .or_else(|| args.plots.as_ref().map(|_| work.join("record")));
+    let service = start_service(&exe, &prefix, &config, record.as_ref())?;
     let watch = Peer(
         Command::new(&exe)
             .args(["watch", "--iceoryx-prefix", &prefix, "--every"])
@@ -323,6 +332,16 @@ pub fn run(args: &Args) -> Result<()> {
     drop(link);
     watch.stop()?;
     let report = service.stop()?;
+    let figures = match &record {
+        Some(dir) => {
+            super::plot::keep_scenario(dir, &scenario)?;
+            match &args.plots {
+                Some(out) => super::plot::write(dir, out, figures::Format::Png, None)?,
+                None => Vec::new(),
+            }
+        }
+        None => Vec::new(),
+    };
     let _ = std::fs::remove_dir_all(&work);
     if args.shm.iceoryx_prefix.is_none() {
         wire::services::remove_setup_files(&own_prefix);
@@ -337,6 +356,12 @@ pub fn run(args: &Args) -> Result<()> {
         "\nverdict of the fault detector:\n{}",
         verdict(&alarms, &scenario, sim.time_s())
     );
+    if !figures.is_empty() {
+        println!("\nfigures:");
+        for f in figures {
+            println!("  {}", f.display());
+        }
+    }
     Ok(())
 }
 

@@ -9,6 +9,7 @@ pub mod demo;
 pub mod evaluate;
 pub mod gain;
 pub mod place;
+pub mod plot;
 pub mod replay;
 pub mod serve;
 pub mod sim;
