@@ -168,4 +168,84 @@ inline Link &link() {
     return the_link;
 }
 
+// The names of the alarm classes, in bit order (SITL_ALARM_GPS is bit 0).
+const char *const ALARM_NAMES[7] = {"gps", "baro", "gyro", "accel", "attitude", "actuator", "unexplained"};
+
+// The observer's answers inside the autopilot's own tools: each new residual into SITL's
+// DataFlash log, as three messages of names ArduPilot does not use, so that MAVExplorer and
+// Mission Planner graph them beside the EKF's innovations:
+//   SOBS  TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS   the frame, status, reason, alarm bits and
+//                                                      the service's compute time (us)
+//   SOBG  TimeUS,Frame,GN,GE,GD,GVN,GVE,GVD,Baro      the GPS and baro residuals (m, m/s)
+//   SOBI  TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw
+//                                                      the IMU (rad/s, m/s^2) and AHRS (rad) ones
+// (NaN where a channel is not measured); and one ground-station text on each alarm raised or
+// cleared, never per frame. It polls and never waits: with no service it writes nothing.
+class Reporter {
+public:
+    // Polls the newest residual on `link` and reports it if it is new. `logger` is AP::logger();
+    // `send_text(raised, text)` sends a text (GCS_SEND_TEXT, a warning when raised); `now_us` is
+    // AP_HAL::micros64().
+    template <typename Logger, typename SendText>
+    void poll(Link &link, Logger &logger, SendText send_text, uint64_t now_us) {
+        SitlResidual residual;
+        const int rc = link.poll(residual);
+        if (rc == SITL_SHIM_OK || rc == SITL_SHIM_STALE) {
+            report(residual, logger, send_text, now_us);
+        }
+    }
+
+    // Reports `residual` if no earlier call reported it (its link and sequence say which publish
+    // it answers).
+    template <typename Logger, typename SendText>
+    void report(const SitlResidual &residual, Logger &logger, SendText send_text, uint64_t now_us) {
+        if (seen_ && residual.link == link_ && residual.sequence == sequence_) {
+            return;
+        }
+        seen_ = true;
+        link_ = residual.link;
+        sequence_ = residual.sequence;
+        logged_++;
+        const double *r = residual.r;
+        logger.Write("SOBS", "TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS", "QQIBBIf", now_us, residual.time_us,
+                     residual.frame_count, uint8_t(residual.status), uint8_t(residual.reason),
+                     uint32_t(residual.alarms), float(double(residual.compute_ns) * 1e-3));
+        logger.Write("SOBG", "TimeUS,Frame,GN,GE,GD,GVN,GVE,GVD,Baro", "QIfffffff", now_us, residual.frame_count,
+                     float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), float(r[5]), float(r[6]));
+        logger.Write("SOBI", "TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw", "QIfffffffff", now_us,
+                     residual.frame_count, float(r[7]), float(r[8]), float(r[9]), float(r[10]), float(r[11]),
+                     float(r[12]), float(r[13]), float(r[14]), float(r[15]));
+        const uint64_t changed = residual.alarms ^ alarms_;
+        for (unsigned bit = 0; bit < 7; bit++) {
+            if ((changed >> bit) & 1u) {
+                const bool raised = (residual.alarms >> bit) & 1u;
+                char text[51];  // MAVLink's STATUSTEXT carries 50 characters
+                snprintf(text, sizeof text, "observer: %s alarm %s at %.2f s", ALARM_NAMES[bit],
+                         raised ? "raised" : "cleared", double(residual.time_us) * 1e-6);
+                send_text(raised, text);
+                texts_++;
+            }
+        }
+        alarms_ = residual.alarms;
+    }
+
+    // Residuals logged, and texts sent, so far.
+    uint32_t logged() const { return logged_; }
+    uint32_t texts() const { return texts_; }
+
+private:
+    bool seen_ = false;
+    uint64_t link_ = 0;
+    uint64_t sequence_ = 0;
+    uint64_t alarms_ = 0;
+    uint32_t logged_ = 0;
+    uint32_t texts_ = 0;
+};
+
+// The one reporter of this process.
+inline Reporter &reporter() {
+    static Reporter the_reporter;
+    return the_reporter;
+}
+
 }  // namespace sitl_shim_ardupilot

@@ -4,7 +4,11 @@
 // fills, and a publish through the process link with no service running. Usage: adapter (with
 // SITL_SHIM_PREFIX set).
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
+
+#include <string>
+#include <vector>
 
 #include "sitl_shim_ardupilot.h"
 
@@ -75,11 +79,88 @@ struct Ahrs {
 
 int failures = 0;
 
+// AP_Logger's Write(name, labels, fmt, ...) with ArduPilot's limits, keeping each message as text.
+struct Logger {
+    std::vector<std::string> messages;
+    bool within_limits = true;
+    void Write(const char *name, const char *labels, const char *fmt, ...) {
+        size_t fields = 1;
+        for (const char *c = labels; *c; c++) fields += *c == ',';
+        within_limits = within_limits && strlen(name) <= 4 && strlen(labels) <= 64 && strlen(fmt) <= 16 &&
+                        fields == strlen(fmt) && fields <= 16 && strncmp(labels, "TimeUS,", 7) == 0 && fmt[0] == 'Q';
+        std::string text = std::string(name);
+        va_list args;
+        va_start(args, fmt);
+        for (const char *f = fmt; *f; f++) {
+            char value[40];
+            switch (*f) {
+                case 'Q': snprintf(value, sizeof value, " %llu", (unsigned long long)va_arg(args, uint64_t)); break;
+                case 'I': snprintf(value, sizeof value, " %u", va_arg(args, uint32_t)); break;
+                case 'B': snprintf(value, sizeof value, " %d", va_arg(args, int)); break;   // uint8_t, promoted
+                case 'f': snprintf(value, sizeof value, " %g", va_arg(args, double)); break;  // float, promoted
+                default: snprintf(value, sizeof value, " ?"); within_limits = false;
+            }
+            text += value;
+        }
+        va_end(args);
+        messages.push_back(text);
+    }
+};
+
+// GCS_SEND_TEXT as the call site wraps it: the texts, and their severities.
+struct Texts {
+    std::vector<std::string> *sent;
+    void operator()(bool raised, const char *text) const {
+        sent->push_back(std::string(raised ? "WARNING " : "INFO ") + text);
+        if (strlen(text) > 50) sent->push_back("too long");
+    }
+};
+
 void check(bool ok, const char *what) {
     if (!ok) {
         fprintf(stderr, "adapter: %s\n", what);
         failures++;
     }
+}
+
+void check_reporter() {
+    sitl_shim_ardupilot::Reporter reporter;
+    Logger logger;
+    std::vector<std::string> sent;
+    SitlResidual r;
+    memset(&r, 0, sizeof r);
+    r.link = 7;
+    r.frame_count = 72060;
+    r.time_us = 60026000;
+    r.status = SITL_STATUS_OK;
+    r.compute_ns = 2500;
+    for (int i = 0; i < 28; i++) r.r[i] = i < 16 ? 0.5 * (i + 1) : NAN;
+    for (uint64_t seq = 1; seq <= 3; seq++) {
+        r.sequence = seq;
+        r.alarms = seq == 2 ? SITL_ALARM_GPS | SITL_ALARM_UNEXPLAINED : 0;
+        reporter.report(r, logger, Texts{&sent}, 1000 + seq);
+        reporter.report(r, logger, Texts{&sent}, 2000 + seq);  // the same answer polled again
+    }
+    check(reporter.logged() == 3 && logger.messages.size() == 9, "each new residual logged once, in 3 messages");
+    check(logger.within_limits, "names, labels and formats within AP_Logger's limits");
+    check(logger.messages[0] == "SOBS 1001 60026000 72060 1 0 0 2.5", "the status message");
+    check(logger.messages[1] == "SOBG 1001 72060 0.5 1 1.5 2 2.5 3 3.5", "the GPS and baro residuals");
+    check(logger.messages[2] == "SOBI 1001 72060 4 4.5 5 5.5 6 6.5 7 7.5 8", "the IMU and AHRS residuals");
+    check(logger.messages[3] == "SOBS 1002 60026000 72060 1 0 65 2.5", "the alarm bits");
+    check(sent.size() == 4 && reporter.texts() == 4, "one text per raise and per clear");
+    check(sent.size() == 4 && sent[0] == "WARNING observer: gps alarm raised at 60.03 s" &&
+              sent[1] == "WARNING observer: unexplained alarm raised at 60.03 s" &&
+              sent[2] == "INFO observer: gps alarm cleared at 60.03 s" &&
+              sent[3] == "INFO observer: unexplained alarm cleared at 60.03 s",
+          "the texts");
+    // a restarted link: its first answer is new even at an old sequence
+    r.link = 8;
+    r.sequence = 3;
+    reporter.report(r, logger, Texts{&sent}, 4000);
+    check(reporter.logged() == 4, "a new link's answer is logged");
+    // with no service the poll finds nothing and logs nothing
+    sitl_shim_ardupilot::reporter().poll(sitl_shim_ardupilot::link(), logger, Texts{&sent}, 5000);
+    check(sitl_shim_ardupilot::reporter().logged() == 0 && logger.messages.size() == 12, "nothing without a service");
 }
 
 }  // namespace
@@ -139,6 +220,7 @@ int main() {
     check(sitl_shim_ardupilot::link().publish(frame) == SITL_SHIM_OK, "publish with no service running");
     SitlResidual residual;
     check(sitl_shim_ardupilot::link().poll(residual) == SITL_SHIM_NO_DATA, "no residual without a service");
+    check_reporter();
     if (failures == 0) {
         printf("adapter ok\n");
     }
