@@ -6,10 +6,13 @@
 const COLORS = ["#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f", "#4e342e", "#ad1457"];
 const ALARM_FILL = "rgba(229, 57, 53, 0.18)";
 const KEEP_S = 300; // physics seconds kept in the page, whatever the window shown
+const DRAW_MS = 100; // the plots are redrawn at most 10 times a second: on a machine the page
+                     // shares with SITL, the browser's drawing is what costs
 
 const state = {
   hello: null,
   seq: 0,
+  helloSeq: 0,      // the hello's alarm log holds the events of the ticks up to this one
   t: [],            // tick end times, s
   lo: [], hi: [], last: [], // per channel index, arrays parallel to t
   alarms: [],       // {class, raised_s, cleared_s}
@@ -18,6 +21,7 @@ const state = {
   windowS: 60,
   charts: [],       // {panel, chart, channels: [indices]}
   dirty: false,
+  drawn: 0,         // when the plots were last drawn, ms
   recent: [],       // per channel: [[t, lo, hi, last]] over the last second
 };
 
@@ -49,6 +53,7 @@ function reset() {
 function build(hello) {
   state.hello = hello;
   state.seq = 0;
+  state.helloSeq = hello.seq;
   state.alarms = hello.alarms.slice();
   reset();
   $("instance").textContent = "instance " + hello.instance;
@@ -201,7 +206,7 @@ function onTick(m) {
     }
     state.dirty = true;
   }
-  for (const e of m.events) {
+  for (const e of m.seq > state.helloSeq ? m.events : []) {
     if (e.raised) {
       state.alarms.push({ class: e.class, raised_s: e.t, cleared_s: null, frame: e.frame });
     } else {
@@ -254,9 +259,10 @@ function renderAlarmLog() {
   state.dirty = true;
 }
 
-function redraw() {
-  if (state.dirty && !state.paused && state.hello) {
+function redraw(now) {
+  if (state.dirty && !state.paused && state.hello && now - state.drawn >= DRAW_MS) {
     state.dirty = false;
+    state.drawn = now;
     const t1 = state.latestT ?? 0;
     for (const { chart, channels } of state.charts) {
       const data = [state.t];

@@ -281,3 +281,63 @@ pub fn run<O: Outputs<28>>(
 pub fn class_names(alarms: u64) -> Vec<&'static str> {
     FaultClass::in_bits(alarms).map(FaultClass::name).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use observer::output::Output;
+
+    fn residual(frame: u32, time_us: u64) -> Residual {
+        let mut r = Residual::pending(0, frame, time_us);
+        r.status = Status::Ok as u32;
+        r.compute_ns = 1000 * u64::from(frame % 10);
+        r
+    }
+
+    #[test]
+    fn counts_gaps_restarts_and_liveness() {
+        let mut feed = Feed::new(Layout::new(0, Output::SENSORS, |_| None));
+        let start = Instant::now();
+        assert_eq!(feed.tick(start).liveness, Liveness::Waiting);
+        for f in [1, 2, 3, 7, 8] {
+            assert!(feed.residual(&residual(f, u64::from(f) * 833)).is_none());
+        }
+        let mut rejected = residual(9, 9 * 833);
+        rejected.status = Status::Rejected as u32;
+        rejected.alarms = 0b10;
+        feed.residual(&rejected);
+        let tick = feed.tick(Instant::now());
+        assert_eq!(tick.liveness, Liveness::Live);
+        assert_eq!(
+            tick.counts,
+            Counts {
+                frames: 6,
+                lost: 3,
+                rejected: 1,
+                reinitialised: 0
+            }
+        );
+        assert_eq!(tick.bucket.unwrap().samples, 6);
+        assert_eq!(tick.alarms, 0b10);
+        assert!(tick.compute_us[0] > 0.0 && tick.compute_us[1] >= tick.compute_us[0]);
+        // the alarm still stands in the next tick, with no residual in it
+        let quiet = feed.tick(Instant::now());
+        assert!(quiet.bucket.is_none() && quiet.alarms == 0b10);
+        // silence: frames stopped while a service publishes; then no service
+        let later = Instant::now() + SILENCE;
+        assert!(feed.should_ask(later));
+        feed.publishers(1, later);
+        assert_eq!(feed.tick(later).liveness, Liveness::NoFrames);
+        assert!(!feed.should_ask(later), "asked at most every PRESENCE");
+        feed.publishers(0, later);
+        assert_eq!(feed.tick(later).liveness, Liveness::ServiceGone);
+        // a new run: the old run's bucket goes on its own, the next tick says restart
+        feed.residual(&residual(10, 10 * 833));
+        let before = feed.residual(&residual(1, 833)).expect("time went back");
+        assert_eq!(before.bucket.unwrap().first_us, 10 * 833);
+        assert!(!before.restart);
+        let after = feed.tick(Instant::now());
+        assert!(after.restart && after.bucket.unwrap().first_us == 833);
+        assert_eq!(after.liveness, Liveness::Live);
+    }
+}

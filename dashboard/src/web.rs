@@ -93,6 +93,8 @@ struct HubState {
 struct Hello {
     #[serde(rename = "type")]
     kind: &'static str,
+    /// The last tick its alarm log includes: the history's ticks up to it carry no new events.
+    seq: u64,
     instance: u32,
     history_s: f64,
     tick_ms: f64,
@@ -141,6 +143,7 @@ impl Hub {
             state: Mutex::new(HubState {
                 hello: Hello {
                     kind: "hello",
+                    seq: 0,
                     instance: layout.instance,
                     history_s,
                     tick_ms: tick.as_secs_f64() * 1e3,
@@ -184,6 +187,7 @@ impl Hub {
             }
         }
         state.seq += 1;
+        state.hello.seq = state.seq;
         let channels = &state.hello.channels;
         let pick = |f: fn(&crate::buckets::Span) -> f64| -> Vec<f64> {
             channels

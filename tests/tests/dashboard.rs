@@ -155,7 +155,8 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
 
     // residuals arrive: the page goes live and shows what was published
     let mut service = FakeService::new(&setup);
-    service.fly(2.0, 0, fill(Some(1500)));
+    // (frame 1506 lies inside a burst of 12: never the last sample a tick sees)
+    service.fly(2.0, 0, fill(Some(1506)));
     wait_text(&mut browser, &page, "liveness", "live");
     for (k, c) in Output::SENSORS.iter().enumerate() {
         let shown = browser.evaluate(
@@ -230,6 +231,9 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     for p in &pages {
         wait_text(&mut browser, p, "liveness", "live");
         wait_text(&mut browser, p, "alarm-log", &format!("{raised_s:.3}"));
+        // a page opened after the alarm has it once: from the log, not again from the history
+        let rows = browser.evaluate(p, "document.querySelectorAll('#alarm-log tbody tr').length");
+        assert_eq!(rows, 1, "{}", text(&mut browser, p, "alarm-log"));
     }
     let before: Vec<u64> = pages
         .iter()
