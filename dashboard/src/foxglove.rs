@@ -2,7 +2,7 @@
 //! JSON messages on five channels, with JSON schemas naming every field so that the Plot panel
 //! finds them, logged with the frame's physics time. The channels go live to any number of
 //! Foxglove app clients through the Foxglove WebSocket protocol (`foxglove.sdk.v1`), and into an
-//! MCAP file that Foxglove and PlotJuggler open. A message is encoded only when a client
+//! MCAP file (LZ4-compressed chunks) that Foxglove and PlotJuggler open. A message is encoded only when a client
 //! subscribes or a file records.
 
 use std::fs::File;
@@ -12,7 +12,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use foxglove::{
-    Context, McapWriterHandle, PartialMetadata, RawChannel, Schema, WebSocketServerHandle,
+    Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata, RawChannel,
+    Schema, WebSocketServerHandle,
 };
 use observer::output::Output;
 use observer::state::Channel;
@@ -127,7 +128,9 @@ impl Foxglove {
         let mcap = match mcap {
             Some(path) => Some(
                 context
-                    .mcap_writer()
+                    .mcap_writer_with_options(
+                        McapWriteOptions::new().compression(Some(McapCompression::Lz4)),
+                    )
                     .create_new_buffered_file(path)
                     .map_err(|e| DashboardError::Mcap {
                         path: path.to_owned(),

@@ -56,12 +56,13 @@ pub fn datagram(residual: &Residual, out: &mut String) -> bool {
 /// retried.
 pub struct Sender {
     socket: UdpSocket,
+    target: SocketAddr,
     period_us: u64,
     next_us: Option<u64>,
     text: String,
     /// Datagrams sent.
     pub sent: u64,
-    /// Datagrams refused: too large, or the send failed (nobody listens, a full buffer).
+    /// Datagrams refused: too large, or the system refused the send (a full buffer).
     pub refused: u64,
 }
 
@@ -73,8 +74,9 @@ impl Sender {
         } else {
             "[::]:0".parse().expect("an address")
         };
+        // not connected: a connected socket reports the ICMP refusal of one datagram at the next
+        // send, so that with nobody listening every other send would fail
         let socket = UdpSocket::bind(local)?;
-        socket.connect(target)?;
         socket.set_nonblocking(true)?;
         let period_us = if rate_hz > 0.0 {
             (1e6 / rate_hz) as u64
@@ -83,6 +85,7 @@ impl Sender {
         };
         Ok(Sender {
             socket,
+            target,
             period_us,
             next_us: None,
             text: String::with_capacity(MAX_DATAGRAM),
@@ -101,7 +104,12 @@ impl Sender {
             return;
         }
         self.next_us = Some(t + self.period_us);
-        if datagram(residual, &mut self.text) && self.socket.send(self.text.as_bytes()).is_ok() {
+        if datagram(residual, &mut self.text)
+            && self
+                .socket
+                .send_to(self.text.as_bytes(), self.target)
+                .is_ok()
+        {
             self.sent += 1;
         } else {
             self.refused += 1;

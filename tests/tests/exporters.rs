@@ -69,7 +69,8 @@ type Mcap = (
     BTreeMap<String, Vec<(u64, Value)>>,
 );
 
-/// Parses an MCAP file by the specification (magic, records, uncompressed chunks).
+/// Parses an MCAP file by the specification (magic, records, chunks stored as they are or as an
+/// LZ4 frame, decoded by an LZ4 implementation of its own).
 fn read_mcap(bytes: &[u8]) -> Mcap {
     const MAGIC: &[u8] = b"\x89MCAP0\r\n";
     assert!(
@@ -80,10 +81,24 @@ fn read_mcap(bytes: &[u8]) -> Mcap {
     for (op, content) in records(&bytes[8..bytes.len() - 8]) {
         if op == 0x06 {
             let mut f = Fields(&content);
-            f.take(8 + 8 + 8 + 4);
-            assert_eq!(f.string(), "", "chunks are uncompressed");
+            f.take(8 + 8);
+            let size = f.u64() as usize;
+            f.take(4);
+            let compression = f.string();
             let n = f.u64() as usize;
-            flat.extend(records(f.take(n)));
+            let stored = f.take(n);
+            let chunk = match compression.as_str() {
+                "" => stored.to_vec(),
+                "lz4" => {
+                    let mut out = Vec::with_capacity(size);
+                    let mut decoder = lz4_flex::frame::FrameDecoder::new(stored);
+                    std::io::Read::read_to_end(&mut decoder, &mut out).expect("an LZ4 frame");
+                    out
+                }
+                other => panic!("a chunk compressed with {other:?}"),
+            };
+            assert_eq!(chunk.len(), size, "the chunk's uncompressed size");
+            flat.extend(records(&chunk));
         } else {
             flat.push((op, content));
         }
@@ -273,8 +288,19 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     assert_eq!(events, [Some(1), Some(0)]);
     drop(reader);
 
-    // the recording: five channels with JSON schemas, every frame on each, in order
-    let (topics, messages) = read_mcap(&std::fs::read(&mcap).unwrap());
+    // the recording: LZ4 chunks; five channels with JSON schemas, every frame on each, in order
+    let bytes = std::fs::read(&mcap).unwrap();
+    let (topics, messages) = read_mcap(&bytes);
+    let json: usize = messages
+        .values()
+        .flatten()
+        .map(|(_, m)| m.to_string().len())
+        .sum();
+    assert!(
+        bytes.len() * 2 < json,
+        "{} bytes for {json} of JSON: compressed",
+        bytes.len()
+    );
     assert_eq!(topics.len(), 5, "{topics:?}");
     for (topic, (name, schema_encoding, encoding)) in &topics {
         assert!(name.starts_with("sitl_observer."), "{topic}: {name}");
