@@ -150,6 +150,18 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     let mcap = dir.path().join("run.mcap");
     let udp = UdpSocket::bind("127.0.0.1:0").unwrap();
     udp.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
+    // room for every datagram of the run, should the listener's thread wait for a core
+    let room: libc::c_int = 16 << 20;
+    let set = unsafe {
+        libc::setsockopt(
+            std::os::fd::AsRawFd::as_raw_fd(&udp),
+            libc::SOL_SOCKET,
+            libc::SO_RCVBUFFORCE,
+            (&raw const room).cast(),
+            size_of::<libc::c_int>() as libc::socklen_t,
+        )
+    };
+    assert_eq!(set, 0, "the suite runs as root, as CI does");
     let udp_addr = udp.local_addr().unwrap().to_string();
     let dashboard = Service::launch(
         &setup,
