@@ -30,8 +30,28 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
         ),
         _ => assert!(v["cpus"].is_null(), "one CPU: nothing to pin apart"),
     }
-    for name in ["shm", "udp", "udp_spin", "iceoryx2_raw"] {
+    assert_eq!(v["rounds"], 6, "the default");
+    for name in ["shm", "udp", "udp_spin", "iceoryx2_raw", "floor"] {
         let t = &v["transports"][name];
+        // six rounds of 50 frames each; the median of each quantile within its spread
+        let rounds = t["rounds"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{name}: {t}"));
+        assert_eq!(rounds.len(), 6, "{name}");
+        for q in ["p50_us", "p99_us", "p999_us"] {
+            let spread = &t[format!("{q}_spread")];
+            let (lo, hi, m) = (
+                spread[0].as_f64().unwrap(),
+                spread[1].as_f64().unwrap(),
+                t[q].as_f64().unwrap(),
+            );
+            assert!(lo <= m && m <= hi, "{name}.{q}: {m} outside {spread}");
+            let per_round: Vec<f64> = rounds.iter().map(|r| r[q].as_f64().unwrap()).collect();
+            assert!(
+                per_round.contains(&lo) && per_round.contains(&hi),
+                "{name}.{q}"
+            );
+        }
         let q: Vec<f64> = ["p50_us", "p99_us", "p999_us", "max_us"]
             .iter()
             .map(|k| t[k].as_f64().unwrap_or_else(|| panic!("{name}.{k} in {t}")))
@@ -93,6 +113,10 @@ fn a_soak_sums_up_every_window_with_the_services_rss() {
 #[test]
 fn a_bad_rate_or_placement_is_refused_with_one_line() {
     system_tests::assert_refused(&system_tests::run(&["bench", "--rate", "fast"]), "--rate");
+    system_tests::assert_refused(
+        &system_tests::run(&["bench", "--rounds", "0"]),
+        "--rounds 0 must be between 1 and --frames",
+    );
     system_tests::assert_refused(
         &system_tests::run(&["bench", "--cpus", "0,1023"]),
         "--cpus 0,1023: CPU 1023 is not available",

@@ -27,9 +27,13 @@ use super::bench_peer::{Measured, Report};
 /// Arguments of `bench`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Frames to time per transport (after 200 untimed ones).
+    /// Frames to time per transport (after 200 untimed ones per round).
     #[arg(long, default_value_t = 12_000)]
     frames: u64,
+    /// Rounds the transports take turns in (A B C D E, A B C D E, ...), the frames split evenly
+    /// among them, so that a disturbance of the machine falls on every transport alike.
+    #[arg(long, default_value_t = 6)]
+    rounds: u64,
     /// Frames per second, or `max` (each frame as soon as the last was answered).
     #[arg(long, default_value = "1200")]
     rate: String,
@@ -227,22 +231,21 @@ impl Args {
 
 /// The service with K watchers, and the publisher: the `shm` row and the service's usage, its RSS
 /// also read every `rss_every` (a soak's windows).
-fn through_service(
+/// The service's side: `serve` on a setup of its own with `--subscribers` `watch` processes
+/// beside it, ready; returns them and the setup's prefix.
+fn start_service(
     exe: &Path,
     args: &Args,
     placement: Option<Placement>,
-    load: &[String],
-    rss_every: Option<std::time::Duration>,
-) -> Result<(Report, Usage)> {
+) -> Result<(Vec<Peer>, String)> {
     let prefix = format!("bench{}s_", std::process::id());
-    let wait = args.wait.name();
     let cpus = Placement::flag(placement, false);
     let mut serve = vec![
         "serve",
         "--iceoryx-prefix",
         &prefix,
         "--wait",
-        wait,
+        args.wait.name(),
         "--summary-every",
         "0",
     ];
@@ -252,7 +255,7 @@ fn through_service(
         service.0.stderr.take().expect("piped"),
         "waiting for frames",
     )?;
-    let mut watchers = Vec::new();
+    let mut peers = vec![service];
     for _ in 0..args.subscribers {
         let mut w = spawn(
             exe,
@@ -260,9 +263,21 @@ fn through_service(
             true,
         )?;
         wait_for(w.0.stdout.take().expect("piped"), "time_s")?;
-        watchers.push(w);
+        peers.push(w);
     }
-    let pid = service.0.id();
+    Ok((peers, prefix))
+}
+
+/// A soak through the service: one measuring run, with the service's resource use.
+fn through_service(
+    exe: &Path,
+    args: &Args,
+    placement: Option<Placement>,
+    load: &[String],
+    rss_every: Option<std::time::Duration>,
+) -> Result<(Report, Usage)> {
+    let (peers, prefix) = start_service(exe, args, placement)?;
+    let pid = peers[0].0.id();
     let (cpu_before, started) = (cpu_seconds(pid)?, Instant::now());
     let rss_start_mb = memory_mb(pid, "VmRSS:")?;
     let sampler = rss_every.map(|period| RssSampler::start(pid, period));
@@ -276,7 +291,7 @@ fn through_service(
         peak_rss_mb: memory_mb(pid, "VmHWM:")?,
         window_rss_mb: sampler.map_or_else(Vec::new, RssSampler::finish),
     };
-    drop((watchers, service));
+    drop(peers);
     wire::services::remove_setup_files(&prefix);
     Ok((measured, usage))
 }
@@ -307,51 +322,149 @@ impl RssSampler {
     }
 }
 
-fn raw_iceoryx2(
-    exe: &Path,
-    args: &Args,
-    placement: Option<Placement>,
-    load: &[String],
-) -> Result<Report> {
-    let prefix = format!("bench{}r_", std::process::id());
+/// One transport of an interleaved run: its answering side, running throughout, and the command
+/// of its measuring side, run once per round.
+struct Lane {
+    name: &'static str,
+    client: Vec<String>,
+    peers: Vec<Peer>,
+    prefix: Option<String>,
+    /// Each round's result.
+    rounds: Vec<Measured>,
+    /// CPU seconds of its first peer (the service) and wall seconds, over its own rounds.
+    cpu_s: f64,
+    wall_s: f64,
+}
+
+impl Lane {
+    fn new(
+        name: &'static str,
+        client: Vec<&str>,
+        peers: Vec<Peer>,
+        prefix: Option<String>,
+    ) -> Lane {
+        Lane {
+            name,
+            client: client.into_iter().map(str::to_owned).collect(),
+            peers,
+            prefix,
+            rounds: Vec::new(),
+            cpu_s: 0.0,
+            wall_s: 0.0,
+        }
+    }
+
+    /// Runs one round of `load`.
+    fn round(&mut self, exe: &Path, load: &[String]) -> Result<()> {
+        let pid = self.peers.first().map(|p| p.0.id());
+        let cpu_before = pid.map(cpu_seconds).transpose()?;
+        let started = Instant::now();
+        let args: Vec<&str> = self.client.iter().chain(load).map(String::as_str).collect();
+        let report = measure(exe, &args)?;
+        self.wall_s += started.elapsed().as_secs_f64();
+        if let (Some(pid), Some(before)) = (pid, cpu_before) {
+            self.cpu_s += cpu_seconds(pid)? - before;
+        }
+        self.rounds.push(report.total);
+        Ok(())
+    }
+
+    /// The rounds as one: the median of each quantile over the rounds, the largest maximum, and
+    /// the lost frames and deadline misses summed.
+    fn combined(&self) -> Measured {
+        let median = |f: fn(&Measured) -> f64| {
+            let mut v: Vec<f64> = self.rounds.iter().map(f).collect();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        Measured {
+            p50_us: median(|m| m.p50_us),
+            p99_us: median(|m| m.p99_us),
+            p999_us: median(|m| m.p999_us),
+            max_us: self.rounds.iter().map(|m| m.max_us).fold(0.0, f64::max),
+            lost: self.rounds.iter().map(|m| m.lost).sum(),
+            deadline_misses: self.rounds.iter().map(|m| m.deadline_misses).sum(),
+        }
+    }
+
+    /// A quantile's smallest and largest value over the rounds.
+    fn spread(&self, f: fn(&Measured) -> f64) -> [f64; 2] {
+        self.rounds
+            .iter()
+            .map(f)
+            .fold([f64::INFINITY, f64::NEG_INFINITY], |[lo, hi], v| {
+                [lo.min(v), hi.max(v)]
+            })
+    }
+
+    /// Stops its peers and removes its setup's files.
+    fn finish(self) {
+        drop(self.peers);
+        if let Some(prefix) = self.prefix {
+            wire::services::remove_setup_files(&prefix);
+        }
+    }
+}
+
+/// Starts the answering side of every transport: the service, raw iceoryx2's answerer, UDP's
+/// echo blocking and spinning, and the floor's (both sides busy-polling raw iceoryx2).
+fn lanes(exe: &Path, args: &Args, placement: Option<Placement>) -> Result<Vec<Lane>> {
     let cpus = Placement::flag(placement, false);
+    let cpus: Vec<&str> = cpus.iter().map(String::as_str).collect();
+    let (peers, prefix) = start_service(exe, args, placement)?;
+    let shm = Lane::new(
+        "shm",
+        vec!["bench-peer", "publisher", "--prefix", &prefix],
+        peers,
+        Some(prefix.clone()),
+    );
+    let raw_prefix = format!("bench{}r_", std::process::id());
     let mut pong = vec![
         "bench-peer",
         "pong",
         "--prefix",
-        &prefix,
+        &raw_prefix,
         "--wait",
         args.wait.name(),
     ];
-    pong.extend(cpus.iter().map(String::as_str));
+    pong.extend(&cpus);
     let mut pong = spawn(exe, &pong, true)?;
     wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
-    let mut publisher = vec!["bench-peer", "publisher", "--prefix", &prefix];
-    publisher.extend(load.iter().map(String::as_str));
-    let measured = measure(exe, &publisher);
-    drop(pong);
-    wire::services::remove_setup_files(&prefix);
-    measured
-}
-
-fn udp(exe: &Path, spin: bool, placement: Option<Placement>, load: &[String]) -> Result<Report> {
-    let cpus = Placement::flag(placement, false);
-    let mut echo_args = vec!["bench-peer", "udp-echo"];
-    echo_args.extend(cpus.iter().map(String::as_str));
-    if spin {
-        echo_args.push("--spin");
+    let raw = Lane::new(
+        "iceoryx2_raw",
+        vec!["bench-peer", "publisher", "--prefix", &raw_prefix],
+        vec![pong],
+        Some(raw_prefix.clone()),
+    );
+    let mut udp = Vec::new();
+    for (name, spin) in [("udp", false), ("udp_spin", true)] {
+        let mut echo = vec!["bench-peer", "udp-echo"];
+        echo.extend(&cpus);
+        if spin {
+            echo.push("--spin");
+        }
+        let mut echo = spawn(exe, &echo, true)?;
+        let ready = wait_for(echo.0.stdout.take().expect("piped"), "ready")?;
+        let address = ready.trim_start_matches("ready ").trim().to_owned();
+        let mut client = vec!["bench-peer", "udp-client", "--server", &address];
+        if spin {
+            client.push("--spin");
+        }
+        udp.push(Lane::new(name, client, vec![echo], None));
     }
-    let mut echo = spawn(exe, &echo_args, true)?;
-    let ready = wait_for(echo.0.stdout.take().expect("piped"), "ready")?;
-    let address = ready.trim_start_matches("ready ").to_owned();
-    let mut client = vec!["bench-peer", "udp-client", "--server", &address];
-    if spin {
-        client.push("--spin");
-    }
-    client.extend(load.iter().map(String::as_str));
-    let measured = measure(exe, &client);
-    drop(echo);
-    measured
+    let floor_prefix = format!("bench{}f_", std::process::id());
+    let mut pong = vec!["bench-peer", "floor-pong", "--prefix", &floor_prefix];
+    pong.extend(&cpus);
+    let mut pong = spawn(exe, &pong, true)?;
+    wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
+    let floor = Lane::new(
+        "floor",
+        vec!["bench-peer", "floor-ping", "--prefix", &floor_prefix],
+        vec![pong],
+        Some(floor_prefix.clone()),
+    );
+    let [udp, udp_spin]: [Lane; 2] = udp.try_into().map_err(|_| anyhow!("two UDP lanes"))?;
+    Ok(vec![shm, udp, udp_spin, raw, floor])
 }
 
 /// Runs `bench`.
@@ -362,41 +475,60 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(duration) = args.soak()? {
         return soak(&exe, args, placement, rate, duration);
     }
-    // what the SITL side of every transport is given
+    if args.rounds == 0 || args.rounds > args.frames {
+        bail!(
+            "--rounds {} must be between 1 and --frames ({})",
+            args.rounds,
+            args.frames
+        );
+    }
+    // what the SITL side of every transport is given, per round
+    let per_round = args.frames / args.rounds;
     let mut load = vec![
         "--frames".to_owned(),
-        args.frames.to_string(),
+        per_round.to_string(),
         "--rate".to_owned(),
         rate.to_string(),
     ];
     load.extend(Placement::flag(placement, true));
-    let (shm, usage) = through_service(&exe, args, placement, &load, None)?;
-    let raw = raw_iceoryx2(&exe, args, placement, &load)?;
-    let blocking = udp(&exe, false, placement, &load)?;
-    let spinning = udp(&exe, true, placement, &load)?;
-    let rows = [
-        ("shm", shm.total),
-        ("udp", blocking.total),
-        ("udp_spin", spinning.total),
-        ("iceoryx2_raw", raw.total),
-    ];
-    if args.json {
-        let transports: serde_json::Map<String, serde_json::Value> = rows
+    let mut lanes = lanes(&exe, args, placement)?;
+    let rss_start_mb = memory_mb(lanes[0].peers[0].0.id(), "VmRSS:")?;
+    // A B C D E, A B C D E, ...: what else happens on the machine falls on every transport alike
+    for _ in 0..args.rounds {
+        for lane in &mut lanes {
+            lane.round(&exe, &load)?;
+        }
+    }
+    let service = &lanes[0];
+    let pid = service.peers[0].0.id();
+    let usage = Usage {
+        cpu_share: service.cpu_s / service.wall_s,
+        rss_start_mb,
+        rss_mb: memory_mb(pid, "VmRSS:")?,
+        peak_rss_mb: memory_mb(pid, "VmHWM:")?,
+        window_rss_mb: Vec::new(),
+    };
+    let frames = per_round * args.rounds;
+    let output = if args.json {
+        let transports: serde_json::Map<String, serde_json::Value> = lanes
             .iter()
-            .map(|(name, m)| {
-                (
-                    name.to_string(),
-                    serde_json::to_value(m).expect("plain numbers"),
-                )
+            .map(|lane| {
+                let mut v = serde_json::to_value(lane.combined()).expect("plain numbers");
+                v["p50_us_spread"] = json!(lane.spread(|m| m.p50_us));
+                v["p99_us_spread"] = json!(lane.spread(|m| m.p99_us));
+                v["p999_us_spread"] = json!(lane.spread(|m| m.p999_us));
+                v["rounds"] = json!(lane.rounds);
+                (lane.name.to_owned(), v)
             })
             .collect();
-        println!(
-            "{}",
-            summary_json(args, args.frames, placement, rate, transports, &usage)
-        );
+        let mut v = summary_json(args, frames, placement, rate, transports, &usage);
+        v["rounds"] = json!(args.rounds);
+        format!("{v}\n")
     } else {
-        print!("{}", table(args, placement, &rows, &usage));
-    }
+        table(args, frames, placement, &lanes, &usage)
+    };
+    lanes.into_iter().for_each(Lane::finish);
+    print!("{output}");
     Ok(())
 }
 
@@ -554,43 +686,64 @@ fn placed(placement: Option<Placement>) -> String {
 
 fn table(
     args: &Args,
+    frames: u64,
     placement: Option<Placement>,
-    rows: &[(&str, Measured); 4],
+    lanes: &[Lane],
     usage: &Usage,
 ) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "round trip of {} frames at {} Hz, {} extra subscriber(s), {} wait, {}:",
-        args.frames,
+        "round trip of {frames} frames at {} Hz in {} interleaved rounds, {} extra subscriber(s), {} wait, {}:",
         args.rate,
+        args.rounds,
         args.subscribers,
         args.wait.name(),
         placed(placement)
     );
     let _ = writeln!(
         s,
-        "  {:<14} {:>9} {:>9} {:>9} {:>10} {:>6} {:>16}",
+        "  {:<13} {:>19} {:>19} {:>19} {:>10} {:>6} {:>16}",
         "transport", "p50 us", "p99 us", "p99.9 us", "max us", "lost", "deadline misses"
     );
-    for (name, m) in rows {
-        let _ = writeln!(
-            s,
-            "  {:<14} {:>9.1} {:>9.1} {:>9.1} {:>10.1} {:>6} {:>16}",
-            name, m.p50_us, m.p99_us, m.p999_us, m.max_us, m.lost, m.deadline_misses
-        );
-    }
-    let [(_, shm), (_, udp), (_, spin), (_, raw)] = rows;
     let _ = writeln!(
         s,
-        "p50 ratios: UDP blocking / shm {:.2}x, UDP spinning / shm {:.2}x, shm / raw iceoryx2 {:.2}x",
-        udp.p50_us / shm.p50_us,
-        spin.p50_us / shm.p50_us,
-        shm.p50_us / raw.p50_us
+        "  {:<13} {:>19} {:>19} {:>19}",
+        "", "median [spread]", "median [spread]", "median [spread]"
+    );
+    let cell = |m: f64, [lo, hi]: [f64; 2]| format!("{m:.1} [{lo:.1}-{hi:.1}]");
+    for lane in lanes {
+        let m = lane.combined();
+        let _ = writeln!(
+            s,
+            "  {:<13} {:>19} {:>19} {:>19} {:>10.1} {:>6} {:>16}",
+            lane.name,
+            cell(m.p50_us, lane.spread(|m| m.p50_us)),
+            cell(m.p99_us, lane.spread(|m| m.p99_us)),
+            cell(m.p999_us, lane.spread(|m| m.p999_us)),
+            m.max_us,
+            m.lost,
+            m.deadline_misses
+        );
+    }
+    let p50 = |name: &str| {
+        lanes
+            .iter()
+            .find(|l| l.name == name)
+            .map_or(f64::NAN, |l| l.combined().p50_us)
+    };
+    let shm = p50("shm");
+    let _ = writeln!(
+        s,
+        "p50 ratios: UDP blocking / shm {:.2}x, UDP spinning / shm {:.2}x, shm / raw iceoryx2 {:.2}x, shm / floor {:.2}x",
+        p50("udp") / shm,
+        p50("udp_spin") / shm,
+        shm / p50("iceoryx2_raw"),
+        shm / p50("floor")
     );
     let _ = writeln!(
         s,
-        "service: {:.1} % of a core, RSS {:.1} MB (peak {:.1} MB)",
+        "service: {:.1} % of a core over its rounds, RSS {:.1} MB (peak {:.1} MB)",
         usage.cpu_share * 100.0,
         usage.rss_mb,
         usage.peak_rss_mb

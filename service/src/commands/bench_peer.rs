@@ -40,6 +40,19 @@ enum Role {
         #[arg(long, value_enum)]
         wait: WaitStrategy,
     },
+    /// The floor's answering side: answer each frame at once, busy-polling, with no notification
+    /// and no yield (raw iceoryx2).
+    FloorPong {
+        #[arg(long)]
+        prefix: String,
+    },
+    /// The floor's measuring side: publish each frame raw and busy-poll for its answer.
+    FloorPing {
+        #[arg(long)]
+        prefix: String,
+        #[command(flatten)]
+        load: Load,
+    },
     /// Answer each datagram with a residual-sized one.
     UdpEcho {
         /// Poll a non-blocking socket instead of blocking in recv.
@@ -203,6 +216,8 @@ pub fn run(args: &Args) -> Result<()> {
     match &args.role {
         Role::Publisher { prefix, load } => publisher(prefix, load),
         Role::Pong { prefix, wait } => pong(prefix, *wait),
+        Role::FloorPong { prefix } => floor_pong(prefix),
+        Role::FloorPing { prefix, load } => floor_ping(prefix, load),
         Role::UdpEcho { spin } => udp_echo(*spin),
         Role::UdpClient { server, spin, load } => udp_client(server, *spin, load),
     }
@@ -261,6 +276,67 @@ fn pong(prefix: &str, wait: WaitStrategy) -> Result<()> {
             previous = Some(count);
         }
     }
+    Ok(())
+}
+
+fn floor_pong(prefix: &str) -> Result<()> {
+    let transport = Transport::new(Some(prefix))?;
+    let frames = transport.frame_subscriber(0)?;
+    let residuals = transport.residual_publisher(0)?;
+    let stop = super::stop_flag()?;
+    println!("ready");
+    while !stop.load(Ordering::Relaxed) {
+        match frames.receive().map_err(|e| anyhow!("{e:?}"))? {
+            Some(sample) => {
+                let mut r = Residual::pending(sample.instance, sample.frame_count, sample.time_us);
+                r.answers(sample.user_header());
+                drop(sample);
+                if let Ok(s) = residuals.loan_uninit() {
+                    let _ = s.write_payload(r).send();
+                }
+            }
+            None => std::hint::spin_loop(),
+        }
+    }
+    Ok(())
+}
+
+fn floor_ping(prefix: &str, load: &Load) -> Result<()> {
+    let transport = Transport::new(Some(prefix))?;
+    let frames = transport.frame_publisher(0)?;
+    let residuals = transport.residual_subscriber(0)?;
+    let hover = hover();
+    let publish = |k: u32| -> Result<usize> {
+        let mut sample = frames.loan_uninit().map_err(|e| anyhow!("{e:?}"))?;
+        *sample.user_header_mut() = wire::FrameStamp::now(0, u64::from(k));
+        sample
+            .write_payload(frame(&hover, k))
+            .send()
+            .map_err(|e| anyhow!("{e:?}"))
+    };
+    // wait until the answering side is subscribed
+    let ready = Instant::now() + Duration::from_secs(10);
+    while publish(0)? == 0 {
+        if Instant::now() > ready {
+            return Err(anyhow!("nobody subscribed to the frames within 10 s"));
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let timeout = load.timeout();
+    let measured = load.run(|k| {
+        let sent = Instant::now();
+        publish(k)?;
+        loop {
+            match residuals.receive().map_err(|e| anyhow!("{e:?}"))? {
+                Some(r) if r.frame_count == k => return Ok(Some(sent.elapsed())),
+                // the answer to the readiness frame, or a late one
+                Some(_) => {}
+                None if sent.elapsed() >= timeout => return Ok(None),
+                None => std::hint::spin_loop(),
+            }
+        }
+    })?;
+    println!("{}", serde_json::to_string(&measured)?);
     Ok(())
 }
 
