@@ -165,7 +165,7 @@ impl Hub {
     pub fn tick(&self, tick: &Tick<28>) {
         let mut state = self.state.lock().expect("no panic holds the hub");
         for e in &tick.events {
-            let class = class_names(e.alarm).first().copied().unwrap_or("unknown");
+            let class = class_of(e.alarm);
             let t = e.time_us as f64 * 1e-6;
             let log = &mut state.hello.alarms;
             if e.raised == 1 {
@@ -221,7 +221,7 @@ impl Hub {
                 .events
                 .iter()
                 .map(|e| EventView {
-                    class: class_names(e.alarm).first().copied().unwrap_or("unknown"),
+                    class: class_of(e.alarm),
                     raised: e.raised == 1,
                     t: e.time_us as f64 * 1e-6,
                     frame: e.frame_count,
@@ -253,6 +253,11 @@ impl Hub {
         let history = state.history.iter().map(|(_, m)| m.clone()).collect();
         (hello.into(), history)
     }
+}
+
+/// The class an event's bit names.
+fn class_of(alarm: u64) -> &'static str {
+    class_names(alarm).first().copied().unwrap_or("unknown")
 }
 
 /// Binds the page's server to `addr`; returns the bound address and the task that serves.

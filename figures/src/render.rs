@@ -175,9 +175,16 @@ fn shade<DB: DrawingBackend>(
     (lo, hi): (f64, f64),
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let x = chart.x_range();
-    for (intervals, colour, alpha, label) in [
-        (faults, FAULT, 0.25, "fault (true window)"),
-        (alarms, ALARM, 0.2, "alarm"),
+    for (intervals, colour, alpha, label, line, ink) in [
+        (
+            faults,
+            FAULT,
+            0.25,
+            "fault (true window)",
+            0,
+            RGBColor(176, 84, 0),
+        ),
+        (alarms, ALARM, 0.2, "alarm", 1, ALARM),
     ] {
         let shown = intervals.iter().filter_map(|i| {
             let (start, end) = (i.start.max(x.start), i.end.min(x.end));
@@ -190,6 +197,13 @@ fn shade<DB: DrawingBackend>(
                 Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.mix(alpha).filled())
             });
         }
+        // each interval named at its start, inside the plot's top: faults on the first line,
+        // alarms on the second (`gps-glitch`, `alarm gps`)
+        let text = (SANS, 12).into_font().color(&ink);
+        chart.draw_series(intervals.iter().filter(|i| x.contains(&i.start)).map(|i| {
+            EmptyElement::at((i.start, hi))
+                + Text::new(i.label.clone(), (3, 2 + 14 * line), text.clone())
+        }))?;
     }
     Ok(())
 }

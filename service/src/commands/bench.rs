@@ -406,65 +406,67 @@ impl Lane {
     }
 }
 
-/// Starts the answering side of every transport: the service, raw iceoryx2's answerer, UDP's
-/// echo blocking and spinning, and the floor's (both sides busy-polling raw iceoryx2).
+/// Starts the answering side of every transport: the service, UDP's echo blocking and spinning,
+/// raw iceoryx2's answerer, and the floor's (both sides busy-polling raw iceoryx2).
 fn lanes(exe: &Path, args: &Args, placement: Option<Placement>) -> Result<Vec<Lane>> {
     let cpus = Placement::flag(placement, false);
     let cpus: Vec<&str> = cpus.iter().map(String::as_str).collect();
     let (peers, prefix) = start_service(exe, args, placement)?;
-    let shm = Lane::new(
-        "shm",
-        vec!["bench-peer", "publisher", "--prefix", &prefix],
-        peers,
-        Some(prefix.clone()),
-    );
-    let raw_prefix = format!("bench{}r_", std::process::id());
-    let mut pong = vec![
-        "bench-peer",
-        "pong",
-        "--prefix",
-        &raw_prefix,
-        "--wait",
-        args.wait.name(),
-    ];
-    pong.extend(&cpus);
-    let mut pong = spawn(exe, &pong, true)?;
-    wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
-    let raw = Lane::new(
-        "iceoryx2_raw",
-        vec!["bench-peer", "publisher", "--prefix", &raw_prefix],
-        vec![pong],
-        Some(raw_prefix.clone()),
-    );
-    let mut udp = Vec::new();
+    let client = vec!["bench-peer", "publisher", "--prefix", &prefix];
+    let mut lanes = vec![Lane::new("shm", client, peers, Some(prefix.clone()))];
     for (name, spin) in [("udp", false), ("udp_spin", true)] {
+        let spin_flag = if spin { vec!["--spin"] } else { Vec::new() };
         let mut echo = vec!["bench-peer", "udp-echo"];
-        echo.extend(&cpus);
-        if spin {
-            echo.push("--spin");
-        }
+        echo.extend(cpus.iter().chain(&spin_flag));
         let mut echo = spawn(exe, &echo, true)?;
         let ready = wait_for(echo.0.stdout.take().expect("piped"), "ready")?;
         let address = ready.trim_start_matches("ready ").trim().to_owned();
         let mut client = vec!["bench-peer", "udp-client", "--server", &address];
-        if spin {
-            client.push("--spin");
-        }
-        udp.push(Lane::new(name, client, vec![echo], None));
+        client.extend(&spin_flag);
+        lanes.push(Lane::new(name, client, vec![echo], None));
     }
-    let floor_prefix = format!("bench{}f_", std::process::id());
-    let mut pong = vec!["bench-peer", "floor-pong", "--prefix", &floor_prefix];
-    pong.extend(&cpus);
-    let mut pong = spawn(exe, &pong, true)?;
-    wait_for(pong.0.stdout.take().expect("piped"), "ready")?;
-    let floor = Lane::new(
+    let wait = ["--wait", args.wait.name()];
+    lanes.push(iceoryx2_lane(
+        exe,
+        "iceoryx2_raw",
+        'r',
+        ("pong", &wait),
+        "publisher",
+        &cpus,
+    )?);
+    lanes.push(iceoryx2_lane(
+        exe,
         "floor",
-        vec!["bench-peer", "floor-ping", "--prefix", &floor_prefix],
-        vec![pong],
-        Some(floor_prefix.clone()),
-    );
-    let [udp, udp_spin]: [Lane; 2] = udp.try_into().map_err(|_| anyhow!("two UDP lanes"))?;
-    Ok(vec![shm, udp, udp_spin, raw, floor])
+        'f',
+        ("floor-pong", &[]),
+        "floor-ping",
+        &cpus,
+    )?);
+    Ok(lanes)
+}
+
+/// A raw iceoryx2 lane on a setup of its own (prefix tagged `tag`): `bench-peer ANSWER --prefix P
+/// FLAGS`, ready, answers; `bench-peer CLIENT --prefix P` measures.
+fn iceoryx2_lane(
+    exe: &Path,
+    name: &'static str,
+    tag: char,
+    (answer, flags): (&str, &[&str]),
+    client: &str,
+    cpus: &[&str],
+) -> Result<Lane> {
+    let prefix = format!("bench{}{tag}_", std::process::id());
+    let mut command = vec!["bench-peer", answer, "--prefix", &prefix];
+    command.extend(flags.iter().chain(cpus));
+    let mut answerer = spawn(exe, &command, true)?;
+    wait_for(answerer.0.stdout.take().expect("piped"), "ready")?;
+    let client = vec!["bench-peer", client, "--prefix", &prefix];
+    Ok(Lane::new(
+        name,
+        client,
+        vec![answerer],
+        Some(prefix.clone()),
+    ))
 }
 
 /// Runs `bench`.
