@@ -10,11 +10,12 @@ use faer::{MatRef, c64};
 
 use super::PlaceError;
 
-/// Eigenvalues of A that no gain can move (empty when (A, B) is controllable), given the full left
-/// singular vectors `u_b` of B and its numerical rank: the first step of the staircase.
+/// Eigenvalues of A that no gain can move (empty when (A, B) is controllable), given
+/// `rotated = U^T A U` with U the full left singular vectors of B, and B's numerical rank: the
+/// first step of the staircase.
 pub(super) fn uncontrollable_modes(
     a: MatRef<'_, f64>,
-    u_b: MatRef<'_, f64>,
+    rotated: MatRef<'_, f64>,
     rank: usize,
 ) -> Result<Vec<c64>, PlaceError> {
     let n = a.nrows();
@@ -22,7 +23,6 @@ pub(super) fn uncontrollable_modes(
     if rank == n {
         return Ok(Vec::new());
     }
-    let rotated = u_b.transpose() * a * u_b;
     let mut b_rest = rotated.submatrix(rank, 0, n - rank, rank).to_owned();
     let mut a_rest = rotated.submatrix(rank, rank, n - rank, n - rank).to_owned();
     loop {
@@ -63,7 +63,8 @@ mod tests {
         let svd = b.svd().unwrap();
         let s = svd.S().column_vector();
         let rank = (0..s.nrows()).filter(|&i| s[i] > 1e-12).count();
-        uncontrollable_modes(a, svd.U(), rank).unwrap()
+        let rotated = svd.U().transpose() * a * svd.U();
+        uncontrollable_modes(a, rotated.as_ref(), rank).unwrap()
     }
 
     #[test]

@@ -9,12 +9,13 @@
 //! Sherman-Morrison-Woodbury updates (whose determinant factor also tracks ln|det X|) and
 //! refreshed from an LU factorisation every few sweeps. Convergence is judged on the change of
 //! ln|det X| over a sweep, whatever the size of |det X|. The updates work in flat arrays with
-//! preallocated scratch space: only the QR of each admissible subspace and the LU refreshes go
-//! through faer.
+//! preallocated scratch space: only the LU refreshes go through faer. The subspaces' bases come
+//! from [`super::subspaces`].
 
 use faer::prelude::*;
 use faer::{Mat, MatRef, c64};
 
+use super::subspaces::{Basis, Entry, Subspaces};
 use super::{Method, PlaceError, PlaceOptions};
 
 /// The eigenvector columns a pole occupies in X.
@@ -59,18 +60,19 @@ enum Kernel {
 /// Sweeps between two LU refreshes of X^-1 (the rank-two updates drift slowly).
 const REFRESH_EVERY: usize = 4;
 
-/// Chooses X for `A - B K = X Lambda X^-1`, given U1 (orthonormal complement of range(B)).
+/// Chooses X for `A - B K = X Lambda X^-1`, the eigenvectors in their admissible subspaces.
 pub(super) fn choose(
-    a: MatRef<'_, f64>,
-    u1: MatRef<'_, f64>,
+    subspaces: &Subspaces<'_>,
     slots: &[Slot],
     options: &PlaceOptions,
 ) -> Result<Chosen, PlaceError> {
-    let n = a.nrows();
-    let rank = n - u1.ncols();
+    let (n, rank) = (subspaces.states(), subspaces.rank());
     let kernels: Vec<Kernel> = slots
         .iter()
-        .map(|s| kernel(a, u1, s.pole(), rank))
+        .map(|s| match *s {
+            Slot::Real(p) => Kernel::Real(subspaces.real(p)),
+            Slot::Complex(p) => Kernel::Complex(subspaces.complex(p)),
+        })
         .collect();
     let columns: Vec<usize> = slots
         .iter()
@@ -142,29 +144,14 @@ fn real_kernel(k: &Kernel) -> &Basis<f64> {
     }
 }
 
-/// Basis of `null(U1^T (A - lambda I))`: the trailing columns of the full Q of its adjoint's QR.
-fn kernel(a: MatRef<'_, f64>, u1: MatRef<'_, f64>, lambda: c64, rank: usize) -> Kernel {
-    let n = a.nrows();
-    if lambda.im == 0.0 {
-        let space = u1.transpose() * a - u1.transpose() * faer::Scale(lambda.re);
-        let q = space.transpose().qr().compute_Q();
-        Kernel::Real(Basis::from_mat(q.subcols(n - rank, rank)))
-    } else {
-        let space = Mat::from_fn(u1.ncols(), n, |i, j| {
-            let ua: f64 = (0..n).map(|k| u1[(k, i)] * a[(k, j)]).sum();
-            c64::new(ua, 0.0) - lambda * u1[(j, i)]
-        });
-        let q = space.adjoint().qr().compute_Q();
-        Kernel::Complex(Basis::from_mat(q.subcols(n - rank, rank)))
-    }
-}
-
 /// X (by columns) and X^-1 (by rows) during the ascent, with ln|det X| and scratch space.
 struct Ascent {
     n: usize,
     /// X, column-major: column j is `x[j n .. (j + 1) n]`.
     x: Vec<f64>,
-    /// X^-1, row-major: row i is `inv[i n .. (i + 1) n]`.
+    /// X^-1, column-major: column j is `inv[j n .. (j + 1) n]`, so that products with it and its
+    /// updates are sums of whole columns (which vectorise); its rows, the dual directions, are
+    /// gathered when needed.
     inv: Vec<f64>,
     /// ln|det X|.
     log_det: f64,
@@ -175,6 +162,7 @@ struct Ascent {
 struct Scratch {
     q: [Vec<f64>; 2],
     new: [Vec<f64>; 2],
+    w: [Vec<f64>; 2],
     rows: [Vec<f64>; 2],
     coef: [Vec<f64>; 4],
     plane: [Vec<f64>; 4],
@@ -193,6 +181,7 @@ impl Ascent {
             scratch: Scratch {
                 q: [v(n), v(n)],
                 new: [v(n), v(n)],
+                w: [v(n), v(n)],
                 rows: [v(n), v(n)],
                 coef: [v(rank), v(rank), v(rank), v(rank)],
                 plane: [v(rank), v(rank), v(rank), v(rank)],
@@ -261,12 +250,10 @@ impl Ascent {
         if !log_det.is_finite() {
             return Err(PlaceError::DependentEigenvectors);
         }
-        // X^-T, column-major, is X^-1 row-major
-        let inv_t = lu.solve_transpose(Mat::<f64>::identity(n, n));
+        let inv = lu.solve(Mat::<f64>::identity(n, n));
         for j in 0..n {
             self.inv[j * n..(j + 1) * n].copy_from_slice(
-                inv_t
-                    .col(j)
+                inv.col(j)
                     .try_as_col_major()
                     .expect("owned column")
                     .as_slice(),
@@ -281,8 +268,8 @@ impl Ascent {
     fn complement_pair(&mut self, i: usize, j: usize) {
         let n = self.n;
         let [q1, q2] = &mut self.scratch.q;
-        q1.copy_from_slice(&self.inv[i * n..(i + 1) * n]);
-        q2.copy_from_slice(&self.inv[j * n..(j + 1) * n]);
+        dual_row(&self.inv, n, i, q1);
+        dual_row(&self.inv, n, j, q2);
         normalise(q1);
         for _ in 0..2 {
             let d = dot(q1, q2);
@@ -295,7 +282,7 @@ impl Ascent {
     fn update_real_column(&mut self, i: usize, s: &Basis<f64>) {
         let n = self.n;
         let sc = &mut self.scratch;
-        sc.q[0].copy_from_slice(&self.inv[i * n..(i + 1) * n]);
+        dual_row(&self.inv, n, i, &mut sc.q[0]);
         normalise(&mut sc.q[0]);
         let coef = &mut sc.coef[0];
         s.project_into(&sc.q[0], coef);
@@ -406,60 +393,63 @@ impl Ascent {
         for (new, &col) in sc.new.iter_mut().zip(cols) {
             axpy(-1.0, &self.x[col * n..(col + 1) * n], new);
         }
-        // T = I + E^T W needs W's rows at the replaced columns only
-        let w_at = |row: usize, c: usize| dot(&self.inv[row * n..(row + 1) * n], &sc.new[c]);
-        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + w_at(cols[a], b);
+        // W = X^-1 D, column by column of X^-1
+        let [w0, w1] = &mut sc.w;
+        w0.fill(0.0);
+        w1.fill(0.0);
+        for (c, column) in self.inv.chunks_exact(n).enumerate() {
+            axpy(sc.new[0][c], column, w0);
+            if k == 2 {
+                axpy(sc.new[1][c], column, w1);
+            }
+        }
+        // T = I + E^T W: W's rows at the replaced columns
+        let w = [&*w0, &*w1];
+        let t = |a: usize, b: usize| f64::from(u8::from(a == b)) + w[b][cols[a]];
         let (det, t_inv) = if k == 1 {
             (t(0, 0), [[1.0 / t(0, 0), 0.0], [0.0, 0.0]])
         } else {
             let (t00, t01, t10, t11) = (t(0, 0), t(0, 1), t(1, 0), t(1, 1));
             let det = t00 * t11 - t01 * t10;
-            (det, [[t11 / det, -t01 / det], [-t10 / det, t00 / det]])
+            let inv_det = 1.0 / det;
+            (
+                det,
+                [
+                    [t11 * inv_det, -t01 * inv_det],
+                    [-t10 * inv_det, t00 * inv_det],
+                ],
+            )
         };
-        // rows of T^-1 E^T X^-1, from X^-1 before the update
-        for (target, t_row) in sc.rows[..k].iter_mut().zip(&t_inv) {
-            target.fill(0.0);
-            for (&coef, &col) in t_row.iter().zip(cols) {
-                axpy(coef, &self.inv[col * n..(col + 1) * n], target);
+        // R = T^-1 E^T X^-1 (k rows, from X^-1 before the update), then X^-1 -= W R column by
+        // column: column c loses W R[:, c]
+        let [r0, r1] = &mut sc.rows;
+        for (c, column) in self.inv.chunks_exact(n).enumerate() {
+            let (e0, e1) = (column[cols[0]], if k == 2 { column[cols[1]] } else { 0.0 });
+            r0[c] = t_inv[0][0] * e0 + t_inv[0][1] * e1;
+            r1[c] = t_inv[1][0] * e0 + t_inv[1][1] * e1;
+        }
+        for (c, column) in self.inv.chunks_exact_mut(n).enumerate() {
+            if k == 2 {
+                let (a, b) = (r0[c], r1[c]);
+                column
+                    .iter_mut()
+                    .zip(w0.iter().zip(w1.iter()))
+                    .for_each(|(v, (x, y))| *v -= a * x + b * y);
+            } else {
+                axpy(-r0[c], w0, column);
             }
         }
-        // one pass over X^-1: each row's W entries, then its update
-        let (new, rows) = (&sc.new, &sc.rows);
-        for row in self.inv.chunks_exact_mut(n) {
-            let mut w = [0.0; 2];
-            for (wc, d) in w.iter_mut().zip(&new[..k]) {
-                *wc = dot(row, d);
-            }
-            for (wc, r) in w.iter().zip(&rows[..k]) {
-                axpy(-wc, r, row);
-            }
-        }
-        for (d, &col) in new.iter().zip(cols) {
+        for (d, &col) in sc.new.iter().zip(cols) {
             axpy(1.0, d, &mut self.x[col * n..(col + 1) * n]);
         }
         self.log_det += det.abs().ln();
     }
 }
 
-/// An orthonormal basis (n x r, column-major) of an admissible subspace.
-struct Basis<T> {
-    rows: usize,
-    cols: usize,
-    data: Vec<T>,
-}
-
-impl<T: Copy + faer::traits::ComplexField> Basis<T> {
-    fn from_mat(m: MatRef<'_, T>) -> Self {
-        let (rows, cols) = (m.nrows(), m.ncols());
-        Basis {
-            rows,
-            cols,
-            data: (0..rows * cols).map(|k| m[(k % rows, k / rows)]).collect(),
-        }
-    }
-
-    fn col(&self, c: usize) -> &[T] {
-        &self.data[c * self.rows..(c + 1) * self.rows]
+/// Row `i` of the column-major n x n `inv`, into `out`.
+fn dual_row(inv: &[f64], n: usize, i: usize, out: &mut [f64]) {
+    for (o, column) in out.iter_mut().zip(inv.chunks_exact(n)) {
+        *o = column[i];
     }
 }
 
@@ -493,45 +483,6 @@ impl Basis<c64> {
         (0..self.cols)
             .map(|c| self.data[c * self.rows + r] * a[c])
             .sum()
-    }
-}
-
-/// A real or complex matrix entry, for the routines shared by both kinds of subspace.
-trait Entry:
-    Copy + std::ops::Mul<Output = Self> + std::ops::Sub<Output = Self> + std::iter::Sum
-{
-    const ZERO: Self;
-    const ONE: Self;
-    fn conj(self) -> Self;
-    fn abs2(self) -> f64;
-    fn scale(self, s: f64) -> Self;
-}
-
-impl Entry for f64 {
-    const ZERO: f64 = 0.0;
-    const ONE: f64 = 1.0;
-    fn conj(self) -> f64 {
-        self
-    }
-    fn abs2(self) -> f64 {
-        self * self
-    }
-    fn scale(self, s: f64) -> f64 {
-        self * s
-    }
-}
-
-impl Entry for c64 {
-    const ZERO: c64 = c64::new(0.0, 0.0);
-    const ONE: c64 = c64::new(1.0, 0.0);
-    fn conj(self) -> c64 {
-        c64::conj(&self)
-    }
-    fn abs2(self) -> f64 {
-        self.norm_sqr()
-    }
-    fn scale(self, s: f64) -> c64 {
-        self * s
     }
 }
 

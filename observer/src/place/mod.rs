@@ -18,6 +18,7 @@
 
 mod controllability;
 mod eigenvectors;
+mod subspaces;
 
 use faer::prelude::*;
 use faer::{Mat, MatRef, c64};
@@ -232,7 +233,10 @@ pub fn place_with(
         return Err(PlaceError::ZeroInput);
     }
     check_multiplicity(&slots, rank)?;
-    let modes = controllability::uncontrollable_modes(a, svd.U(), rank)?;
+    // A in the coordinates of range(B) and its complement: the controllability test's first
+    // step, and the eigenvectors' admissible subspaces
+    let rotated = svd.U().transpose() * a * svd.U();
+    let modes = controllability::uncontrollable_modes(a, rotated.as_ref(), rank)?;
     if !modes.is_empty() {
         return Err(PlaceError::Uncontrollable { modes });
     }
@@ -245,7 +249,9 @@ pub fn place_with(
     } else {
         let u0 = svd.U().subcols(0, rank);
         let u1 = svd.U().subcols(rank, n - rank);
-        let chosen = eigenvectors::choose(a, u1, &slots, options)?;
+        let a11 = rotated.submatrix(rank, rank, n - rank, n - rank);
+        let subspaces = subspaces::Subspaces::new(a, u0, u1, a11);
+        let chosen = eigenvectors::choose(&subspaces, &slots, options)?;
         let lambda = block_diagonal(&slots, n);
         // A - B K = X Lambda X^-1  <=>  X^T (A - B K)^T = (X Lambda)^T
         let x_lambda = &chosen.x * &lambda;
