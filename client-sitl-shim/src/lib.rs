@@ -21,7 +21,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
-use wire::services::{ServiceNames, sleep_on};
+use wire::rendezvous::Rendezvous;
+use wire::services::ServiceNames;
 use wire::{Frame, FrameStamp, Residual, Transport, TransportError};
 
 /// The call succeeded.
@@ -68,8 +69,12 @@ pub struct SitlShimOptions {
     pub prefix: *const c_char,
     /// `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
     /// the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
-    /// price of the waiting thread's CPU for at most this long. The poll yields the core at every
-    /// turn, so a service the kernel runs on the same core answers at once. 0: sleep at once.
+    /// price of the waiting thread's CPU for at most this long. While the service runs on this
+    /// thread's CPU (or its CPU is not known) the poll yields the core at every turn, so that the
+    /// service answers at once; on another CPU it spins without yielding. 0: sleep at once.
+    /// While the service itself busy-polls for frames (`serve --wait spin`) the wait polls until
+    /// the answer or its timeout, whatever this says: the hard real-time mode, in which neither
+    /// side waits for a kernel wake-up.
     pub spin_us: u64,
 }
 
@@ -144,6 +149,9 @@ pub struct SitlShim {
     _transport: Transport,
     frames: Publisher<ipc::Service, Frame, FrameStamp>,
     frames_ready: Notifier<ipc::Service>,
+    /// Who sleeps: the service is woken only when it may be asleep, and this shim is counted
+    /// while it sleeps for an answer.
+    rendezvous: Rendezvous,
     /// The residual subscriber and its wake-up, when opened with `wait_for_residuals`.
     answers: Option<Answers>,
     /// This shim's link identity, stamped into every frame and echoed by every answer.
@@ -275,6 +283,9 @@ impl SitlShim {
             frames_ready: transport
                 .notifier(&names.frames_ready)
                 .map_err(transport_error)?,
+            rendezvous: transport
+                .rendezvous(options.instance)
+                .map_err(transport_error)?,
             answers,
             _transport: transport,
             link: wire::frame::new_link_id(),
@@ -300,7 +311,7 @@ impl SitlShim {
             )
         })?;
         let sequence = self.published.0 + 1;
-        *sample.user_header_mut() = FrameStamp::now(self.link, sequence);
+        *sample.user_header_mut() = FrameStamp::now(self.link, sequence, FrameStamp::COUNTS_SLEEPS);
         let delivered = sample.write_payload(*frame).send().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,
@@ -312,8 +323,7 @@ impl SitlShim {
         if delivered == 0 {
             self.stats.unobserved += 1;
         } else {
-            // a wake-up nobody hears is harmless; a failed one only costs the waiter its poll period
-            let _ = self.frames_ready.notify();
+            self.rendezvous.wake_service(&self.frames_ready);
         }
         Ok(SITL_SHIM_OK)
     }
@@ -394,7 +404,18 @@ impl SitlShim {
         }
         let start = Instant::now();
         let deadline = start + timeout;
-        let spin_until = start + self.spin.min(timeout);
+        // a service that busy-polls answers without a wake-up: so does this wait (hard real time)
+        let spin_until = if self.rendezvous.service_spins() {
+            deadline
+        } else {
+            start + self.spin.min(timeout)
+        };
+        // yield while spinning only to a service that needs this core
+        let here = u32::try_from(unsafe { libc::sched_getcpu() }).ok();
+        let yielding = self
+            .rendezvous
+            .service_cpu()
+            .is_none_or(|cpu| Some(cpu) == here);
         loop {
             self.drain()?;
             if let Some(r) = self.current() {
@@ -403,8 +424,11 @@ impl SitlShim {
             }
             let now = Instant::now();
             if now < spin_until {
-                // give the core away at every turn: a service that shares it answers at once
-                std::thread::yield_now();
+                if yielding {
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
                 continue;
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -412,12 +436,20 @@ impl SitlShim {
                 self.stats.timeouts += 1;
                 return Ok(SITL_SHIM_TIMEOUT);
             }
-            sleep_on(&Self::answers(&self.answers)?.ready, left).map_err(|e| {
-                (
-                    SITL_SHIM_ERR_TRANSPORT,
-                    format!("cannot wait for a residual: {e}"),
-                )
-            })?;
+            let answers = Self::answers(&self.answers)?;
+            self.rendezvous
+                .subscriber_sleep(&answers.ready, left, || {
+                    answers
+                        .residuals
+                        .has_samples()
+                        .map_err(|e| TransportError::Wait(format!("{e:?}")))
+                })
+                .map_err(|e| {
+                    (
+                        SITL_SHIM_ERR_TRANSPORT,
+                        format!("cannot wait for a residual: {e}"),
+                    )
+                })?;
         }
     }
 }

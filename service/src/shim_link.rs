@@ -22,8 +22,8 @@ pub struct ShimError {
     pub message: String,
 }
 
-/// An open shim of one SITL instance.
-pub struct ShimLink(*mut SitlShim);
+/// An open shim of one SITL instance, and its count of frames no service received so far.
+pub struct ShimLink(*mut SitlShim, u64);
 
 fn check(call: &'static str, code: i32) -> Result<i32, ShimError> {
     if code >= 0 {
@@ -61,16 +61,18 @@ impl ShimLink {
         check("sitl_shim_open", unsafe {
             sitl_shim_open(&options, &mut shim)
         })?;
-        Ok(ShimLink(shim))
+        Ok(ShimLink(shim, 0))
     }
 
     /// Publishes a frame; whether a service received it.
     pub fn publish(&mut self, frame: &Frame) -> Result<bool, ShimError> {
-        let before = self.stats()?.unobserved;
         check("sitl_shim_publish", unsafe {
             sitl_shim_publish(self.0, frame)
         })?;
-        Ok(self.stats()?.unobserved == before)
+        let unobserved = self.stats()?.unobserved;
+        let received = unobserved == self.1;
+        self.1 = unobserved;
+        Ok(received)
     }
 
     /// The answer to the latest publish (whose count is `frame_count`), waiting at most

@@ -17,6 +17,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
+use wire::rendezvous::Rendezvous;
 use wire::services::sleep_on;
 use wire::{Frame, FrameStamp, TransportError};
 
@@ -28,6 +29,9 @@ const INTERVALS: usize = 9;
 /// lateness taken into account).
 const LEAD_MIN: Duration = Duration::from_micros(20);
 const LEAD_MAX: Duration = Duration::from_micros(200);
+
+/// Polls of a busy wait between two looks at the clock.
+const SPIN_TURNS_PER_CLOCK: u32 = 16;
 
 /// A way of waiting for frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -100,22 +104,32 @@ impl Waiter {
         self.period
     }
 
-    /// Returns when a frame may have arrived, or after at most [`MAX_WAIT`].
+    /// Returns when a frame may have arrived, or after at most [`MAX_WAIT`]. With a
+    /// `rendezvous` its sleeps on the frame event are counted there, so that the shim notifies
+    /// only while the service may be asleep; without, every frame's notification is expected.
     pub fn wait(
         &mut self,
         listener: &Listener<ipc::Service>,
         frames: &Subscriber<ipc::Service, Frame, FrameStamp>,
+        rendezvous: Option<&Rendezvous>,
     ) -> Result<(), TransportError> {
         let has = || {
             frames
                 .has_samples()
                 .map_err(|e| TransportError::Wait(format!("{e:?}")))
         };
-        let sleep = |limit: Duration| sleep_on(listener, limit.min(MAX_WAIT));
+        let sleep = |limit: Duration| match rendezvous {
+            Some(r) => r.service_sleep(listener, limit.min(MAX_WAIT), has),
+            None => sleep_on(listener, limit.min(MAX_WAIT)),
+        };
         // a hybrid spin yields the core at every turn: a peer that shares it (the kernel may
         // run SITL on the service's core) then runs at once, not after a time slice
+        // a busy poll reads the clock every few turns only: a clock read costs as much as a poll
         let spin_until = |end: Instant, yielding: bool| -> Result<(), TransportError> {
-            while !has()? && Instant::now() < end {
+            for turn in 0u32.. {
+                if has()? || (turn % SPIN_TURNS_PER_CLOCK == 0 && Instant::now() >= end) {
+                    break;
+                }
                 if yielding {
                     std::thread::yield_now();
                 } else {
@@ -124,10 +138,13 @@ impl Waiter {
             }
             Ok(())
         };
-        // the wake-ups of frames already read, consumed here, after the last frame was answered,
-        // rather than before reading the next (a system call on the frame's path); a frame that
-        // comes after this still finds its wake-up pending
-        let _ = listener.try_wait(|_| {});
+        // a publisher that notifies every frame: its wake-ups of frames already read, consumed
+        // here, after the last frame was answered, rather than before reading the next (a system
+        // call on the frame's path); a frame that comes after this still finds its wake-up
+        // pending. Through the rendezvous a wake-up comes only to a counted sleep, which takes it.
+        if rendezvous.is_none() {
+            let _ = listener.try_wait(|_| {});
+        }
         if has()? {
             return Ok(());
         }

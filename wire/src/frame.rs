@@ -164,16 +164,21 @@ pub struct FrameStamp {
     pub sequence: u64,
     /// The CPU the publishing thread ran on, [`FrameStamp::UNKNOWN_CPU`] if not known.
     pub publisher_cpu: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// [`FrameStamp::COUNTS_SLEEPS`] or zero (a shim of an earlier version, whose field was
+    /// reserved and zero).
+    pub flags: u32,
 }
 
 impl FrameStamp {
     /// `publisher_cpu` when the kernel did not tell.
     pub const UNKNOWN_CPU: u32 = u32::MAX;
+    /// A flag: the publisher counts itself in the instance's [`crate::rendezvous`] whenever it
+    /// sleeps for the answer, so the service notifies only a counted sleeper.
+    pub const COUNTS_SLEEPS: u32 = 1;
 
-    /// The stamp of publish `sequence` of `link`, at this moment, from the calling thread's CPU.
-    pub fn now(link: u64, sequence: u64) -> FrameStamp {
+    /// The stamp of publish `sequence` of `link`, at this moment, from the calling thread's CPU,
+    /// with `flags`.
+    pub fn now(link: u64, sequence: u64, flags: u32) -> FrameStamp {
         // sched_getcpu reads the CPU without a system call where the kernel offers it (vDSO)
         let cpu = unsafe { libc::sched_getcpu() };
         FrameStamp {
@@ -181,7 +186,7 @@ impl FrameStamp {
             link,
             sequence,
             publisher_cpu: u32::try_from(cpu).unwrap_or(Self::UNKNOWN_CPU),
-            reserved: 0,
+            flags,
         }
     }
 }
@@ -285,6 +290,7 @@ mod tests {
         assert_eq!(offset_of!(FrameStamp, link), 8);
         assert_eq!(offset_of!(FrameStamp, sequence), 16);
         assert_eq!(offset_of!(FrameStamp, publisher_cpu), 24);
+        assert_eq!(offset_of!(FrameStamp, flags), 28);
         let links: std::collections::HashSet<u64> = (0..1000).map(|_| new_link_id()).collect();
         assert_eq!(links.len(), 1000);
         assert!(!links.contains(&0));

@@ -6,6 +6,7 @@
 //! - [`residual`]: the observer's answer to one frame, published by the service, and the raise
 //!   and clear events of its alarms;
 //! - [`services`]: the service names per SITL instance, their sizes, and how both sides open them;
+//! - [`rendezvous`]: who sleeps on an event, so that a publisher notifies only a sleeper;
 //! - [`claim`]: one observer service per instance;
 //! - [`clock`]: the clock both sides stamp with.
 //!
@@ -16,6 +17,7 @@
 pub mod claim;
 pub mod clock;
 pub mod frame;
+pub mod rendezvous;
 pub mod residual;
 pub mod services;
 

@@ -160,6 +160,14 @@ impl Transport {
         )
     }
 
+    /// The [`Rendezvous`](crate::rendezvous::Rendezvous) of `instance` in this node's setup.
+    pub fn rendezvous(
+        &self,
+        instance: u32,
+    ) -> Result<crate::rendezvous::Rendezvous, TransportError> {
+        crate::rendezvous::Rendezvous::open(&self.node.config().global.prefix.to_string(), instance)
+    }
+
     /// Removes what crashed processes left in shared memory; returns how many dead nodes were
     /// cleaned.
     pub fn clean_up_dead_peers(&self) -> u64 {

@@ -354,13 +354,17 @@ impl Lane {
         }
     }
 
-    /// Runs one round of `load`.
+    /// Runs one round of `load`, its peers resumed for it and paused again after: a paused
+    /// lane's busy-polling answerer takes no CPU from the lane that measures.
     fn round(&mut self, exe: &Path, load: &[String]) -> Result<()> {
         let pid = self.peers.first().map(|p| p.0.id());
+        self.peers.iter().for_each(Peer::resume);
         let cpu_before = pid.map(cpu_seconds).transpose()?;
         let started = Instant::now();
         let args: Vec<&str> = self.client.iter().chain(load).map(String::as_str).collect();
-        let report = measure(exe, &args)?;
+        let report = measure(exe, &args);
+        self.peers.iter().for_each(Peer::pause);
+        let report = report?;
         self.wall_s += started.elapsed().as_secs_f64();
         if let (Some(pid), Some(before)) = (pid, cpu_before) {
             self.cpu_s += cpu_seconds(pid)? - before;
@@ -442,6 +446,15 @@ fn lanes(exe: &Path, args: &Args, placement: Option<Placement>) -> Result<Vec<La
         "floor-ping",
         &cpus,
     )?);
+    if args.rate_hz()? > 0.0 {
+        // how late a timer wakes a thread that sleeps between frames, on the SITL side's CPU
+        lanes.push(Lane::new(
+            "wakeup",
+            vec!["bench-peer", "wakeup"],
+            Vec::new(),
+            None,
+        ));
+    }
     Ok(lanes)
 }
 
@@ -494,6 +507,9 @@ pub fn run(args: &Args) -> Result<()> {
     ];
     load.extend(Placement::flag(placement, true));
     let mut lanes = lanes(&exe, args, placement)?;
+    for lane in &lanes {
+        lane.peers.iter().for_each(Peer::pause);
+    }
     let rss_start_mb = memory_mb(lanes[0].peers[0].0.id(), "VmRSS:")?;
     // A B C D E, A B C D E, ...: what else happens on the machine falls on every transport alike
     for _ in 0..args.rounds {

@@ -53,6 +53,12 @@ enum Role {
         #[command(flatten)]
         load: Load,
     },
+    /// Sleep on a high-resolution timer to each frame's moment and time how late each wake-up
+    /// is: the floor under any waiting that sleeps between frames.
+    Wakeup {
+        #[command(flatten)]
+        load: Load,
+    },
     /// Answer each datagram with a residual-sized one.
     UdpEcho {
         /// Poll a non-blocking socket instead of blocking in recv.
@@ -218,6 +224,7 @@ pub fn run(args: &Args) -> Result<()> {
         Role::Pong { prefix, wait } => pong(prefix, *wait),
         Role::FloorPong { prefix } => floor_pong(prefix),
         Role::FloorPing { prefix, load } => floor_ping(prefix, load),
+        Role::Wakeup { load } => wakeup(load),
         Role::UdpEcho { spin } => udp_echo(*spin),
         Role::UdpClient { server, spin, load } => udp_client(server, *spin, load),
     }
@@ -256,7 +263,7 @@ fn pong(prefix: &str, wait: WaitStrategy) -> Result<()> {
     println!("ready");
     let mut previous = None;
     while !stop.load(Ordering::Relaxed) {
-        waiter.wait(&frames_ready, &frames)?;
+        waiter.wait(&frames_ready, &frames, None)?;
         while let Some(sample) = frames.receive().map_err(|e| anyhow!("{e:?}"))? {
             let arrived =
                 published_at(sample.user_header().published_ns).unwrap_or_else(Instant::now);
@@ -308,7 +315,7 @@ fn floor_ping(prefix: &str, load: &Load) -> Result<()> {
     let hover = hover();
     let publish = |k: u32| -> Result<usize> {
         let mut sample = frames.loan_uninit().map_err(|e| anyhow!("{e:?}"))?;
-        *sample.user_header_mut() = wire::FrameStamp::now(0, u64::from(k));
+        *sample.user_header_mut() = wire::FrameStamp::now(0, u64::from(k), 0);
         sample
             .write_payload(frame(&hover, k))
             .send()
@@ -337,6 +344,34 @@ fn floor_ping(prefix: &str, load: &Load) -> Result<()> {
         }
     })?;
     println!("{}", serde_json::to_string(&measured)?);
+    Ok(())
+}
+
+fn wakeup(load: &Load) -> Result<()> {
+    let period = load
+        .period()
+        .ok_or_else(|| anyhow!("timing wake-ups needs a rate"))?;
+    precise_timers();
+    let mut timing = Timing::default();
+    let start = Instant::now();
+    for k in 1..=(WARM_UP + load.frames) {
+        let due = start + period * k as u32;
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        let late = Instant::now().saturating_duration_since(due);
+        if k > WARM_UP {
+            timing.record_latency(late.as_nanos() as u64, period.as_nanos() as u64);
+        }
+    }
+    println!(
+        "{}",
+        serde_json::to_string(&Report {
+            total: measured(&timing, 0),
+            windows: Vec::new(),
+        })?
+    );
     Ok(())
 }
 

@@ -40,10 +40,22 @@ pub struct Shm {
 pub struct Peer(pub std::process::Child);
 
 impl Peer {
-    /// Asks it to stop (SIGTERM), waits for it, and returns what it printed on a piped stdout.
+    /// Suspends it (SIGSTOP): a paused peer takes no CPU, however it waits.
+    pub fn pause(&self) {
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGSTOP) };
+    }
+
+    /// Lets a paused peer go on (SIGCONT).
+    pub fn resume(&self) {
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGCONT) };
+    }
+
+    /// Asks it to stop (SIGTERM, and SIGCONT should it be paused), waits for it, and returns what
+    /// it printed on a piped stdout.
     pub fn stop(mut self) -> Result<String> {
         use std::io::Read;
         unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        self.resume();
         self.0.wait()?;
         let mut out = String::new();
         if let Some(mut stdout) = self.0.stdout.take() {
@@ -57,6 +69,7 @@ impl Drop for Peer {
     fn drop(&mut self) {
         if let Ok(None) = self.0.try_wait() {
             unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+            self.resume();
             let _ = self.0.wait();
         }
     }

@@ -82,6 +82,8 @@ struct Ports {
     residuals: Publisher<ipc::Service, Residual, ()>,
     residuals_ready: iceoryx2::port::notifier::Notifier<ipc::Service>,
     alarms: Publisher<ipc::Service, wire::AlarmEvent, ()>,
+    /// Who sleeps on the two events.
+    rendezvous: wire::rendezvous::Rendezvous,
 }
 
 impl Ports {
@@ -93,17 +95,20 @@ impl Ports {
             residuals: transport.residual_publisher(instance)?,
             residuals_ready: transport.notifier(&names.residuals_ready)?,
             alarms: transport.alarm_publisher(instance)?,
+            rendezvous: transport.rendezvous(instance)?,
         })
     }
 
-    /// Publishes a residual and wakes its waiters; false if it could not be sent.
-    fn publish(&self, residual: &Residual) -> bool {
+    /// Publishes the answer to the frame stamped `stamp` and wakes its waiters if one may be
+    /// asleep; false if it could not be sent.
+    fn publish(&self, residual: &Residual, stamp: &wire::FrameStamp) -> bool {
         let Ok(sample) = self.residuals.loan_uninit() else {
             return false;
         };
         let sent = sample.write_payload(*residual).send().is_ok();
-        // a failed wake-up costs a waiter only its own timeout
-        let _ = self.residuals_ready.notify();
+        let counted = stamp.flags & wire::FrameStamp::COUNTS_SLEEPS != 0;
+        self.rendezvous
+            .wake_subscribers(&self.residuals_ready, !counted);
         sent
     }
 
@@ -159,6 +164,9 @@ pub fn run(args: &Args) -> Result<()> {
         tracing::info!("removed what {cleaned} crashed process(es) left in shared memory");
     }
     let ports = Ports::open(&transport, instance)?;
+    let _serving = ports
+        .rendezvous
+        .serve(settings.service.wait == service::wait::WaitStrategy::Spin);
     let mut recorder = match &args.record {
         Some(dir) => {
             let recorder = Recorder::create(dir)
@@ -196,7 +204,7 @@ pub fn run(args: &Args) -> Result<()> {
 
     while !stop.load(Ordering::Relaxed) && args.frames.is_none_or(|n| timing.frames < n) {
         waiter
-            .wait(&ports.frames_ready, &ports.frames)
+            .wait(&ports.frames_ready, &ports.frames, Some(&ports.rendezvous))
             .map_err(|e| anyhow!(e))?;
         while let Some(sample) = ports
             .frames
@@ -211,7 +219,7 @@ pub fn run(args: &Args) -> Result<()> {
             let mut processed = pipeline.process(&frame);
             processed.residual.answers(&stamp);
             processed.residual.compute_ns = arrived.elapsed().as_nanos() as u64;
-            if !ports.publish(&processed.residual) {
+            if !ports.publish(&processed.residual, &stamp) {
                 timing.publish_failures += 1;
             }
             for event in service::alarms::events(&processed.residual, &processed.decision) {
@@ -235,7 +243,9 @@ pub fn run(args: &Args) -> Result<()> {
                 processed.residual.compute_ns,
                 latency,
             );
-            if service::cpu::current() == Some(stamp.publisher_cpu) {
+            let cpu = service::cpu::current();
+            ports.rendezvous.set_service_cpu(cpu);
+            if cpu == Some(stamp.publisher_cpu) {
                 timing.on_sitl_cpu += 1;
             }
             let consecutive =

@@ -6,7 +6,6 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, anyhow};
 use observer::output::Output;
 use wire::services::ServiceNames;
-use wire::services::sleep_on;
 use wire::{Residual, Status, Transport};
 
 use super::Shm;
@@ -71,6 +70,7 @@ pub fn run(args: &Args) -> Result<()> {
     let residuals = transport.residual_subscriber(args.instance)?;
     let alarms = transport.alarm_subscriber(args.instance)?;
     let ready = transport.listener(&ServiceNames::for_instance(args.instance).residuals_ready)?;
+    let rendezvous = transport.rendezvous(args.instance)?;
     let stop = super::stop_flag()?;
     let columns = &args.channels.0;
     println!("{}", header(columns));
@@ -78,7 +78,16 @@ pub fn run(args: &Args) -> Result<()> {
     let mut next = Instant::now() + every;
     let mut silence = Silence::new(args);
     while !stop.load(Ordering::Relaxed) && args.lines.is_none_or(|n| printed < n) {
-        sleep_on(&ready, next.saturating_duration_since(Instant::now()))
+        rendezvous
+            .subscriber_sleep(
+                &ready,
+                next.saturating_duration_since(Instant::now()),
+                || {
+                    residuals
+                        .has_samples()
+                        .map_err(|e| wire::TransportError::Wait(format!("{e:?}")))
+                },
+            )
             .context("cannot wait for residuals")?;
         while let Some(sample) = residuals
             .receive()
