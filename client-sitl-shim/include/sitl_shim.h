@@ -295,8 +295,12 @@ typedef struct SitlShimOptions {
   /**
    * `sitl_shim_wait_residual` first polls for the residual this long, us, before it sleeps on
    * the residual's event: a fast answer then costs no kernel wake-up (10 to 50 us), at the
-   * price of the waiting thread's CPU for at most this long. The poll yields the core at every
-   * turn, so a service the kernel runs on the same core answers at once. 0: sleep at once.
+   * price of the waiting thread's CPU for at most this long. While the service runs on this
+   * thread's CPU (or its CPU is not known) the poll yields the core at every turn, so that the
+   * service answers at once; on another CPU it spins without yielding. 0: sleep at once.
+   * While the service itself busy-polls for frames (`serve --wait spin`) the wait polls until
+   * the answer or its timeout, whatever this says: the hard real-time mode, in which neither
+   * side waits for a kernel wake-up.
    */
   uint64_t spin_us;
 } SitlShimOptions;
