@@ -158,6 +158,8 @@ pub struct SitlShim {
     link: u64,
     /// The sequence and `frame_count` of the latest publish (sequence 0: none yet).
     published: (u64, u32),
+    /// Whether a subscriber (a service) received the latest publish.
+    observed: bool,
     /// The newest answer to one of this link's publishes.
     latest: Option<Residual>,
     timeout: Duration,
@@ -290,6 +292,7 @@ impl SitlShim {
             _transport: transport,
             link: wire::frame::new_link_id(),
             published: (0, 0),
+            observed: false,
             latest: None,
             timeout,
             spin: Duration::from_micros(options.spin_us),
@@ -319,6 +322,7 @@ impl SitlShim {
             )
         })?;
         self.published = (sequence, frame.frame_count);
+        self.observed = delivered > 0;
         self.stats.published += 1;
         if delivered == 0 {
             self.stats.unobserved += 1;
@@ -404,8 +408,9 @@ impl SitlShim {
         }
         let start = Instant::now();
         let deadline = start + timeout;
-        // a service that busy-polls answers without a wake-up: so does this wait (hard real time)
-        let spin_until = if self.rendezvous.service_spins() {
+        // a service that busy-polls answers without a wake-up: so does this wait (hard real time),
+        // as long as a service received the frame (the mark of one that died stays)
+        let spin_until = if self.observed && self.rendezvous.service_spins() {
             deadline
         } else {
             start + self.spin.min(timeout)

@@ -110,3 +110,35 @@ fn two_sleeping_sides_never_lose_a_wake_up() {
     let report = service.stop();
     assert_eq!(count(&report, "frames"), u64::from(frames), "{report}");
 }
+
+/// CPU time of the calling thread.
+fn thread_cpu() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    assert_eq!(
+        unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) },
+        0
+    );
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+}
+
+#[test]
+fn a_killed_spinning_service_leaves_no_shim_spinning() {
+    // the mark of a spinning service outlives its kill; a shim whose frames no service receives
+    // must sleep out its wait, not poll through it
+    let setup = Setup::new("rdvdead");
+    let mut service = Service::start(&setup, &["--wait", "spin"]);
+    service.signal(libc::SIGKILL);
+    service.child.0.wait().unwrap();
+    let mut sitl = Sitl::open(&setup.0);
+    assert!(!sitl.publish(&frame(1)), "nobody receives frames");
+    let before = thread_cpu();
+    assert!(sitl.wait(1, 300_000).is_none());
+    let spent = thread_cpu() - before;
+    assert!(
+        spent < Duration::from_millis(100),
+        "a 300 ms wait for a dead service took {spent:?} of CPU"
+    );
+}

@@ -21,7 +21,10 @@
 //!   only when the service needs that same core.
 //!
 //! A process that dies while counted leaves its count raised: its peer then notifies needlessly,
-//! never too little.
+//! never too little. A service that dies leaves its mark until the next one takes it over; a shim
+//! busy-polls for an answer only after a publish that a service received, so a dead service's
+//! mark never makes a shim spin for nothing. (A service of an earlier version started after a
+//! crashed one of this version would not be notified: it finds its frames at its 50 ms polls.)
 
 use std::fs::OpenOptions;
 use std::os::fd::AsRawFd;
