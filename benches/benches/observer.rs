@@ -6,7 +6,7 @@
 
 use benchmarks::{Controller, Drive, ReportRhs, dopri5, fixed_size_rhs, rk4};
 use divan::{Bencher, black_box};
-use faer::{Mat, c64};
+use faer::Mat;
 use observer::config::Config;
 use observer::design::Design;
 use observer::discrete::discretise;
@@ -154,18 +154,7 @@ fn place_report_case(bencher: Bencher) {
 /// A generic n = 12, m = 3 placement with real and complex poles (Tits-Yang iteration).
 #[divan::bench]
 fn place_n12_m3(bencher: Bencher) {
-    let mut rng = StdRng::seed_from_u64(1);
-    let a = Mat::from_fn(12, 12, |_, _| rng.random_range(-1.0..1.0));
-    let b = Mat::from_fn(12, 3, |_, _| rng.random_range(-1.0..1.0));
-    let mut poles: Vec<c64> = (0..8)
-        .map(|i| c64::new(-1.0 - i as f64 * 0.5, 0.0))
-        .collect();
-    poles.extend([
-        c64::new(-2.0, 1.0),
-        c64::new(-2.0, -1.0),
-        c64::new(-3.0, 2.0),
-        c64::new(-3.0, -2.0),
-    ]);
+    let (a, b, poles) = benchmarks::random_pair_n12_m3();
     bencher.bench_local(|| {
         black_box(place(black_box(a.as_ref()), black_box(b.as_ref()), &poles).unwrap())
     });

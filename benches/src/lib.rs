@@ -222,6 +222,26 @@ pub fn rk4(
     x
 }
 
+/// The pair of the `place_n12_m3` benchmark: a random 12 x 3 (A, B) (entries uniform in [-1, 1],
+/// seed 1) and 8 real poles with 2 complex pairs.
+pub fn random_pair_n12_m3() -> (faer::Mat<f64>, faer::Mat<f64>, Vec<faer::c64>) {
+    use faer::c64;
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let a = faer::Mat::from_fn(12, 12, |_, _| rng.random_range(-1.0..1.0));
+    let b = faer::Mat::from_fn(12, 3, |_, _| rng.random_range(-1.0..1.0));
+    let mut poles: Vec<c64> = (0..8)
+        .map(|i| c64::new(-1.0 - i as f64 * 0.5, 0.0))
+        .collect();
+    poles.extend([
+        c64::new(-2.0, 1.0),
+        c64::new(-2.0, -1.0),
+        c64::new(-3.0, 2.0),
+        c64::new(-3.0, -2.0),
+    ]);
+    (a, b, poles)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
