@@ -21,7 +21,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
-use wire::rendezvous::Rendezvous;
+use wire::rendezvous::{Rendezvous, Sleeper};
 use wire::services::ServiceNames;
 use wire::{Frame, FrameStamp, Residual, Transport, TransportError};
 
@@ -443,7 +443,7 @@ impl SitlShim {
             }
             let answers = Self::answers(&self.answers)?;
             self.rendezvous
-                .subscriber_sleep(&answers.ready, left, || {
+                .sleep(Sleeper::Subscriber, &answers.ready, left, || {
                     answers
                         .residuals
                         .has_samples()

@@ -22,8 +22,12 @@ pub struct ShimError {
     pub message: String,
 }
 
-/// An open shim of one SITL instance, and its count of frames no service received so far.
-pub struct ShimLink(*mut SitlShim, u64);
+/// An open shim of one SITL instance.
+pub struct ShimLink {
+    shim: *mut SitlShim,
+    /// The shim's count of frames no service received, at the latest publish.
+    unobserved: u64,
+}
 
 fn check(call: &'static str, code: i32) -> Result<i32, ShimError> {
     if code >= 0 {
@@ -61,17 +65,20 @@ impl ShimLink {
         check("sitl_shim_open", unsafe {
             sitl_shim_open(&options, &mut shim)
         })?;
-        Ok(ShimLink(shim, 0))
+        Ok(ShimLink {
+            shim,
+            unobserved: 0,
+        })
     }
 
     /// Publishes a frame; whether a service received it.
     pub fn publish(&mut self, frame: &Frame) -> Result<bool, ShimError> {
         check("sitl_shim_publish", unsafe {
-            sitl_shim_publish(self.0, frame)
+            sitl_shim_publish(self.shim, frame)
         })?;
         let unobserved = self.stats()?.unobserved;
-        let received = unobserved == self.1;
-        self.1 = unobserved;
+        let received = unobserved == self.unobserved;
+        self.unobserved = unobserved;
         Ok(received)
     }
 
@@ -84,7 +91,7 @@ impl ShimLink {
     ) -> Result<Option<Residual>, ShimError> {
         let mut out = Residual::pending(0, 0, 0);
         let code = check("sitl_shim_wait_residual", unsafe {
-            sitl_shim_wait_residual(self.0, frame_count, timeout_us, &mut out)
+            sitl_shim_wait_residual(self.shim, frame_count, timeout_us, &mut out)
         })?;
         Ok((code == SITL_SHIM_OK).then_some(out))
     }
@@ -93,7 +100,7 @@ impl ShimLink {
     pub fn stats(&self) -> Result<SitlShimStats, ShimError> {
         let mut stats = SitlShimStats::default();
         check("sitl_shim_stats", unsafe {
-            sitl_shim_stats(self.0, &mut stats)
+            sitl_shim_stats(self.shim, &mut stats)
         })?;
         Ok(stats)
     }
@@ -101,6 +108,6 @@ impl ShimLink {
 
 impl Drop for ShimLink {
     fn drop(&mut self) {
-        unsafe { sitl_shim_close(self.0) };
+        unsafe { sitl_shim_close(self.shim) };
     }
 }

@@ -17,7 +17,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
-use wire::rendezvous::Rendezvous;
+use wire::rendezvous::{Rendezvous, Sleeper};
 use wire::services::sleep_on;
 use wire::{Frame, FrameStamp, TransportError};
 
@@ -119,7 +119,7 @@ impl Waiter {
                 .map_err(|e| TransportError::Wait(format!("{e:?}")))
         };
         let sleep = |limit: Duration| match rendezvous {
-            Some(r) => r.service_sleep(listener, limit.min(MAX_WAIT), has),
+            Some(r) => r.sleep(Sleeper::Service, listener, limit.min(MAX_WAIT), has),
             None => sleep_on(listener, limit.min(MAX_WAIT)),
         };
         // a hybrid spin yields the core at every turn: a peer that shares it (the kernel may

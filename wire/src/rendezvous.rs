@@ -178,37 +178,39 @@ impl Rendezvous {
         }
     }
 
-    /// Sleeps on `frames/ready` for at most `timeout`, counted, unless `ready` (asked once more
-    /// after counting) says a frame is there.
-    pub fn service_sleep(
+    /// Sleeps on the event of `sleeper` (`frames/ready` for the service, `residuals/ready` for a
+    /// subscriber) for at most `timeout`, counted, unless `ready` (asked once more after
+    /// counting) says data is there.
+    pub fn sleep(
         &self,
-        frames_ready: &Listener<ipc::Service>,
+        sleeper: Sleeper,
+        listener: &Listener<ipc::Service>,
         timeout: Duration,
         ready: impl FnOnce() -> Result<bool, TransportError>,
     ) -> Result<(), TransportError> {
-        counted_sleep(
-            &self.shared().frame_sleepers.0,
-            frames_ready,
-            timeout,
-            ready,
-        )
+        let sleepers = match sleeper {
+            Sleeper::Service => &self.shared().frame_sleepers.0,
+            Sleeper::Subscriber => &self.shared().residual_sleepers.0,
+        };
+        sleepers.fetch_add(1, Ordering::SeqCst);
+        fence(Ordering::SeqCst);
+        let slept = match ready() {
+            Ok(true) => Ok(()),
+            Ok(false) => sleep_on(listener, timeout),
+            Err(e) => Err(e),
+        };
+        sleepers.fetch_sub(1, Ordering::SeqCst);
+        slept
     }
+}
 
-    /// Sleeps on `residuals/ready` for at most `timeout`, counted, unless `ready` (asked once
-    /// more after counting) says a residual is there.
-    pub fn subscriber_sleep(
-        &self,
-        residuals_ready: &Listener<ipc::Service>,
-        timeout: Duration,
-        ready: impl FnOnce() -> Result<bool, TransportError>,
-    ) -> Result<(), TransportError> {
-        counted_sleep(
-            &self.shared().residual_sleepers.0,
-            residuals_ready,
-            timeout,
-            ready,
-        )
-    }
+/// Who sleeps: which event, and which count it is counted in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sleeper {
+    /// The service, for frames.
+    Service,
+    /// A subscriber of residuals (a shim, `watch`), for residuals.
+    Subscriber,
 }
 
 impl Drop for Rendezvous {
@@ -233,23 +235,6 @@ impl Drop for Serving<'_> {
             Ordering::Relaxed,
         );
     }
-}
-
-fn counted_sleep(
-    sleepers: &AtomicU32,
-    listener: &Listener<ipc::Service>,
-    timeout: Duration,
-    ready: impl FnOnce() -> Result<bool, TransportError>,
-) -> Result<(), TransportError> {
-    sleepers.fetch_add(1, Ordering::SeqCst);
-    fence(Ordering::SeqCst);
-    let slept = match ready() {
-        Ok(true) => Ok(()),
-        Ok(false) => sleep_on(listener, timeout),
-        Err(e) => Err(e),
-    };
-    sleepers.fetch_sub(1, Ordering::SeqCst);
-    slept
 }
 
 #[cfg(test)]
@@ -290,8 +275,10 @@ mod tests {
             assert_eq!(pending(&listener), 0, "nobody sleeps: no notification");
             // a sleeper that finds data at its second look does not sleep
             let started = Instant::now();
-            b.service_sleep(&listener, Duration::from_secs(5), || Ok(true))
-                .unwrap();
+            b.sleep(Sleeper::Service, &listener, Duration::from_secs(5), || {
+                Ok(true)
+            })
+            .unwrap();
             assert!(started.elapsed() < Duration::from_secs(1));
         }
         // the mark is gone with its guard
@@ -323,8 +310,10 @@ mod tests {
             let listener = t.listener("sitl/0/frames/ready").unwrap();
             asleep_tx.send(()).unwrap();
             let started = Instant::now();
-            r.service_sleep(&listener, Duration::from_secs(10), || Ok(false))
-                .unwrap();
+            r.sleep(Sleeper::Service, &listener, Duration::from_secs(10), || {
+                Ok(false)
+            })
+            .unwrap();
             started.elapsed()
         });
         let t = Transport::new(Some(&setup.0)).unwrap();

@@ -70,8 +70,8 @@ pub(super) fn choose(
     let kernels: Vec<Kernel> = slots
         .iter()
         .map(|s| match *s {
-            Slot::Real(p) => Kernel::Real(subspaces.real(p)),
-            Slot::Complex(p) => Kernel::Complex(subspaces.complex(p)),
+            Slot::Real(p) => Kernel::Real(subspaces.basis(p)),
+            Slot::Complex(p) => Kernel::Complex(subspaces.basis(p)),
         })
         .collect();
     let columns: Vec<usize> = slots

@@ -101,8 +101,9 @@ impl<T: Copy> Basis<T> {
 /// The pole-independent parts of every admissible subspace of one pair (A, B).
 pub(super) struct Subspaces<'a> {
     a: MatRef<'a, f64>,
-    u0: MatRef<'a, f64>,
     u1: MatRef<'a, f64>,
+    /// The rank r of B: the dimension of every subspace.
+    rank: usize,
     /// The Hessenberg form of `A11` (k x k, column-major; zero below the subdiagonal).
     h: Vec<f64>,
     /// `U1 P` (n x k, row-major).
@@ -166,8 +167,8 @@ impl<'a> Subspaces<'a> {
         let (n, r) = (a.nrows(), u0.ncols());
         Subspaces {
             a,
-            u0,
             u1,
+            rank: r,
             h: (0..k * k)
                 .map(|e| {
                     let (i, j) = (e % k, e / k);
@@ -187,29 +188,22 @@ impl<'a> Subspaces<'a> {
 
     /// The dimension of every subspace: the rank r of B.
     pub(super) fn rank(&self) -> usize {
-        self.u0.ncols()
+        self.rank
     }
 
-    /// The basis of a real pole's subspace.
-    pub(super) fn real(&self, lambda: f64) -> Basis<f64> {
-        self.by_hessenberg(lambda).unwrap_or_else(|| {
-            let space = self.u1.transpose() * self.a - self.u1.transpose() * faer::Scale(lambda);
-            trailing_q(space.transpose())
-        })
-    }
-
-    /// The basis of a complex pole's subspace (orthonormal in the Hermitian product).
-    pub(super) fn complex(&self, lambda: c64) -> Basis<c64> {
+    /// The basis of a pole's subspace: real for a real pole, orthonormal in the Hermitian product
+    /// for a complex one.
+    pub(super) fn basis<T: Entry + faer::traits::ComplexField>(&self, lambda: T) -> Basis<T> {
         self.by_hessenberg(lambda)
-            .unwrap_or_else(|| self.complex_by_qr(lambda))
+            .unwrap_or_else(|| self.by_qr(lambda))
     }
 
-    /// The basis of a complex pole's subspace from the QR of `(U1^T (A - lambda I))^H`.
-    fn complex_by_qr(&self, lambda: c64) -> Basis<c64> {
+    /// The basis from the QR of `(U1^T (A - lambda I))^H`.
+    fn by_qr<T: Entry + faer::traits::ComplexField>(&self, lambda: T) -> Basis<T> {
         let (n, k) = (self.a.nrows(), self.u1.ncols());
         let space = Mat::from_fn(k, n, |i, j| {
             let ua: f64 = (0..n).map(|t| self.u1[(t, i)] * self.a[(t, j)]).sum();
-            c64::new(ua, 0.0) - lambda * self.u1[(j, i)]
+            <T as Entry>::real(ua) - lambda * <T as Entry>::real(self.u1[(j, i)])
         });
         trailing_q(space.adjoint().to_owned().as_ref())
     }
@@ -217,7 +211,7 @@ impl<'a> Subspaces<'a> {
     /// `orth(U0 - W Y)` with `(H - lambda I) Y = G`; None when the elimination meets a zero pivot
     /// or Y grows past [`GROWTH_LIMIT`].
     fn by_hessenberg<T: Entry>(&self, lambda: T) -> Option<Basis<T>> {
-        let (n, r) = (self.a.nrows(), self.u0.ncols());
+        let (n, r) = (self.a.nrows(), self.rank);
         let k = n - r;
         // M = H - lambda I and Y = G, column-major
         let mut m: Vec<T> = self.h.iter().map(|&v| T::real(v)).collect();
@@ -354,8 +348,7 @@ mod tests {
             let spaces = Subspaces::new(a.as_ref(), u0.as_ref(), u1.as_ref(), a11.as_ref());
             for lambda in [-0.5, -2.0, -7.25] {
                 let fast = spaces.by_hessenberg(lambda).expect("no pole near eig(A11)");
-                let space = u1.transpose() * &a - u1.transpose() * faer::Scale(lambda);
-                let reference = trailing_q(space.transpose());
+                let reference = spaces.by_qr(lambda);
                 let errors = check(&a, &u1, lambda.into(), &widen(&fast), &widen(&reference), r);
                 assert!(
                     errors.iter().all(|e| *e < 1e-12),
@@ -364,7 +357,7 @@ mod tests {
             }
             for lambda in [c64::new(-1.0, 2.0), c64::new(-3.0, 0.5)] {
                 let fast: Basis<c64> = spaces.by_hessenberg(lambda).expect("no pole near eig(A11)");
-                let reference = spaces.complex_by_qr(lambda);
+                let reference = spaces.by_qr(lambda);
                 let errors = check(&a, &u1, lambda, &fast.data, &reference.data, r);
                 assert!(
                     errors.iter().all(|e| *e < 1e-12),
@@ -384,7 +377,7 @@ mod tests {
             .find(|z| z.im == 0.0)
             .expect("a real eigenvalue");
         assert!(spaces.by_hessenberg::<f64>(real.re).is_none());
-        let basis = spaces.real(real.re);
+        let basis = spaces.basis(real.re);
         let errors = check(&a, &u1, *real, &widen(&basis), &widen(&basis), 2);
         assert!(errors[0] < 1e-12 && errors[1] < 1e-12, "{errors:?}");
         let complex = eigenvalues
@@ -392,7 +385,7 @@ mod tests {
             .find(|z| z.im != 0.0)
             .expect("a complex eigenvalue");
         assert!(spaces.by_hessenberg::<c64>(*complex).is_none());
-        let basis = spaces.complex(*complex);
+        let basis = spaces.basis(*complex);
         let errors = check(&a, &u1, *complex, &basis.data, &basis.data, 2);
         assert!(errors[0] < 1e-12 && errors[1] < 1e-12, "{errors:?}");
     }

@@ -412,7 +412,7 @@ impl Lane {
 
 /// Starts the answering side of every transport: the service, UDP's echo blocking and spinning,
 /// raw iceoryx2's answerer, and the floor's (both sides busy-polling raw iceoryx2).
-fn lanes(exe: &Path, args: &Args, placement: Option<Placement>) -> Result<Vec<Lane>> {
+fn lanes(exe: &Path, args: &Args, rate: f64, placement: Option<Placement>) -> Result<Vec<Lane>> {
     let cpus = Placement::flag(placement, false);
     let cpus: Vec<&str> = cpus.iter().map(String::as_str).collect();
     let (peers, prefix) = start_service(exe, args, placement)?;
@@ -446,7 +446,7 @@ fn lanes(exe: &Path, args: &Args, placement: Option<Placement>) -> Result<Vec<La
         "floor-ping",
         &cpus,
     )?);
-    if args.rate_hz()? > 0.0 {
+    if rate > 0.0 {
         // how late a timer wakes a thread that sleeps between frames, on the SITL side's CPU
         lanes.push(Lane::new(
             "wakeup",
@@ -506,7 +506,7 @@ pub fn run(args: &Args) -> Result<()> {
         rate.to_string(),
     ];
     load.extend(Placement::flag(placement, true));
-    let mut lanes = lanes(&exe, args, placement)?;
+    let mut lanes = lanes(&exe, args, rate, placement)?;
     for lane in &lanes {
         lane.peers.iter().for_each(Peer::pause);
     }

@@ -79,7 +79,8 @@ pub fn run(args: &Args) -> Result<()> {
     let mut silence = Silence::new(args);
     while !stop.load(Ordering::Relaxed) && args.lines.is_none_or(|n| printed < n) {
         rendezvous
-            .subscriber_sleep(
+            .sleep(
+                wire::rendezvous::Sleeper::Subscriber,
                 &ready,
                 next.saturating_duration_since(Instant::now()),
                 || {
