@@ -10,8 +10,8 @@ use faer::Mat;
 use observer::config::Config;
 use observer::design::Design;
 use observer::discrete::discretise;
+use observer::luenberger::Observer;
 use observer::model::{StateVector, hover_input, hover_state};
-use observer::observer::Observer;
 use observer::output::outputs;
 use observer::place::place;
 use rand::rngs::StdRng;
@@ -80,12 +80,10 @@ fn observer_step(bencher: Bencher) {
     let mut obs = Observer::new(&design);
     let (x, _) = frame_inputs();
     let y = outputs(&design.params, &(hover_state([0.0; 3], 0.0) + x), &ue);
-    let mut time = 0u64;
-    obs.step(time, &ue, &y).unwrap();
+    obs.step(0, &ue, &y).unwrap();
     bencher.bench_local(|| {
-        time += 3000;
         black_box(
-            obs.step(black_box(time), black_box(&ue), black_box(&y))
+            obs.step(black_box(3000), black_box(&ue), black_box(&y))
                 .unwrap(),
         )
     });

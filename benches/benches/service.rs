@@ -5,24 +5,30 @@
 //!   sensor channels (the default) or the report's 12 true states, and with the sensors, the
 //!   fault detector of the shipped calibration (`sensors+detection`: its 20 residuals' tests and
 //!   the isolation);
-//! - `frame_whole`: the sensors with detection, plus the timing histograms, the alarm events and
-//!   the residual's publish and wake-up over iceoryx2 (to one subscriber), i.e. everything
-//!   `serve` does per frame but receive;
+//! - `frame_whole`: one frame through the service's frame loop (`FrameLoop::answer`, what
+//!   `serve` runs for every frame it receives): the sensors with detection, its compute time,
+//!   the residual's publish and wake-up over iceoryx2 (to one subscriber), the alarm events and
+//!   their log, the timing histograms with the latency;
 //! - `relinearise`: placing H at a new yaw and recomputing the discretisations in use (1 or 4
 //!   frame periods), the work yaw scheduling does between two frames.
 
 use divan::{Bencher, black_box};
 use observer::config::Config;
 use observer::design::Design;
+use observer::luenberger::Observer;
 use observer::model::StateVector;
-use observer::observer::Observer;
 use observer::params::Params;
+use service::frame_loop::FrameLoop;
 use service::pipeline::Pipeline;
-use service::settings::Settings;
-use service::timing::Timing;
+use service::settings::{ServiceSettings, Settings};
+use service::sinks::Sink;
+use service::sinks::alarm_log::AlarmLog;
+use service::sinks::publisher::AnswerPublisher;
+use service::sources::{Arrival, Next, Source};
 use simulator::model_flight::model_frame;
+use std::time::Instant;
 use wire::services::ServiceNames;
-use wire::{Frame, Transport};
+use wire::{Frame, FrameStamp, Residuals, Transport};
 
 fn main() {
     iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
@@ -84,36 +90,45 @@ fn frame_pipeline(bencher: Bencher, measured: &str) {
     });
 }
 
+/// A source that gives nothing: the benchmark hands the loop each frame itself.
+struct Handed;
+
+impl Source for Handed {
+    type Error = std::convert::Infallible;
+
+    fn next(&mut self) -> Result<Next, Self::Error> {
+        Ok(Next::End)
+    }
+}
+
 #[divan::bench(sample_count = 1000, sample_size = 100)]
 fn frame_whole(bencher: Bencher) {
     let prefix = format!("bench{}_", std::process::id());
     let transport = Transport::new(Some(&prefix)).unwrap();
     let names = ServiceNames::for_instance(0);
-    let residuals = transport.residual_publisher(0).unwrap();
-    let ready = transport.notifier(&names.residuals_ready).unwrap();
-    let subscriber = transport.residual_subscriber(0).unwrap();
+    let mut publisher = AnswerPublisher::open(&transport, 0).unwrap();
+    let subscriber = transport.subscriber(Residuals, 0).unwrap();
     let _listener = transport.listener(&names.residuals_ready).unwrap();
     let mut frames = Frames::new();
-    let alarms = transport.alarm_publisher(0).unwrap();
-    let mut p = pipeline(&mut frames, "sensors+detection");
-    let mut timing = Timing::default();
+    let mut frame_loop = FrameLoop::new(
+        pipeline(&mut frames, "sensors+detection"),
+        &ServiceSettings::default(),
+    );
+    let mut alarm_log = AlarmLog;
+    // a shim that does not count its sleeps: the residual's wake-up is sent every frame
+    let stamp = FrameStamp::now(1, 1, 0);
     let mut k = 0u32;
     bencher.bench_local(|| {
-        let processed = p.process(black_box(frames.next()));
-        let sample = residuals.loan_uninit().unwrap();
-        sample.write_payload(processed.residual).send().unwrap();
-        let _ = ready.notify();
-        for event in service::alarms::events(&processed.residual, &processed.decision) {
-            let sample = alarms.loan_uninit().unwrap();
-            sample.write_payload(event).send().unwrap();
-        }
-        timing.record_decision(&processed.decision);
-        timing.record_frame(
-            &processed.residual,
-            processed.lost,
-            1000,
-            Some((9000, 833_000)),
-        );
+        let arrival = Arrival {
+            frame: *frames.next(),
+            stamp,
+            at: Some(Instant::now()),
+            on_publisher_cpu: false,
+        };
+        let mut sinks: [&mut dyn Sink; 2] = [&mut publisher, &mut alarm_log];
+        frame_loop
+            .answer(black_box(&arrival), &mut Handed, &mut sinks)
+            .unwrap();
         // the subscriber keeps up now and then, as a reader at a slower rate would
         k += 1;
         if k.is_multiple_of(32) {
@@ -122,7 +137,7 @@ fn frame_whole(bencher: Bencher) {
             }
         }
     });
-    drop((residuals, alarms, ready, subscriber, _listener, transport));
+    drop((publisher, subscriber, _listener, transport));
     wire::services::remove_setup_files(&prefix);
 }
 
@@ -134,10 +149,8 @@ fn relinearise(bencher: Bencher, periods: u64) {
         Design::new(&config).unwrap().hover_input(),
         observer::output::OutputVector::zeros(),
     );
-    let mut t = 1_000_000;
     for k in 0..=periods {
-        t += 800 + k;
-        observer.step(t, &u, &y).unwrap();
+        observer.step(800 + k, &u, &y).unwrap();
     }
     let mut yaw = 0.0;
     bencher.bench_local(|| {

@@ -2,13 +2,13 @@
 //! each fault at each size ([`CASES`]) the same kind of flight with the fault at a random onset,
 //! direction and motor.
 
-use observer::detection::FaultClass;
 use rand::rngs::StdRng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
 use simulator::mission::Plan;
 use simulator::scenario::{Fault, FaultKind};
 use simulator::wind::WindSpec;
+use wire::Alarm;
 
 /// How long a fault lasts in a campaign flight, s; the flight ends 2 s after it.
 pub const FAULT_S: f64 = 10.0;
@@ -24,7 +24,7 @@ pub const MAX_TURBULENCE: f64 = 1.0;
 pub struct Case {
     /// The class a correct alarm names.
     #[serde(serialize_with = "class_name")]
-    pub class: FaultClass,
+    pub class: Alarm,
     /// The fault's kind, as SITL injects it.
     #[serde(serialize_with = "kind_name")]
     pub kind: FaultKind,
@@ -35,7 +35,7 @@ pub struct Case {
     pub unit: &'static str,
 }
 
-pub(crate) fn class_name<S: serde::Serializer>(c: &FaultClass, s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn class_name<S: serde::Serializer>(c: &Alarm, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_str(c.name())
 }
 
@@ -45,7 +45,7 @@ fn kind_name<S: serde::Serializer>(k: &FaultKind, s: S) -> Result<S::Ok, S::Erro
 
 /// The campaign's faults and sizes.
 pub const CASES: [Case; 13] = {
-    const fn case(class: FaultClass, kind: FaultKind, size: f64, unit: &'static str) -> Case {
+    const fn case(class: Alarm, kind: FaultKind, size: f64, unit: &'static str) -> Case {
         Case {
             class,
             kind,
@@ -53,7 +53,7 @@ pub const CASES: [Case; 13] = {
             unit,
         }
     }
-    use FaultClass as C;
+    use Alarm as C;
     use FaultKind as K;
     [
         case(C::Gps, K::GpsGlitch, 2.0, "m"),
@@ -139,6 +139,19 @@ impl FlightSpec {
             )),
         }
     }
+}
+
+/// A campaign's flights: `fault_free` fault-free ones from seed `seed` on, then `per_case` per
+/// case of [`CASES`], each case's seeds from `seed + 1 000 000 (case + 1)` on.
+pub fn campaign(seed: u64, fault_free: usize, per_case: usize) -> Vec<FlightSpec> {
+    let mut specs: Vec<FlightSpec> = (0..fault_free as u64)
+        .map(|i| FlightSpec::fault_free(seed + i))
+        .collect();
+    for case in 0..CASES.len() {
+        let base = seed + 1_000_000 * (case as u64 + 1);
+        specs.extend((0..per_case as u64).map(|i| FlightSpec::faulty(base + i, case)));
+    }
+    specs
 }
 
 fn draw_wind(rng: &mut StdRng) -> WindSpec {

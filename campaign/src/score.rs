@@ -4,8 +4,8 @@
 
 use std::collections::BTreeMap;
 
-use observer::detection::FaultClass;
 use serde::Serialize;
+use wire::Alarm;
 
 use crate::flights::{CASES, Case, FlightSpec, class_name};
 
@@ -19,7 +19,7 @@ pub struct Raised {
     pub time_s: f64,
     /// The class named.
     #[serde(serialize_with = "class_name")]
-    pub class: FaultClass,
+    pub class: Alarm,
 }
 
 /// What became of one flight.
@@ -150,7 +150,7 @@ pub fn score(outcomes: &[FlightOutcome], alarms: impl Fn(&FlightOutcome) -> &[Ra
     let mut cases: Vec<(Vec<f64>, CaseScore)> = CASES
         .iter()
         .map(|&case| {
-            let named = FaultClass::ALL
+            let named = Alarm::ALL
                 .iter()
                 .map(|c| (c.name(), 0))
                 .chain([("missed", 0)])
@@ -214,7 +214,7 @@ pub fn score(outcomes: &[FlightOutcome], alarms: impl Fn(&FlightOutcome) -> &[Ra
     Scores {
         cases,
         false_alarms: rate(false_total),
-        false_alarms_by_class: FaultClass::ALL
+        false_alarms_by_class: Alarm::ALL
             .iter()
             .map(|c| (c.name(), rate(*false_by_class.get(c.name()).unwrap_or(&0))))
             .collect(),

@@ -2,8 +2,8 @@
 //! delay, whether it named the right class or was false, and each fault no alarm answered (what
 //! the demo prints).
 
-use observer::detection::FaultClass;
 use simulator::scenario::{Fault, FaultKind, Scenario};
+use wire::Alarm;
 
 use crate::flights::CASES;
 
@@ -11,7 +11,7 @@ use crate::flights::CASES;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AlarmInterval {
     /// The class.
-    pub class: FaultClass,
+    pub class: Alarm,
     /// When it rose.
     pub raised_s: f64,
     /// When it cleared (none: it stood at the flight's end).
@@ -31,7 +31,7 @@ impl AlarmLog {
         if alarms == self.standing {
             return;
         }
-        for class in FaultClass::in_bits(self.standing & !alarms) {
+        for class in Alarm::in_bits(self.standing & !alarms) {
             if let Some(open) = self
                 .intervals
                 .iter_mut()
@@ -41,7 +41,7 @@ impl AlarmLog {
                 open.cleared_s = Some(time_s);
             }
         }
-        for class in FaultClass::in_bits(alarms & !self.standing) {
+        for class in Alarm::in_bits(alarms & !self.standing) {
             self.intervals.push(AlarmInterval {
                 class,
                 raised_s: time_s,
@@ -58,7 +58,7 @@ impl AlarmLog {
 }
 
 /// The class a correct alarm names for a fault of `kind` (the campaign's table).
-pub fn expected_class(kind: FaultKind) -> FaultClass {
+pub fn expected_class(kind: FaultKind) -> Alarm {
     CASES
         .iter()
         .find(|c| c.kind == kind)
@@ -162,11 +162,11 @@ mod tests {
             end_s: Some(90.0),
         };
         let mut log = AlarmLog::default();
-        log.add(10.0, FaultClass::Attitude.bit());
+        log.add(10.0, Alarm::Attitude.bit());
         log.add(11.0, 0);
-        log.add(60.25, FaultClass::Gps.bit());
+        log.add(60.25, Alarm::Gps.bit());
         log.add(61.5, 0);
-        log.add(90.1, FaultClass::Gps.bit());
+        log.add(90.1, Alarm::Gps.bit());
         log.add(91.0, 0);
         let scenario = Scenario {
             fault: vec![fault(FaultKind::GpsGlitch)],

@@ -58,50 +58,14 @@
 #define SITL_SHIM_ERR_INTERNAL -5
 
 /**
- * The fault classes an alarm names, as bits of [`Residual::alarms`]. The detector (the observer
- * crate's `detection::FaultClass`) raises at most one at a time.
+ * How many reasons there are (their values run from 0 to one less).
  */
-enum SitlAlarm
-#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
-  : uint32_t
-#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
- {
-  /**
-   * A GPS fault (a glitch: the fix jumps).
-   */
-  SITL_ALARM_GPS = (1 << 0),
-  /**
-   * A barometer fault (a drift).
-   */
-  SITL_ALARM_BARO = (1 << 1),
-  /**
-   * A gyro fault (added noise).
-   */
-  SITL_ALARM_GYRO = (1 << 2),
-  /**
-   * An accelerometer fault (a bias).
-   */
-  SITL_ALARM_ACCEL = (1 << 3),
-  /**
-   * The autopilot's attitude estimate disagrees with the model.
-   */
-  SITL_ALARM_ATTITUDE = (1 << 4),
-  /**
-   * A motor or propeller fault (thrust lost).
-   */
-  SITL_ALARM_ACTUATOR = (1 << 5),
-  /**
-   * The residuals break the model with no sensor's signature.
-   */
-  SITL_ALARM_UNEXPLAINED = (1 << 6),
-};
-#ifndef __cplusplus
-#if __STDC_VERSION__ >= 202311L
-typedef enum SitlAlarm SitlAlarm;
-#else
-typedef uint32_t SitlAlarm;
-#endif // __STDC_VERSION__ >= 202311L
-#endif // __cplusplus
+#define SitlRejectReason_COUNT 9
+
+/**
+ * How many classes there are.
+ */
+#define SitlAlarm_COUNT 7
 
 /**
  * What the service did with a frame.
@@ -137,8 +101,8 @@ typedef uint32_t SitlStatus;
 #endif // __cplusplus
 
 /**
- * Why a frame was refused or forced a re-initialisation; with status [`Status::Ok`], what was
- * unusual about a frame that was taken (only [`RejectReason::FrameGap`]: frames were missed and the
+ * Why a frame was refused or forced a re-initialisation; with status `SITL_STATUS_OK`, what was
+ * unusual about a frame that was taken (only `SITL_REJECT_REASON_FRAME_GAP`: frames were missed and the
  * observer stepped across the longer interval).
  */
 enum SitlRejectReason
@@ -193,7 +157,7 @@ typedef uint32_t SitlRejectReason;
 #endif // __cplusplus
 
 /**
- * The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`. The first five are
+ * The groups of a frame that can hold values, as bits of its `valid`. The first five are
  * the true state (SIM_JSON's `Aircraft`); the rest are what the autopilot reads.
  */
 enum SitlValidity
@@ -255,6 +219,53 @@ typedef uint32_t SitlValidity;
 #endif // __cplusplus
 
 /**
+ * The fault classes an alarm names, as bits of a residual's `alarms` (`SITL_ALARM_*`). The
+ * observer's detector names one of them at a time, by the signatures its module documents
+ * (`observer::detection`).
+ */
+enum SitlAlarm
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * A GPS fault (a glitch: the fix jumps).
+   */
+  SITL_ALARM_GPS = (1 << 0),
+  /**
+   * A barometer fault (a drift).
+   */
+  SITL_ALARM_BARO = (1 << 1),
+  /**
+   * A gyro fault (added noise).
+   */
+  SITL_ALARM_GYRO = (1 << 2),
+  /**
+   * An accelerometer fault (a bias).
+   */
+  SITL_ALARM_ACCEL = (1 << 3),
+  /**
+   * The autopilot's attitude estimate disagrees with the model.
+   */
+  SITL_ALARM_ATTITUDE = (1 << 4),
+  /**
+   * A motor or propeller fault (thrust lost).
+   */
+  SITL_ALARM_ACTUATOR = (1 << 5),
+  /**
+   * The residuals break the model with no sensor's signature.
+   */
+  SITL_ALARM_UNEXPLAINED = (1 << 6),
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum SitlAlarm SitlAlarm;
+#else
+typedef uint32_t SitlAlarm;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * An open shim: the ports of one SITL instance. Opaque to C.
  */
 typedef struct SitlShim SitlShim;
@@ -274,9 +285,9 @@ typedef struct SitlShimOptions {
    */
   uint32_t instance;
   /**
-   * Non-zero: the shim also subscribes to the residuals, for `sitl_shim_poll_residual` and
-   * `sitl_shim_wait_residual`; zero: it only publishes frames (those two calls then return
-   * `SITL_SHIM_ERR_INVALID`).
+   * Non-zero: the shim also subscribes to the residuals and alarm events, for
+   * `sitl_shim_poll_residual`, `sitl_shim_wait_residual` and `sitl_shim_poll_alarm`; zero: it
+   * only publishes frames (those three calls then return `SITL_SHIM_ERR_INVALID`).
    */
   uint32_t wait_for_residuals;
   /**
@@ -323,7 +334,7 @@ typedef struct SitlFrame {
   uint64_t time_us;
   /**
    * Servo outputs, us (`input.servos`); 0 where ArduPilot does not drive a channel.
-   * (32 = [`MAX_CHANNELS`], written out so that the C header carries the number.)
+   * (32: the most SITL sends, with `SERVO_32_ENABLE=1`.)
    */
   uint16_t pwm[32];
   /**
@@ -331,7 +342,7 @@ typedef struct SitlFrame {
    */
   uint32_t pwm_count;
   /**
-   * Which groups below hold values (`VALID_*` bits).
+   * Which groups below hold values: `SITL_VALIDITY_*` bits (`VALID_*` in Rust).
    */
   uint32_t valid;
   /**
@@ -399,7 +410,8 @@ typedef struct SitlFrame {
    */
   double ekf_airspeed_ratio;
   /**
-   * The GPS's fix kind (`AP::gps().status()`, see [`gps_status`]).
+   * The GPS's fix kind, ArduPilot's `AP_GPS::GPS_Status` (`AP::gps().status()`): 0 no GPS,
+   * 1 no fix, 2 a 2D fix, 3 a 3D fix, 4 DGPS, 5 RTK float, 6 RTK fixed.
    */
   uint32_t gps_status;
   /**
@@ -409,7 +421,11 @@ typedef struct SitlFrame {
 } SitlFrame;
 
 /**
- * The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
+ * The residual of one frame. `xhat` holds the 12 states in the order `n e d vn ve vd p q r roll
+ * pitch yaw`; `y` and `r` the 28 output channels in the order `gps_n gps_e gps_d gps_vn gps_ve
+ * gps_vd baro_alt gyro_x gyro_y gyro_z accel_x accel_y accel_z ahrs_roll ahrs_pitch ahrs_yaw`,
+ * then the true state `n e d vn ve vd p q r roll pitch yaw`. Fields are ordered so that
+ * `repr(C)` inserts no padding.
  */
 typedef struct SitlResidual {
   /**
@@ -425,15 +441,15 @@ typedef struct SitlResidual {
    */
   uint64_t time_us;
   /**
-   * A [`Status`] as its `u32` value.
+   * What became of the frame: a `SITL_STATUS_*` value.
    */
   uint32_t status;
   /**
-   * A [`RejectReason`] as its `u32` value.
+   * Why, when it was refused or restarted the observer: a `SITL_REJECT_REASON_*` value.
    */
   uint32_t reason;
   /**
-   * Fault alarms standing after this frame, one [`Alarm`] bit per class (0: none).
+   * Fault alarms standing after this frame, one `SITL_ALARM_*` bit per class (0: none).
    */
   uint64_t alarms;
   /**
@@ -441,11 +457,11 @@ typedef struct SitlResidual {
    */
   uint64_t compute_ns;
   /**
-   * Observer state estimate `xe + xhat`, state order, yaw wrapped to [-pi, pi).
+   * Observer state estimate `xe + xhat`, yaw wrapped to [-pi, pi).
    */
   double xhat[12];
   /**
-   * Measurement y per output channel ([`OUTPUTS`] order; NaN where a channel is not measured).
+   * Measurement y per output channel (NaN where a channel is not measured).
    */
   double y[28];
   /**
@@ -454,14 +470,50 @@ typedef struct SitlResidual {
    */
   double r[28];
   /**
-   * The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
+   * The link whose publish this answers (the link the shim stamped on the frame; 0 offline).
    */
   uint64_t link;
   /**
-   * Which of that link's publishes it answers ([`FrameStamp::sequence`](crate::FrameStamp)).
+   * Which of that link's publishes it answers (its sequence number, as the shim stamped it).
    */
   uint64_t sequence;
 } SitlResidual;
+
+/**
+ * A raise or a clear of an alarm, published on the instance's alarm service
+ * (`sitl/N/alarms`; `sitl_shim_poll_alarm` in C) in the frame where it is decided, so
+ * that a dashboard need not scan every residual.
+ */
+typedef struct SitlAlarmEvent {
+  /**
+   * SITL instance.
+   */
+  uint32_t instance;
+  /**
+   * The `frame_count` of the frame whose residual decided it.
+   */
+  uint32_t frame_count;
+  /**
+   * That frame's physics time, us.
+   */
+  uint64_t time_us;
+  /**
+   * The class, as its `SITL_ALARM_*` bit.
+   */
+  uint64_t alarm;
+  /**
+   * 1: raised; 0: cleared.
+   */
+  uint32_t raised;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+  /**
+   * The alarms standing after it (the residual's `alarms`).
+   */
+  uint64_t alarms;
+} SitlAlarmEvent;
 
 /**
  * Counters of a shim, for the host's diagnostics. Set `size` (the header's
@@ -499,47 +551,6 @@ typedef struct SitlShimStats {
   uint64_t foreign;
 } SitlShimStats;
 
-/**
- * A raise or a clear of an alarm, published on the instance's alarm service
- * ([`ServiceNames::alarms`](crate::services::ServiceNames)) in the frame where it is decided, so
- * that a dashboard need not scan every residual.
- */
-typedef struct SitlAlarmEvent {
-  /**
-   * SITL instance.
-   */
-  uint32_t instance;
-  /**
-   * The `frame_count` of the frame whose residual decided it.
-   */
-  uint32_t frame_count;
-  /**
-   * That frame's physics time, us.
-   */
-  uint64_t time_us;
-  /**
-   * The class, as its [`Alarm`] bit.
-   */
-  uint64_t alarm;
-  /**
-   * 1: raised; 0: cleared.
-   */
-  uint32_t raised;
-  /**
-   * Zero.
-   */
-  uint32_t reserved;
-  /**
-   * The alarms standing after it (the residual's `alarms`).
-   */
-  uint64_t alarms;
-} SitlAlarmEvent;
-
-/**
- * Every class, in bit order.
- */
-#define SitlAlarm_ALL { SitlAlarm_Gps, SitlAlarm_Baro, SitlAlarm_Gyro, SitlAlarm_Accel, SitlAlarm_Attitude, SitlAlarm_Actuator, SitlAlarm_Unexplained, }
-
 #ifdef __cplusplus
 extern "C" {
 #endif // __cplusplus
@@ -547,7 +558,7 @@ extern "C" {
 /**
  * Opens the shim for one SITL instance and stores it in `*out`. Returns `SITL_SHIM_OK` or an
  * error code (`*out` is then null). Reads `options->size` bytes of the options (see
- * [`SitlShimOptions`]).
+ * SitlShimOptions).
  *
  * # Safety
  * `options` and `out` must be null or valid, `options` for `options->size` bytes;
@@ -574,6 +585,17 @@ int32_t sitl_shim_publish(struct SitlShim *shim, const struct SitlFrame *frame);
 int32_t sitl_shim_poll_residual(struct SitlShim *shim, struct SitlResidual *out);
 
 /**
+ * Copies the oldest alarm event not yet taken (a raise or a clear of one of the observer's
+ * alarms, in the frame it was decided) into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA` when
+ * there is none. Never blocks. Events come in order; a shim that takes none for 64 events loses
+ * the oldest. Needs `wait_for_residuals` (`SITL_SHIM_ERR_INVALID` otherwise).
+ *
+ * # Safety
+ * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+ */
+int32_t sitl_shim_poll_alarm(struct SitlShim *shim, struct SitlAlarmEvent *out);
+
+/**
  * Waits at most `timeout_us` (0: the open timeout) for the answer to the latest publish and copies
  * it into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`. The answer is matched by the publish's
  * link and sequence (echoed in the residual), not by `frame_count`, so a resent or restarted
@@ -589,7 +611,7 @@ int32_t sitl_shim_wait_residual(struct SitlShim *shim,
                                 struct SitlResidual *out);
 
 /**
- * Copies the shim's counters into `*out`, its first `out->size` bytes (see [`SitlShimStats`]).
+ * Copies the shim's counters into `*out`, its first `out->size` bytes (see SitlShimStats).
  *
  * # Safety
  * `shim` must be null or from `sitl_shim_open`; `out` must be null or valid for `out->size`

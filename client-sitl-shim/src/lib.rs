@@ -2,7 +2,7 @@
 //!
 //! `sitl_shim_open` connects to the services of one SITL instance; `sitl_shim_publish` sends a
 //! frame zero-copy; `sitl_shim_poll_residual` and `sitl_shim_wait_residual` read the observer's
-//! answer back. Every call checks its pointers, returns a `SITL_SHIM_*` code, never unwinds into
+//! answer back, and `sitl_shim_poll_alarm` each raise and clear of its alarms. Every call checks its pointers, returns a `SITL_SHIM_*` code, never unwinds into
 //! C or C++, and never blocks longer than its timeout. The observer service may be absent, die or
 //! restart at any time: iceoryx2 connects publishers and subscribers as they come and go, frames
 //! published while no service listens are counted, and nothing is queued without bound (each
@@ -10,6 +10,10 @@
 //!
 //! The error text of the last failed call on a thread is kept by `sitl_shim_last_error`, as
 //! `dlerror` does.
+//!
+//! [`link`] is the same API for Rust callers (the built-in simulator's SITL side, the tests).
+
+pub mod link;
 
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char};
@@ -23,7 +27,9 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
 use wire::rendezvous::{Rendezvous, Sleeper};
 use wire::services::ServiceNames;
-use wire::{Frame, FrameStamp, Residual, Transport, TransportError};
+use wire::{
+    AlarmEvent, Alarms, Frame, FrameStamp, Frames, Residual, Residuals, Transport, TransportError,
+};
 
 /// The call succeeded.
 pub const SITL_SHIM_OK: i32 = 0;
@@ -56,9 +62,9 @@ pub struct SitlShimOptions {
     pub size: u32,
     /// SITL instance (`-I N`): selects the services `sitl/N/...`.
     pub instance: u32,
-    /// Non-zero: the shim also subscribes to the residuals, for `sitl_shim_poll_residual` and
-    /// `sitl_shim_wait_residual`; zero: it only publishes frames (those two calls then return
-    /// `SITL_SHIM_ERR_INVALID`).
+    /// Non-zero: the shim also subscribes to the residuals and alarm events, for
+    /// `sitl_shim_poll_residual`, `sitl_shim_wait_residual` and `sitl_shim_poll_alarm`; zero: it
+    /// only publishes frames (those three calls then return `SITL_SHIM_ERR_INVALID`).
     pub wait_for_residuals: u32,
     /// Zero.
     pub reserved: u32,
@@ -167,10 +173,11 @@ pub struct SitlShim {
     stats: SitlShimStats,
 }
 
-/// The ports that read residuals back.
+/// The ports that read residuals and alarm events back.
 struct Answers {
     residuals: Subscriber<ipc::Service, Residual, ()>,
     ready: Listener<ipc::Service>,
+    alarms: Subscriber<ipc::Service, AlarmEvent, ()>,
 }
 
 thread_local! {
@@ -219,6 +226,8 @@ unsafe fn read_sized<T: Copy>(
     first_size: usize,
     defaults: T,
 ) -> Result<T, (i32, String)> {
+    // SAFETY: the caller promises at least the leading u32 readable (the contract above);
+    // unaligned, since C may place it anywhere
     let size = unsafe { ptr.cast::<u32>().read_unaligned() } as usize;
     let ours = std::mem::size_of::<T>();
     if size < first_size {
@@ -229,6 +238,8 @@ unsafe fn read_sized<T: Copy>(
             ),
         ));
     }
+    // SAFETY: the caller promises `size` readable bytes at `ptr`; bytes have no alignment and
+    // every value is valid
     let bytes = unsafe { std::slice::from_raw_parts(ptr.cast::<u8>(), size) };
     if bytes[size.min(ours)..].iter().any(|&b| b != 0) {
         return Err((
@@ -239,6 +250,9 @@ unsafe fn read_sized<T: Copy>(
         ));
     }
     let mut value = defaults;
+    // SAFETY: at most `size_of::<T>()` bytes into a `T` of our own (a plain repr(C) struct of
+    // integers and a pointer, for which any bytes the caller's struct held are a value), from a
+    // slice that does not overlap it
     unsafe {
         std::ptr::copy_nonoverlapping(
             bytes.as_ptr(),
@@ -254,6 +268,7 @@ impl SitlShim {
         let prefix = if options.prefix.is_null() {
             None
         } else {
+            // SAFETY: a non-null prefix is NUL-terminated and readable (sitl_shim_open's contract)
             let text = unsafe { CStr::from_ptr(options.prefix) };
             Some(
                 text.to_str()
@@ -269,10 +284,13 @@ impl SitlShim {
         let answers = if options.wait_for_residuals != 0 {
             Some(Answers {
                 residuals: transport
-                    .residual_subscriber(options.instance)
+                    .subscriber(Residuals, options.instance)
                     .map_err(transport_error)?,
                 ready: transport
                     .listener(&names.residuals_ready)
+                    .map_err(transport_error)?,
+                alarms: transport
+                    .subscriber(Alarms, options.instance)
                     .map_err(transport_error)?,
             })
         } else {
@@ -280,7 +298,7 @@ impl SitlShim {
         };
         Ok(SitlShim {
             frames: transport
-                .frame_publisher(options.instance)
+                .publisher(Frames, options.instance)
                 .map_err(transport_error)?,
             frames_ready: transport
                 .notifier(&names.frames_ready)
@@ -336,7 +354,8 @@ impl SitlShim {
         answers.as_ref().ok_or_else(|| {
             (
                 SITL_SHIM_ERR_INVALID,
-                "the shim was opened without wait_for_residuals: it reads no residuals".to_owned(),
+                "the shim was opened without wait_for_residuals: it reads no residuals or alarms"
+                    .to_owned(),
             )
         })
     }
@@ -382,6 +401,23 @@ impl SitlShim {
         }
     }
 
+    /// The oldest alarm event not yet taken, from this instance's service.
+    fn poll_alarm(&mut self, out: &mut AlarmEvent) -> Result<i32, (i32, String)> {
+        let alarms = &Self::answers(&self.answers)?.alarms;
+        match alarms.receive().map_err(|e| {
+            (
+                SITL_SHIM_ERR_TRANSPORT,
+                format!("cannot receive alarm events: {e:?}"),
+            )
+        })? {
+            Some(sample) => {
+                *out = *sample;
+                Ok(SITL_SHIM_OK)
+            }
+            None => Ok(SITL_SHIM_NO_DATA),
+        }
+    }
+
     fn wait(
         &mut self,
         frame_count: u32,
@@ -416,7 +452,7 @@ impl SitlShim {
             start + self.spin.min(timeout)
         };
         // yield while spinning only to a service that needs this core
-        let here = u32::try_from(unsafe { libc::sched_getcpu() }).ok();
+        let here = wire::sys::current_cpu();
         let yielding = self
             .rendezvous
             .service_cpu()
@@ -461,7 +497,7 @@ impl SitlShim {
 
 /// Opens the shim for one SITL instance and stores it in `*out`. Returns `SITL_SHIM_OK` or an
 /// error code (`*out` is then null). Reads `options->size` bytes of the options (see
-/// [`SitlShimOptions`]).
+/// SitlShimOptions).
 ///
 /// # Safety
 /// `options` and `out` must be null or valid, `options` for `options->size` bytes;
@@ -478,8 +514,10 @@ pub unsafe extern "C" fn sitl_shim_open(
                 "sitl_shim_open: options and out must not be null".to_owned(),
             ));
         }
+        // SAFETY: `out` is not null, and valid for a write (the contract above)
         unsafe { *out = std::ptr::null_mut() };
         set_log_level(LogLevel::Error);
+        // SAFETY: `options` is not null, and valid for its `size` bytes (the contract above)
         let options = unsafe {
             read_sized(
                 "sitl_shim_options",
@@ -489,6 +527,7 @@ pub unsafe extern "C" fn sitl_shim_open(
             )
         }?;
         let shim = SitlShim::open(&options)?;
+        // SAFETY: as above; the box is the caller's until sitl_shim_close takes it back
         unsafe { *out = Box::into_raw(Box::new(shim)) };
         Ok(SITL_SHIM_OK)
     })
@@ -501,6 +540,8 @@ pub unsafe extern "C" fn sitl_shim_open(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_publish(shim: *mut SitlShim, frame: *const Frame) -> i32 {
     guarded(|| {
+        // SAFETY: the caller passes null or a live shim from sitl_shim_open and null or a valid
+        // frame, neither aliased during the call (the contract above)
         let (Some(shim), Some(frame)) = (unsafe { shim.as_mut() }, unsafe { frame.as_ref() })
         else {
             return Err((
@@ -521,6 +562,8 @@ pub unsafe extern "C" fn sitl_shim_publish(shim: *mut SitlShim, frame: *const Fr
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_poll_residual(shim: *mut SitlShim, out: *mut Residual) -> i32 {
     guarded(|| {
+        // SAFETY: the caller passes null or a live shim from sitl_shim_open and null or a valid
+        // residual, neither aliased during the call (the contract above)
         let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
             return Err((
                 SITL_SHIM_ERR_NULL,
@@ -528,6 +571,28 @@ pub unsafe extern "C" fn sitl_shim_poll_residual(shim: *mut SitlShim, out: *mut 
             ));
         };
         shim.poll(out)
+    })
+}
+
+/// Copies the oldest alarm event not yet taken (a raise or a clear of one of the observer's
+/// alarms, in the frame it was decided) into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA` when
+/// there is none. Never blocks. Events come in order; a shim that takes none for 64 events loses
+/// the oldest. Needs `wait_for_residuals` (`SITL_SHIM_ERR_INVALID` otherwise).
+///
+/// # Safety
+/// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_poll_alarm(shim: *mut SitlShim, out: *mut AlarmEvent) -> i32 {
+    guarded(|| {
+        // SAFETY: the caller passes null or a live shim from sitl_shim_open and null or a valid
+        // event, neither aliased during the call (the contract above)
+        let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_poll_alarm: shim and out must not be null".to_owned(),
+            ));
+        };
+        shim.poll_alarm(out)
     })
 }
 
@@ -547,6 +612,8 @@ pub unsafe extern "C" fn sitl_shim_wait_residual(
     out: *mut Residual,
 ) -> i32 {
     guarded(|| {
+        // SAFETY: the caller passes null or a live shim from sitl_shim_open and null or a valid
+        // residual, neither aliased during the call (the contract above)
         let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
             return Err((
                 SITL_SHIM_ERR_NULL,
@@ -562,7 +629,7 @@ pub unsafe extern "C" fn sitl_shim_wait_residual(
     })
 }
 
-/// Copies the shim's counters into `*out`, its first `out->size` bytes (see [`SitlShimStats`]).
+/// Copies the shim's counters into `*out`, its first `out->size` bytes (see SitlShimStats).
 ///
 /// # Safety
 /// `shim` must be null or from `sitl_shim_open`; `out` must be null or valid for `out->size`
@@ -570,12 +637,14 @@ pub unsafe extern "C" fn sitl_shim_wait_residual(
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlShimStats) -> i32 {
     guarded(|| {
+        // SAFETY: the caller passes null or a live shim from sitl_shim_open (the contract above)
         let (Some(shim), false) = (unsafe { shim.as_ref() }, out.is_null()) else {
             return Err((
                 SITL_SHIM_ERR_NULL,
                 "sitl_shim_stats: shim and out must not be null".to_owned(),
             ));
         };
+        // SAFETY: `out` is not null and valid for its leading `size` field (the contract above)
         let size = unsafe { out.cast::<u32>().read_unaligned() } as usize;
         if size < SitlShimStats::FIRST_SIZE {
             return Err((
@@ -588,6 +657,8 @@ pub unsafe extern "C" fn sitl_shim_stats(shim: *const SitlShim, out: *mut SitlSh
         let bytes = size.min(std::mem::size_of::<SitlShimStats>());
         let mut stats = shim.stats;
         stats.size = size as u32;
+        // SAFETY: at most the caller's `size` bytes, which it promises writable, from our own
+        // value, which does not overlap them
         unsafe {
             std::ptr::copy_nonoverlapping(
                 (&stats as *const SitlShimStats).cast::<u8>(),
@@ -613,6 +684,8 @@ pub extern "C" fn sitl_shim_last_error() -> *const c_char {
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_close(shim: *mut SitlShim) {
     if !shim.is_null() {
+        // SAFETY: a non-null shim is the box sitl_shim_open made, not used after this call (the
+        // contract above)
         let _ = catch_unwind(AssertUnwindSafe(|| drop(unsafe { Box::from_raw(shim) })));
     }
 }

@@ -7,9 +7,9 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use observer::detection::FaultClass;
+use observer::output::N_OUTPUTS;
 use serde::Serialize;
-use wire::{AlarmEvent, Residual, Status, Transport};
+use wire::{AlarmEvent, RejectReason, Residual, Residuals, Status, Transport};
 
 use crate::DashboardError;
 use crate::buckets::{Bucket, Buckets};
@@ -66,10 +66,11 @@ pub struct AlarmRecord {
 
 /// What one tick shows: the bucket of residuals it closed (if any) and the state at its end.
 #[derive(Debug, Clone)]
-pub struct Tick<const N: usize> {
+pub struct Tick {
     /// The residuals gathered since the previous tick.
-    pub bucket: Option<Bucket<N>>,
-    /// The bucket follows a restarted simulation (time went back): earlier data is another run.
+    pub bucket: Option<Bucket<N_OUTPUTS>>,
+    /// The bucket follows a restarted run (the service said so: a new observer, or SITL's
+    /// restart or physics reset): earlier data is another run.
     pub restart: bool,
     /// The last residual received, if any.
     pub latest: Option<Residual>,
@@ -88,19 +89,19 @@ pub struct Tick<const N: usize> {
 }
 
 /// Where the feed hands what it receives.
-pub trait Outputs<const N: usize> {
+pub trait Outputs {
     /// Each residual, in order.
     fn residual(&mut self, residual: &Residual);
     /// Each alarm event, in order.
     fn event(&mut self, event: &AlarmEvent);
     /// Each tick.
-    fn tick(&mut self, tick: &Tick<N>);
+    fn tick(&mut self, tick: &Tick);
 }
 
 /// The state the feed keeps between residuals.
 pub struct Feed {
     layout: Layout,
-    buckets: Buckets<28>,
+    buckets: Buckets<N_OUTPUTS>,
     counts: Counts,
     alarms: u64,
     last_frame: Option<u32>,
@@ -140,7 +141,7 @@ impl Feed {
     }
 
     /// Takes one residual.
-    pub fn residual(&mut self, r: &Residual) -> Option<Tick<28>> {
+    pub fn residual(&mut self, r: &Residual) -> Option<Tick> {
         let c = &mut self.counts;
         c.frames += 1;
         match r.status() {
@@ -158,9 +159,8 @@ impl Feed {
             self.compute.pop_front();
         }
         self.compute.push_back(r.compute_ns);
-        // a restarted run (time went back): the old run's bucket is sent on its own
-        let went_back = self.latest.is_some_and(|l| r.time_us < l.time_us);
-        let before = if went_back {
+        // a restarted run: the old run's bucket is sent on its own
+        let before = if self.latest.is_some() && starts_a_run(r) {
             let bucket = self.buckets.take();
             let tick = bucket.map(|b| self.tick_of(Some(b), Instant::now()));
             self.restart = true;
@@ -181,7 +181,7 @@ impl Feed {
     }
 
     /// Closes the tick at `now`.
-    pub fn tick(&mut self, now: Instant) -> Tick<28> {
+    pub fn tick(&mut self, now: Instant) -> Tick {
         let bucket = self.buckets.take();
         self.tick_of(bucket, now)
     }
@@ -197,7 +197,7 @@ impl Feed {
         (self.publishers, self.asked) = (count, Some(now));
     }
 
-    fn tick_of(&mut self, bucket: Option<Bucket<28>>, now: Instant) -> Tick<28> {
+    fn tick_of(&mut self, bucket: Option<Bucket<N_OUTPUTS>>, now: Instant) -> Tick {
         let silent = now - self.heard.unwrap_or(self.started);
         let liveness = match (self.heard, silent < SILENCE, self.publishers) {
             (Some(_), true, _) => Liveness::Live,
@@ -235,7 +235,7 @@ impl Feed {
 }
 
 /// Runs the feed of `feed`'s instance until `stop` says so, ticking every `tick`.
-pub fn run<O: Outputs<28>>(
+pub fn run<O: Outputs>(
     transport: &Transport,
     mut feed: Feed,
     tick: Duration,
@@ -243,8 +243,8 @@ pub fn run<O: Outputs<28>>(
     stop: &dyn Fn() -> bool,
 ) -> Result<Counts, DashboardError> {
     let instance = feed.layout().instance;
-    let residuals = transport.residual_subscriber(instance)?;
-    let alarms = transport.alarm_subscriber(instance)?;
+    let residuals = transport.subscriber(Residuals, instance)?;
+    let alarms = transport.subscriber(wire::Alarms, instance)?;
     let mut next = Instant::now() + tick;
     while !stop() {
         while let Some(sample) = residuals
@@ -266,7 +266,7 @@ pub fn run<O: Outputs<28>>(
         let now = Instant::now();
         if feed.should_ask(now) {
             transport.clean_up_dead_peers();
-            feed.publishers(transport.residual_publishers(instance)?, now);
+            feed.publishers(transport.publishers(Residuals, instance)?, now);
         }
         if now >= next {
             next = (next + tick).max(now);
@@ -277,9 +277,18 @@ pub fn run<O: Outputs<28>>(
     Ok(feed.counts)
 }
 
-/// The class names of `alarms`' bits.
-pub fn class_names(alarms: u64) -> Vec<&'static str> {
-    FaultClass::in_bits(alarms).map(FaultClass::name).collect()
+/// Whether the service says this residual starts a new run: the first frame its observer took
+/// (a new service), or one that restarted it after SITL's restart or physics reset (a gap
+/// forward in time restarts the observer, but not the run).
+fn starts_a_run(r: &Residual) -> bool {
+    match r.status() {
+        Some(Status::Initialising) => true,
+        Some(Status::Reinitialised) => matches!(
+            r.reason(),
+            Some(RejectReason::FrameCountDecreased | RejectReason::TimeBackwards)
+        ),
+        _ => false,
+    }
 }
 
 #[cfg(test)]
@@ -333,11 +342,22 @@ mod tests {
         assert_eq!(feed.tick(later).liveness, Liveness::ServiceGone);
         // a new run: the old run's bucket goes on its own, the next tick says restart
         feed.residual(&residual(10, 10 * 833));
-        let before = feed.residual(&residual(1, 833)).expect("time went back");
+        let mut first = residual(1, 833);
+        first.status = Status::Initialising as u32;
+        let before = feed.residual(&first).expect("a new run");
         assert_eq!(before.bucket.unwrap().first_us, 10 * 833);
         assert!(!before.restart);
         let after = feed.tick(Instant::now());
         assert!(after.restart && after.bucket.unwrap().first_us == 833);
         assert_eq!(after.liveness, Liveness::Live);
+        // the service says which re-initialisations start a run: SITL's restart does, a gap in
+        // time does not (the plot goes on)
+        let mut gap = residual(3, 90_000);
+        (gap.status, gap.reason) = (Status::Reinitialised as u32, RejectReason::FrameGap as u32);
+        assert!(feed.residual(&gap).is_none());
+        let mut restarted = residual(1, 833);
+        restarted.status = Status::Reinitialised as u32;
+        restarted.reason = RejectReason::FrameCountDecreased as u32;
+        assert!(feed.residual(&restarted).is_some());
     }
 }

@@ -16,7 +16,7 @@ use foxglove::{
     Schema, WebSocketServerHandle,
 };
 use observer::output::Output;
-use observer::state::Channel;
+use observer::state::State;
 use serde_json::json;
 use std::fmt::Write as _;
 use wire::{AlarmEvent, Residual};
@@ -66,7 +66,7 @@ impl Foxglove {
         let context = Context::new();
         let base = format!("/sitl/{}", layout.instance);
         let measured: Vec<&str> = layout.channels.iter().map(|c| c.name).collect();
-        let states = Channel::ALL.map(Channel::name);
+        let states = State::ALL.map(State::name);
         let ids = ["instance", "frame"];
         let channel = |topic: &str, schema: Schema| {
             context
@@ -77,10 +77,7 @@ impl Foxglove {
                 .map_err(|e| DashboardError::Foxglove(e.to_string()))
         };
         let status_fields = ["time_s", "compute_us"];
-        let classes: Vec<&str> = observer::detection::FaultClass::ALL
-            .iter()
-            .map(|c| c.name())
-            .collect();
+        let classes: Vec<&str> = wire::Alarm::ALL.iter().map(|c| c.name()).collect();
         let integer_fields: Vec<&str> = ["instance", "frame", "status", "reason", "alarms"]
             .into_iter()
             .chain(classes.iter().copied())
@@ -174,7 +171,7 @@ impl Foxglove {
         }
         if self.estimate.has_sinks() {
             head(&mut self.text, r);
-            let states = Channel::ALL.map(Channel::name);
+            let states = State::ALL.map(State::name);
             fields(&mut self.text, states.iter().copied().zip(r.xhat));
             self.text.push('}');
             self.estimate.log_with_meta(self.text.as_bytes(), meta);
@@ -189,7 +186,7 @@ impl Foxglove {
                 r.alarms,
                 r.compute_ns as f64 * 1e-3
             );
-            for class in observer::detection::FaultClass::ALL {
+            for class in wire::Alarm::ALL {
                 let on = u8::from(r.alarms & class.bit() != 0);
                 let _ = write!(self.text, ",\"{class}\":{on}");
             }

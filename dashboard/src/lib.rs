@@ -9,6 +9,7 @@
 //! - [`web`]: the live page and its WebSocket, for many viewers at once;
 //! - [`foxglove`]: the Foxglove WebSocket protocol and MCAP recording, every frame;
 //! - [`plotjuggler`]: JSON datagrams for PlotJuggler's UDP server;
+//! - [`terminal`]: the feed as terminal lines (`sitl-observer watch`);
 //! - [`layout`]: the channels shown, their panels and alarm bands.
 
 pub mod buckets;
@@ -17,6 +18,7 @@ pub mod foxglove;
 mod json;
 pub mod layout;
 pub mod plotjuggler;
+pub mod terminal;
 pub mod web;
 
 use std::net::SocketAddr;
@@ -117,7 +119,7 @@ struct Sinks {
     plotjuggler: Option<plotjuggler::Sender>,
 }
 
-impl Outputs<28> for Sinks {
+impl Outputs for Sinks {
     fn residual(&mut self, residual: &Residual) {
         if let Some(f) = &mut self.foxglove {
             f.residual(residual);
@@ -133,7 +135,7 @@ impl Outputs<28> for Sinks {
         }
     }
 
-    fn tick(&mut self, tick: &Tick<28>) {
+    fn tick(&mut self, tick: &Tick) {
         self.hub.tick(tick);
     }
 }

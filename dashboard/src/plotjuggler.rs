@@ -9,10 +9,9 @@ use std::fmt::Write as _;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
 
-use observer::detection::FaultClass;
 use observer::output::Output;
-use observer::state::Channel;
-use wire::Residual;
+use observer::state::State;
+use wire::{Alarm, Residual};
 
 use crate::json::object;
 
@@ -33,12 +32,12 @@ pub fn datagram(residual: &Residual, out: &mut String) -> bool {
         r.status,
         r.reason
     );
-    for (k, class) in FaultClass::ALL.iter().enumerate() {
+    for (k, class) in Alarm::ALL.iter().enumerate() {
         let on = u8::from(r.alarms & class.bit() != 0);
         let _ = write!(out, "{}\"{class}\":{on}", if k > 0 { "," } else { "" });
     }
     out.push('}');
-    let names = Channel::ALL.map(Channel::name);
+    let names = State::ALL.map(State::name);
     object(out, "xhat", names.iter().copied().zip(r.xhat));
     let outputs = Output::ALL.map(Output::name);
     object(out, "y", outputs.iter().copied().zip(r.y));
@@ -155,9 +154,9 @@ mod tests {
     #[test]
     fn a_residual_of_every_channel_is_refused_rather_than_cut() {
         let mut r = Residual::pending(0, 1, 1);
-        r.y = [-1.234_567_890_123_456_7e-300; 28];
-        r.r = [-1.234_567_890_123_456_7e-300; 28];
-        r.xhat = [-1.234_567_890_123_456_7e-300; 12];
+        r.y = [-1.234_567_890_123_456_7e-300; wire::residual::OUTPUTS];
+        r.r = [-1.234_567_890_123_456_7e-300; wire::residual::OUTPUTS];
+        r.xhat = [-1.234_567_890_123_456_7e-300; wire::residual::STATES];
         let mut out = String::from("stale");
         assert!(!datagram(&r, &mut out));
         assert!(out.is_empty());

@@ -22,8 +22,9 @@ use tokio_tungstenite::WebSocketStream;
 use tokio_tungstenite::tungstenite::handshake::derive_accept_key;
 use tokio_tungstenite::tungstenite::protocol::{Role, WebSocketConfig};
 use tokio_tungstenite::tungstenite::{Message, Utf8Bytes};
+use wire::Alarm;
 
-use crate::feed::{AlarmRecord, Tick, class_names};
+use crate::feed::{AlarmRecord, Tick};
 use crate::layout::{ChannelView, Layout, PANELS};
 
 /// Ticks a viewer may fall behind before it skips (about 4 s at 30 a second).
@@ -162,7 +163,7 @@ impl Hub {
     }
 
     /// Serialises `tick` once, keeps it in the history and queues it for every viewer.
-    pub fn tick(&self, tick: &Tick<28>) {
+    pub fn tick(&self, tick: &Tick) {
         let mut state = self.state.lock().expect("no panic holds the hub");
         for e in &tick.events {
             let class = class_of(e.alarm);
@@ -209,8 +210,8 @@ impl Hub {
             lo: pick(|s| s.min),
             hi: pick(|s| s.max),
             last: pick(|s| s.last),
-            alarms: class_names(tick.alarms),
-            standing: tick.latest.map_or(Vec::new(), |r| class_names(r.alarms)),
+            alarms: names(tick.alarms),
+            standing: tick.latest.map_or(Vec::new(), |r| names(r.alarms)),
             frame: tick.latest.map(|r| r.frame_count),
             status: tick.latest.map(|r| r.status_text()),
             counts: tick.counts,
@@ -255,9 +256,14 @@ impl Hub {
     }
 }
 
+/// The class names of `alarms`' bits.
+fn names(alarms: u64) -> Vec<&'static str> {
+    Alarm::in_bits(alarms).map(Alarm::name).collect()
+}
+
 /// The class an event's bit names.
 fn class_of(alarm: u64) -> &'static str {
-    class_names(alarm).first().copied().unwrap_or("unknown")
+    Alarm::in_bits(alarm).next().map_or("unknown", Alarm::name)
 }
 
 /// Binds the page's server to `addr`; returns the bound address and the task that serves.

@@ -7,19 +7,20 @@
 //! figures render on a bare machine. Long runs are drawn as their envelope, the minimum and
 //! maximum of each pixel column, so that a one-frame spike is never lost.
 //!
-//! - [`recording`]: reads `residuals.csv` into traces;
-//! - [`render`]: draws a [`Figure`].
+//! A run's traces are read by the `recording` crate (its `residuals.csv`, and the true windows of
+//! its faults from `scenario.toml`); [`figures`] lays them out and [`render`] draws them;
+//! [`write_run`] does both for a run's directory.
 
-pub mod recording;
 pub mod render;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use observer::output::{Output, Quantity};
+use recording::residuals_csv::Recording;
+use recording::{RecordingError, RunDir};
 
+pub use recording::Interval;
 pub use render::{Format, render};
-
-use crate::recording::Recording;
 
 /// Why a figure could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -34,22 +35,9 @@ pub enum FigureError {
         /// What the system said.
         reason: std::io::Error,
     },
-    /// A line of `residuals.csv` is malformed.
-    #[error("{}:{line}: {reason}", path.display())]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// The line, from 1.
-        line: usize,
-        /// What is wrong.
-        reason: String,
-    },
-    /// The recording holds no frame that was taken.
-    #[error("{} holds no frame the observer took: nothing to plot", path.display())]
-    Empty {
-        /// The file.
-        path: PathBuf,
-    },
+    /// The run's files cannot be read.
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
     /// Drawing failed.
     #[error("cannot draw {}: {reason}", path.display())]
     Draw {
@@ -74,17 +62,6 @@ pub struct Trace {
     pub residual: Vec<f64>,
     /// The alarm band of its residual, if the detector is calibrated.
     pub band: Option<[f64; 2]>,
-}
-
-/// A shaded interval of time, s.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Interval {
-    /// What it is (`gps glitch`, `alarm gps`).
-    pub label: String,
-    /// Start, s.
-    pub start: f64,
-    /// End, s.
-    pub end: f64,
 }
 
 /// One figure: a row per channel, measurement and estimate on the left, residual on the right.
@@ -135,5 +112,26 @@ pub fn figures(
                 alarms: recording.alarms.clone(),
             })
         })
+        .collect()
+}
+
+/// Writes the figures of the run in `run` into `out` (created if need be), each channel's alarm
+/// band from `band`, its faults' true windows shaded; returns the files' paths.
+pub fn write_run(
+    run: &RunDir,
+    out: &Path,
+    format: Format,
+    band: impl Fn(Output) -> Option<[f64; 2]>,
+) -> Result<Vec<PathBuf>, FigureError> {
+    let recording = run.residuals()?;
+    let faults = run.fault_windows(recording.time_s.last().copied().unwrap_or(0.0))?;
+    std::fs::create_dir_all(out).map_err(|reason| FigureError::Io {
+        what: "create",
+        path: out.to_owned(),
+        reason,
+    })?;
+    figures(&recording, band, &faults)
+        .iter()
+        .map(|f| render(f, out, format))
         .collect()
 }

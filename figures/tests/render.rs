@@ -1,10 +1,10 @@
 //! The figures as a reader sees them: a PNG of the expected size, where the residual's trace,
 //! its alarm band and the shaded fault window sit where the data puts them.
 
-use figures::recording::{Channel, Recording};
 use figures::render::{BAND, ESTIMATE, FAULT, MEASUREMENT, RESIDUAL, ROW, TITLE, WIDTH};
 use figures::{Format, Interval, figures, render};
 use observer::output::Output;
+use recording::residuals_csv::{Channel, Recording};
 
 /// 10 s at 100 Hz: gps_n reads a sine; its residual is 0 but for a step to 1 from 6 s to 8 s.
 fn recording() -> Recording {

@@ -20,7 +20,7 @@ use crate::output::{
 };
 use crate::params::Params;
 use crate::place::{PlaceError, PlaceOptions, Placement, place_with};
-use crate::state::{Channel, N_INPUTS, N_STATES};
+use crate::state::{N_INPUTS, N_STATES, State};
 
 /// The gain H padded to every output channel (zero columns for the channels not measured).
 pub type OutputGain = nalgebra::SMatrix<f64, N_STATES, N_OUTPUTS>;
@@ -37,7 +37,7 @@ pub enum DesignError {
         /// The measured channels.
         measured: Vec<Output>,
         /// The states they cannot see.
-        unseen: Vec<Channel>,
+        unseen: Vec<State>,
     },
     /// The poles cannot be placed.
     #[error("observer poles cannot be placed: {0}")]
@@ -62,7 +62,7 @@ fn names<T: std::fmt::Display>(items: &[T]) -> String {
 
 /// The message of [`DesignError::NotObservable`]: what cannot be seen, and which channels would
 /// see each of those states directly.
-fn not_observable(measured: &[Output], unseen: &[Channel]) -> String {
+fn not_observable(measured: &[Output], unseen: &[State]) -> String {
     let (c, _) = linearise_outputs_at_hover(&Params::default(), 0.0);
     let hints: Vec<String> = unseen
         .iter()
@@ -133,7 +133,7 @@ impl Design {
         let tol = sigma.max().max(f64::MIN_POSITIVE) * 1e-10 * p.max(N_STATES) as f64;
         let rank = sigma.iter().filter(|&&s| s > tol).count();
         let unseen = if rank == 0 {
-            Channel::ALL.to_vec()
+            State::ALL.to_vec()
         } else {
             unseen_states(&a, &cm)
         };

@@ -10,13 +10,13 @@
 use nalgebra::DMatrix;
 
 use crate::model::StateMatrix;
-use crate::state::{Channel, N_STATES};
+use crate::state::{N_STATES, State};
 
 /// A state's share in the unobservable subspace above which it counts as unseen.
 const UNSEEN_SHARE: f64 = 1e-6;
 
 /// The states that the rows `c` (p x 12) do not make observable with `a`, in state order.
-pub fn unseen_states(a: &StateMatrix, c: &DMatrix<f64>) -> Vec<Channel> {
+pub fn unseen_states(a: &StateMatrix, c: &DMatrix<f64>) -> Vec<State> {
     let p = c.nrows();
     let a = DMatrix::from_fn(N_STATES, N_STATES, |i, j| a[(i, j)]);
     let mut o = DMatrix::zeros(p * N_STATES, N_STATES);
@@ -43,7 +43,7 @@ pub fn unseen_states(a: &StateMatrix, c: &DMatrix<f64>) -> Vec<Channel> {
             }
         }
     }
-    Channel::ALL
+    State::ALL
         .into_iter()
         .filter(|c| share[c.index()] > UNSEEN_SHARE)
         .collect()
@@ -55,7 +55,7 @@ mod tests {
     use crate::model::linearise_at_hover;
     use crate::params::Params;
 
-    fn rows(states: &[Channel]) -> DMatrix<f64> {
+    fn rows(states: &[State]) -> DMatrix<f64> {
         DMatrix::from_fn(states.len(), N_STATES, |i, j| {
             f64::from(u8::from(states[i].index() == j))
         })
@@ -64,12 +64,12 @@ mod tests {
     #[test]
     fn north_and_east_leave_height_and_heading_unseen() {
         let (a, _) = linearise_at_hover(&Params::default(), 0.0);
-        let unseen = unseen_states(&a, &rows(&[Channel::N, Channel::E]));
-        assert_eq!(unseen, [Channel::D, Channel::Vd, Channel::R, Channel::Yaw]);
-        assert!(unseen_states(&a, &rows(&Channel::ALL)).is_empty());
+        let unseen = unseen_states(&a, &rows(&[State::N, State::E]));
+        assert_eq!(unseen, [State::D, State::Vd, State::R, State::Yaw]);
+        assert!(unseen_states(&a, &rows(&State::ALL)).is_empty());
         // position alone sees the tilt through the acceleration it causes, but not the heading
-        let unseen = unseen_states(&a, &rows(&[Channel::N, Channel::E, Channel::D]));
-        assert_eq!(unseen, [Channel::R, Channel::Yaw]);
+        let unseen = unseen_states(&a, &rows(&[State::N, State::E, State::D]));
+        assert_eq!(unseen, [State::R, State::Yaw]);
         let unseen = unseen_states(&a, &DMatrix::zeros(1, N_STATES));
         assert_eq!(unseen.len(), N_STATES);
     }

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::model::{InputVector, StateVector};
 use crate::params::Params;
-use crate::state::{Channel, N_INPUTS, N_STATES};
+use crate::state::{N_INPUTS, N_STATES, State};
 
 /// Number of output channels: 16 sensor channels and the 12 true states.
 pub const N_OUTPUTS: usize = 28;
@@ -216,10 +216,10 @@ impl Output {
     }
 
     /// The true state a truth channel reads.
-    pub const fn state(self) -> Option<Channel> {
+    pub const fn state(self) -> Option<State> {
         let i = self.index();
         if i >= 16 {
-            Some(Channel::ALL[i - 16])
+            Some(State::ALL[i - 16])
         } else {
             None
         }
@@ -369,7 +369,7 @@ mod tests {
         assert_eq!(Output::SENSORS.len(), 16);
         assert!(Output::SENSORS.iter().all(|c| c.sensor() != Sensor::Truth));
         assert_eq!(Output::TRUTH.len(), 12);
-        for (c, s) in Output::TRUTH.iter().zip(Channel::ALL) {
+        for (c, s) in Output::TRUTH.iter().zip(State::ALL) {
             assert_eq!(c.state(), Some(s));
             assert_eq!(c.name(), s.name());
         }

@@ -8,10 +8,10 @@
 
 use crate::config::Config;
 use crate::design::{Design, DesignError};
+use crate::luenberger::{Estimate, Observer, StepError};
 use crate::model::InputVector;
-use crate::observer::{Estimate, Observer, StepError};
 use crate::output::OutputVector;
-use crate::state::{Channel, wrap_angle};
+use crate::state::{State, wrap_angle};
 
 /// An observer that follows the yaw with its linearisation point.
 #[derive(Debug, Clone)]
@@ -70,21 +70,27 @@ impl YawScheduled {
         self.due = None;
     }
 
-    /// Takes one frame, as [`Observer::step`], and notes whether the estimate's yaw has left the
-    /// linearisation point by more than the threshold. Never allocates.
+    /// Takes one frame `interval_us` after the one before, as [`Observer::step`], and notes
+    /// whether the estimate's yaw has left the linearisation point by more than the threshold.
+    /// Never allocates.
     pub fn step(
         &mut self,
-        time_us: u64,
+        interval_us: u64,
         u: &InputVector,
         y: &OutputVector,
     ) -> Result<Estimate, StepError> {
-        let estimate = self.observer.step(time_us, u, y)?;
-        let yaw = estimate.state[Channel::Yaw.index()];
+        let estimate = self.observer.step(interval_us, u, y)?;
+        let yaw = estimate.state[State::Yaw.index()];
         let away = |from: f64| wrap_angle(yaw - from).abs() > self.threshold;
         self.due =
             (self.threshold > 0.0 && away(self.observer.psi0()) && self.failed_at.is_none_or(away))
                 .then_some(yaw);
         Ok(estimate)
+    }
+
+    /// Whether the last frame left the linearisation point far enough for a re-linearisation.
+    pub fn relinearisation_due(&self) -> bool {
+        self.due.is_some()
     }
 
     /// Re-linearises at the yaw the last frame left, if it is due: places H again and recomputes

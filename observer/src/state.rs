@@ -1,4 +1,4 @@
-//! The observer's state vector, its channel names, and angle wrapping.
+//! The observer's state: its 12 states by name and unit, the vector's size, and angle wrapping.
 
 use std::f64::consts::PI;
 use std::fmt;
@@ -13,7 +13,7 @@ pub const N_INPUTS: usize = 4;
 /// One of the 12 states, in the report's order `[n, e, d, vn, ve, vd, p, q, r, roll, pitch, yaw]`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Channel {
+pub enum State {
     /// North position, m.
     N,
     /// East position, m.
@@ -40,21 +40,21 @@ pub enum Channel {
     Yaw,
 }
 
-impl Channel {
+impl State {
     /// All channels in state order.
-    pub const ALL: [Channel; N_STATES] = [
-        Channel::N,
-        Channel::E,
-        Channel::D,
-        Channel::Vn,
-        Channel::Ve,
-        Channel::Vd,
-        Channel::P,
-        Channel::Q,
-        Channel::R,
-        Channel::Roll,
-        Channel::Pitch,
-        Channel::Yaw,
+    pub const ALL: [State; N_STATES] = [
+        State::N,
+        State::E,
+        State::D,
+        State::Vn,
+        State::Ve,
+        State::Vd,
+        State::P,
+        State::Q,
+        State::R,
+        State::Roll,
+        State::Pitch,
+        State::Yaw,
     ];
 
     /// Position of this channel in the state vector.
@@ -65,33 +65,33 @@ impl Channel {
     /// Short lowercase name, as used in configuration files and CSV headers.
     pub const fn name(self) -> &'static str {
         match self {
-            Channel::N => "n",
-            Channel::E => "e",
-            Channel::D => "d",
-            Channel::Vn => "vn",
-            Channel::Ve => "ve",
-            Channel::Vd => "vd",
-            Channel::P => "p",
-            Channel::Q => "q",
-            Channel::R => "r",
-            Channel::Roll => "roll",
-            Channel::Pitch => "pitch",
-            Channel::Yaw => "yaw",
+            State::N => "n",
+            State::E => "e",
+            State::D => "d",
+            State::Vn => "vn",
+            State::Ve => "ve",
+            State::Vd => "vd",
+            State::P => "p",
+            State::Q => "q",
+            State::R => "r",
+            State::Roll => "roll",
+            State::Pitch => "pitch",
+            State::Yaw => "yaw",
         }
     }
 
     /// Physical unit of the channel.
     pub const fn unit(self) -> &'static str {
         match self {
-            Channel::N | Channel::E | Channel::D => "m",
-            Channel::Vn | Channel::Ve | Channel::Vd => "m/s",
-            Channel::P | Channel::Q | Channel::R => "rad/s",
-            Channel::Roll | Channel::Pitch | Channel::Yaw => "rad",
+            State::N | State::E | State::D => "m",
+            State::Vn | State::Ve | State::Vd => "m/s",
+            State::P | State::Q | State::R => "rad/s",
+            State::Roll | State::Pitch | State::Yaw => "rad",
         }
     }
 }
 
-impl fmt::Display for Channel {
+impl fmt::Display for State {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
@@ -119,7 +119,7 @@ mod tests {
 
     #[test]
     fn channels_are_in_state_order() {
-        for (i, c) in Channel::ALL.into_iter().enumerate() {
+        for (i, c) in State::ALL.into_iter().enumerate() {
             assert_eq!(c.index(), i);
         }
     }

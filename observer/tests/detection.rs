@@ -4,12 +4,12 @@
 //! calibration's own two passes, it must stay quiet on other fault-free flights, raise each fault
 //! within its window and name its class, and the calibration must refuse bad flights.
 
-use observer::detection::FaultClass;
 use observer::detection::calibration::{Calibration, CalibrationError};
 use observer::detection::detector::{Detector, Sample};
 use observer::detection::gate::Gate;
 use observer::detection::settings::DetectionSettings;
 use observer::output::{N_OUTPUTS, Output};
+use wire::Alarm;
 
 const RATE: f64 = 1200.0;
 const FIX_EVERY: u64 = 240;
@@ -198,7 +198,7 @@ fn raised(
     seed: u64,
     fault: Injected,
     onset: f64,
-) -> Vec<(f64, FaultClass)> {
+) -> Vec<(f64, Alarm)> {
     let mut detector = Detector::new(settings, Output::SENSORS).unwrap();
     let mut out = Vec::new();
     flight(seed, 40.0, fault, (onset, f64::INFINITY), |t, y, r| {
@@ -244,13 +244,13 @@ fn each_fault_is_raised_within_its_window_and_named() {
     let s = calibrated();
     let onset = 20.0;
     for (fault, class, within) in [
-        (Injected::GpsGlitch, FaultClass::Gps, 0.3),
-        (Injected::BaroDrift, FaultClass::Baro, 5.0),
-        (Injected::AccelBias, FaultClass::Accel, 0.5),
-        (Injected::GyroNoise, FaultClass::Gyro, 0.25),
-        (Injected::Motor, FaultClass::Actuator, 0.3),
-        (Injected::AhrsOffset, FaultClass::Attitude, 0.5),
-        (Injected::Broken, FaultClass::Unexplained, 0.5),
+        (Injected::GpsGlitch, Alarm::Gps, 0.3),
+        (Injected::BaroDrift, Alarm::Baro, 5.0),
+        (Injected::AccelBias, Alarm::Accel, 0.5),
+        (Injected::GyroNoise, Alarm::Gyro, 0.25),
+        (Injected::Motor, Alarm::Actuator, 0.3),
+        (Injected::AhrsOffset, Alarm::Attitude, 0.5),
+        (Injected::Broken, Alarm::Unexplained, 0.5),
     ] {
         for seed in [21, 22] {
             let alarms = raised(&s, seed, fault, onset);
@@ -282,7 +282,7 @@ fn an_alarm_clears_after_its_release_and_the_bits_say_the_class() {
         }
     });
     let (t, alarms) = rose.expect("raised");
-    assert_eq!(alarms, FaultClass::Gyro.bit());
+    assert_eq!(alarms, Alarm::Gyro.bit());
     let cleared = cleared.expect("cleared") as f64 * 1e-6;
     assert!(t as f64 * 1e-6 > 20.0);
     assert!((25.0..27.5).contains(&cleared), "cleared at {cleared} s");
@@ -322,7 +322,7 @@ fn the_tests_wait_out_their_warm_up_and_start_again_at_a_restart() {
 #[test]
 fn an_uncalibrated_detector_never_alarms() {
     let mut detector = Detector::new(&DetectionSettings::default(), Output::SENSORS).unwrap();
-    assert_eq!(detector.residues().count(), 0);
+    assert_eq!(detector.signals().count(), 0);
     flight(
         50,
         30.0,
@@ -352,7 +352,7 @@ fn the_autopilot_gate_needs_a_second_outside_five_sigma() {
         },
     );
     let (t, class) = first.expect("the 10-sigma bias fails the gate");
-    assert_eq!(class, FaultClass::Accel);
+    assert_eq!(class, Alarm::Accel);
     assert!((onset + 0.99..onset + 1.05).contains(&t), "{t}");
 }
 

@@ -2,8 +2,8 @@
 
 use observer::config::Config;
 use observer::design::Design;
+use observer::luenberger::Observer;
 use observer::mixer::Mixer;
-use observer::observer::Observer;
 use observer::output::OutputVector;
 
 #[test]
@@ -12,16 +12,15 @@ fn observer_step_and_pwm_mapping_do_not_allocate() {
     let mixer = Mixer::new(&design.params);
     let mut obs = Observer::new(&design);
     let mut y = OutputVector::zeros();
-    let mut time = 0u64;
     // counts this thread's allocations only: the test harness's own threads are not the frame path
     let allocations = allocation_counter::measure(|| {
         for k in 0..5000u64 {
             // periods 831..836 us: more distinct periods than cache slots, so misses happen too
-            time += 831 + (k * 7919) % 6;
+            let interval = 831 + (k * 7919) % 6;
             y[0] = (k as f64 * 1e-3).sin();
             let pwm = [1500u16 + (k % 50) as u16, 1510, 1490, 1500];
             let u = mixer.virtual_input(&pwm).unwrap();
-            let est = obs.step(time, &u, &y).unwrap();
+            let est = obs.step(interval, &u, &y).unwrap();
             assert!(est.residual[0].is_finite());
         }
     });

@@ -8,11 +8,11 @@ use faer::c64;
 use nalgebra::DMatrix;
 use observer::config::{Config, Pole};
 use observer::design::{Design, DesignError};
+use observer::luenberger::{Observer, StepError};
 use observer::model::{InputVector, StateVector, hover_input, hover_state};
-use observer::observer::{Observer, StepError};
 use observer::output::{Output, OutputVector, outputs};
 use observer::params::Params;
-use observer::state::{Channel, wrap_angle};
+use observer::state::{State, wrap_angle};
 
 /// Frame times at about 3 ms whose period jitters by a microsecond or two, as SITL's do.
 fn frame_times(seconds: f64, period_us: u64) -> Vec<u64> {
@@ -121,11 +121,13 @@ fn reference_trajectory(design: &Design, times: &[u64], substeps: usize) -> Vec<
 fn run_observer(design: &Design, times: &[u64]) -> Vec<StateVector> {
     let ue = hover_input(&design.params);
     let mut obs = Observer::new(design);
+    let mut previous = times[0];
     times
         .iter()
         .map(|&time| {
             let t = (time - times[0]) as f64 * 1e-6;
-            obs.step(time, &input(&ue, t), &measurement(&design.params, t))
+            let interval = time - std::mem::replace(&mut previous, time);
+            obs.step(interval, &input(&ue, t), &measurement(&design.params, t))
                 .unwrap()
                 .state
         })
@@ -246,7 +248,7 @@ fn redundant_sensors_share_their_correction_and_blind_ones_get_none() {
     for k in 0..3000u64 {
         let mut y = outputs(&design.params, &hover_state([0.0, 0.0, -50.0], 0.0), &ue);
         y[Output::BaroAlt.index()] += 0.5 * k as f64 * 1e-3; // 0.5 m/s for 3 s
-        est = Some(obs.step(1000 + k * 1000, &ue, &y).unwrap());
+        est = Some(obs.step(1000, &ue, &y).unwrap());
     }
     let r = est.unwrap().residual;
     let (rg, rb) = (r[Output::GpsD.index()], r[Output::BaroAlt.index()]);
@@ -269,7 +271,7 @@ fn unobservable_channels_name_what_they_cannot_see() {
         err,
         DesignError::NotObservable {
             measured: vec![Output::N, Output::E],
-            unseen: vec![Channel::D, Channel::Vd, Channel::R, Channel::Yaw],
+            unseen: vec![State::D, State::Vd, State::R, State::Yaw],
         }
     );
     let text = err.to_string();
@@ -281,7 +283,7 @@ fn unobservable_channels_name_what_they_cannot_see() {
     let Err(DesignError::NotObservable { unseen, .. }) = Design::new(&config) else {
         panic!("an accelerometer without drag sees no state");
     };
-    assert_eq!(unseen, Channel::ALL);
+    assert_eq!(unseen, State::ALL);
     // without the attitude estimate the heading is lost; tilt is still seen through the GPS
     config.observer.measured = Output::SENSORS
         .iter()
@@ -291,7 +293,7 @@ fn unobservable_channels_name_what_they_cannot_see() {
     let Err(DesignError::NotObservable { unseen, .. }) = Design::new(&config) else {
         panic!("nothing sees the heading");
     };
-    assert_eq!(unseen, [Channel::Yaw]);
+    assert_eq!(unseen, [State::Yaw]);
 }
 
 #[test]
@@ -324,7 +326,7 @@ fn yaw_residual_stays_small_and_wrapped_across_pi() {
         x[8] = rate;
         x[11] = wrap_angle(2.5 + rate * t);
         let y = outputs(&design.params, &x, &ue);
-        let est = obs.step(k * period, &ue, &y).unwrap();
+        let est = obs.step(period, &ue, &y).unwrap();
         let r = est.residual[yaw];
         assert!((-PI..PI).contains(&r));
         assert!(r.abs() < 0.1, "frame {k}: yaw {} residual {r}", y[yaw]);
@@ -340,7 +342,7 @@ fn reset_starts_again_from_the_next_frame_whatever_its_time() {
     let ue = hover_input(p);
     let mut obs = Observer::new(&design);
     obs.step(10_000, &ue, &measurement(p, 0.0)).unwrap();
-    let moved = obs.step(13_000, &ue, &measurement(p, 1.0)).unwrap();
+    let moved = obs.step(3_000, &ue, &measurement(p, 1.0)).unwrap();
     assert!(moved.residual.iter().any(|r| r.abs() > 1e-6));
     obs.reset();
     // a physics reset: time goes back, and the observer starts at the new measurement
@@ -377,17 +379,11 @@ fn bad_frames_are_refused_and_change_nothing() {
             assert!(r.is_nan(), "the true state is not measured");
         }
     }
-    assert_eq!(
-        obs.step(1000, &ue, &y),
-        Err(StepError::TimeNotIncreasing {
-            previous_us: 1000,
-            current_us: 1000
-        })
-    );
+    assert_eq!(obs.step(0, &ue, &y), Err(StepError::ZeroInterval));
     let mut bad = y;
     bad[4] = f64::NAN;
     assert!(matches!(
-        obs.step(4000, &ue, &bad),
+        obs.step(3000, &ue, &bad),
         Err(StepError::NonFiniteMeasurement {
             channel: Output::GpsVe,
             ..
@@ -395,15 +391,15 @@ fn bad_frames_are_refused_and_change_nothing() {
     ));
     let bad_u = InputVector::new(f64::INFINITY, 0.0, 0.0, 0.0);
     assert!(matches!(
-        obs.step(4000, &bad_u, &y),
+        obs.step(3000, &bad_u, &y),
         Err(StepError::NonFiniteInput { index: 0, .. })
     ));
     // the refused frames left the observer where it was: the next good frame equals a clean run
     let mut clean = Observer::new(&design);
     clean.step(1000, &ue, &y).unwrap();
     let (next, twin) = (
-        obs.step(4000, &ue, &y).unwrap(),
-        clean.step(4000, &ue, &y).unwrap(),
+        obs.step(3000, &ue, &y).unwrap(),
+        clean.step(3000, &ue, &y).unwrap(),
     );
     assert_eq!(next.state, twin.state);
     let bits = |v: &OutputVector| v.map(f64::to_bits);
@@ -418,10 +414,8 @@ fn relinearising_keeps_the_estimate_and_moves_the_operating_point() {
     let ue = hover_input(&design.params);
     let mut obs = Observer::new(&design);
     assert_eq!(obs.estimate(), None);
-    let mut t = 10_000;
     for k in 0..50 {
-        t += 3000;
-        obs.step(t, &ue, &measurement(&design.params, k as f64 * 0.003))
+        obs.step(3000, &ue, &measurement(&design.params, k as f64 * 0.003))
             .unwrap();
     }
     let before = obs.estimate().unwrap();
@@ -441,8 +435,8 @@ fn relinearising_keeps_the_estimate_and_moves_the_operating_point() {
     // the next frame goes on from there: the positions, which the new linearisation reaches
     // only through the velocities, stay with the twin that kept psi0; the velocities do not
     let y = measurement(&design.params, 50.0 * 0.003);
-    let next = obs.step(t + 3000, &ue, &y).unwrap();
-    let kept = twin.step(t + 3000, &ue, &y).unwrap();
+    let next = obs.step(3000, &ue, &y).unwrap();
+    let kept = twin.step(3000, &ue, &y).unwrap();
     for i in 0..3 {
         assert!(
             (next.residual[i] - kept.residual[i]).abs() < 1e-5,

@@ -1,29 +1,37 @@
-//! The observer service: what `sitl-observer serve` and `replay` run, as a library so that tests
-//! and benchmarks reach every piece.
+//! The observer service as a library: one frame loop from sources through the pipeline to
+//! sinks, what `sitl-observer serve`, `replay`, `calibrate` and the campaigns run.
 //!
-//! - [`settings`]: the configuration file (`[vehicle]`, `[observer]`, `[frames]`, `[service]`);
+//! ```text
+//! sources::sitl ───────┐                                ┌──▶ sinks::publisher  (iceoryx2)
+//! sources::recording ──┼──▶ frame_loop ─▶ pipeline ─────┼──▶ sinks::alarm_log  (log)
+//! (campaign: simulator)┘   (timing, re-linearising)     ├──▶ sinks::recorder   (run directory)
+//!                                                       ├──▶ sinks::residuals_file
+//!                                                       └──▶ any FnMut(&Answer) (scoring, calibration)
+//! ```
+//!
+//! - [`settings`]: the configuration file (`[vehicle]`, `[observer]`, `[detection]`, `[frames]`,
+//!   `[service]`);
 //! - [`measurement`]: what each output channel reads in a frame;
-//! - [`validate`]: frame validation and continuity;
-//! - [`pipeline`]: frame in, residual out (validation, PWM mapping, the yaw-scheduled observer);
-//! - [`flight`]: the built-in simulator flown through the pipeline in-process, and residual
-//!   statistics per channel over a time window;
+//! - [`validate`]: frame validation and continuity, the one memory of the frames before;
+//! - [`pipeline`]: frame in, residual out (validation, PWM mapping, the yaw-scheduled observer,
+//!   detection, the frame's alarm events);
+//! - [`frame_loop`]: the loop itself;
+//! - [`answer`]: what each sink takes, one frame and what became of it;
+//! - [`sources`] and [`sinks`]: the traits, one file per kind;
 //! - [`timing`]: HDR histograms of compute time and latency, and the run's counters;
-//! - [`frames_csv`]: `frames.csv`, the whole frames of a run, written and read back bit for bit;
-//! - [`recording`]: the CSV files and report logs, written from their own thread;
 //! - [`wait`]: spin, block and hybrid waiting for the next frame;
-//! - [`cpu`]: pinning the frame loop to CPUs;
-//! - [`shim_link`]: the shim's C API from Rust, the SITL side of the built-in simulator.
+//! - [`sched`]: pinning the frame loop to CPUs, and precise timers;
+//! - [`calibrate`]: the detector's calibration from fault-free flights, in two passes.
 
-pub mod alarms;
+pub mod answer;
 pub mod calibrate;
-pub mod cpu;
-pub mod flight;
-pub mod frames_csv;
+pub mod frame_loop;
 pub mod measurement;
 pub mod pipeline;
-pub mod recording;
+pub mod sched;
 pub mod settings;
-pub mod shim_link;
+pub mod sinks;
+pub mod sources;
 pub mod timing;
 pub mod validate;
 pub mod wait;

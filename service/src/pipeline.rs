@@ -1,16 +1,16 @@
 //! One frame in, its residual out: validation, PWM to virtual inputs, the yaw-scheduled observer,
-//! fault detection. The same code runs live (`serve`) and offline (`replay`), which is why their
-//! residuals (alarms included) agree bit for bit.
+//! fault detection, and the alarm events of the frame. The same code runs live (`serve`) and
+//! offline (`replay`, campaigns), which is why their residuals (alarms included) agree bit for bit.
 
 use observer::design::DesignError;
 use observer::detection::detector::{Decision, Detector, Sample};
 use observer::detection::settings::DetectionError;
+use observer::luenberger::StepError;
 use observer::mixer::{Mixer, RotorLag};
 use observer::model::StateVector;
-use observer::observer::StepError;
 use observer::output::{N_OUTPUTS, Output, OutputVector};
 use observer::schedule::{Relinearisation, YawScheduled};
-use wire::{Frame, RejectReason, Residual, Status};
+use wire::{Alarm, AlarmEvent, Frame, RejectReason, Residual, Status};
 
 use crate::measurement::measure;
 use crate::settings::Settings;
@@ -23,6 +23,10 @@ pub struct Processed {
     pub residual: Residual,
     /// Frames that never arrived between the previous frame received and this one.
     pub lost: u32,
+    /// Physics time since the previous frame received, us (`None` for the first).
+    pub period_us: Option<u64>,
+    /// Whether the frame directly follows the previous one received.
+    pub consecutive: bool,
     /// The detector's decision (the alarms are also in the residual).
     pub decision: Decision,
     /// Whether the detector's tests took this frame (taken by the observer, airborne).
@@ -42,6 +46,25 @@ impl Processed {
             y: &self.residual.y,
             r: &self.residual.r,
         }
+    }
+
+    /// The frame's alarm events: the clear first, then the raise (none, one or two).
+    pub fn events(&self) -> impl Iterator<Item = AlarmEvent> + use<> {
+        let residual = self.residual;
+        let event = move |class: Alarm, raised: bool| AlarmEvent {
+            instance: residual.instance,
+            frame_count: residual.frame_count,
+            time_us: residual.time_us,
+            alarm: class.bit(),
+            raised: u32::from(raised),
+            reserved: 0,
+            alarms: residual.alarms,
+        };
+        self.decision
+            .cleared
+            .map(|c| event(c, false))
+            .into_iter()
+            .chain(self.decision.raised.map(|c| event(c, true)))
     }
 }
 
@@ -71,8 +94,6 @@ pub struct Pipeline {
     mask: [bool; N_OUTPUTS],
     /// The last estimate, reported with refused frames (NaN before the first).
     last_state: StateVector,
-    /// `frame_count` of the last frame received, whatever became of it.
-    last_received: Option<u32>,
 }
 
 impl Pipeline {
@@ -94,7 +115,6 @@ impl Pipeline {
             airborne: false,
             mask,
             last_state: StateVector::repeat(f64::NAN),
-            last_received: None,
         })
     }
 
@@ -105,7 +125,7 @@ impl Pipeline {
 
     /// Whether the detector tests anything (a calibrated `[detection]` table).
     pub fn detects(&self) -> bool {
-        self.detector.residues().next().is_some()
+        self.detector.signals().next().is_some()
     }
 
     /// Discretisations computed so far.
@@ -118,21 +138,27 @@ impl Pipeline {
         let y = measure(frame);
         let mut residual = Residual::pending(frame.instance, frame.frame_count, frame.time_us);
         residual.y = masked(&y, &self.mask);
-        let initialising = !self.validator.started();
-        let (status, reason) = match self.validator.judge(frame, &y) {
-            Verdict::Refuse(reason) => (Status::Rejected, reason),
-            Verdict::Restart(reason) => {
+        let (verdict, continuity) = self.validator.judge(frame, &y);
+        let (status, reason, interval_us) = match verdict {
+            Verdict::Refuse(reason) => (Status::Rejected, reason, 0),
+            Verdict::Start(None) => (Status::Initialising, RejectReason::None, 0),
+            Verdict::Start(Some(reason)) => {
                 self.observer.reset();
-                (Status::Reinitialised, reason)
+                (Status::Reinitialised, reason, 0)
             }
-            Verdict::Take { missed } if initialising => (Status::Initialising, gap(missed)),
-            Verdict::Take { missed } => (Status::Ok, gap(missed)),
+            Verdict::Take {
+                missed,
+                interval_us,
+            } => (Status::Ok, gap(missed), interval_us),
         };
         let (status, reason) = if status == Status::Rejected {
             (status, reason)
         } else {
-            match self.step(frame, &y, &mut residual) {
-                Ok(()) => (status, reason),
+            match self.step(frame, &y, interval_us, &mut residual) {
+                Ok(()) => {
+                    self.validator.taken(frame);
+                    (status, reason)
+                }
                 Err(refused) => (Status::Rejected, refused),
             }
         };
@@ -161,19 +187,20 @@ impl Pipeline {
             r: &residual.r,
         });
         residual.alarms = decision.alarms;
-        // only a forward jump loses frames; a restart or a repeat loses none
-        let lost = self.last_received.map_or(0, |previous| {
-            let advance = frame.frame_count.wrapping_sub(previous) as i32;
-            (advance - 1).max(0) as u32
-        });
-        self.last_received = Some(frame.frame_count);
         Processed {
             residual,
-            lost,
+            lost: continuity.lost,
+            period_us: continuity.period_us,
+            consecutive: continuity.consecutive,
             decision,
             tested,
             restarted,
         }
+    }
+
+    /// Whether the last frame asked for a re-linearisation.
+    pub fn relinearisation_due(&self) -> bool {
+        self.observer.relinearisation_due()
     }
 
     /// Re-linearises at the current yaw if the last frame asked for it (allocates: call it after
@@ -182,10 +209,12 @@ impl Pipeline {
         self.observer.relinearise_if_due()
     }
 
+    /// Steps the observer to the frame, `interval_us` after the frame it took before.
     fn step(
         &mut self,
         frame: &Frame,
         y: &OutputVector,
+        interval_us: u64,
         residual: &mut Residual,
     ) -> Result<(), RejectReason> {
         // the validator has checked the motors, so only a wholly unexpected input fails here
@@ -193,20 +222,20 @@ impl Pipeline {
             .mixer
             .speeds_sq(frame.channels())
             .map_err(|_| RejectReason::UndrivenMotor)?;
-        // the rotors' lag over the period since the frame the observer last took (none: the first
-        // frame of a run, which starts steady); the lag moves on only with a frame it takes
-        let dt = self
-            .observer
-            .observer()
-            .last_time_us()
-            .map_or(0.0, |t| frame.time_us.saturating_sub(t) as f64 * 1e-6);
+        // the rotors' lag over the interval since the frame the observer last took (none: the
+        // first frame of a run, which starts steady); the lag moves on only with a frame it takes
+        let dt = if self.observer.observer().started() {
+            interval_us as f64 * 1e-6
+        } else {
+            0.0
+        };
         let mut rotors = self.rotors.clone();
         let u = self.mixer.wrench(&rotors.mean_speeds_sq(&commanded, dt));
         let estimate = self
             .observer
-            .step(frame.time_us, &u, y)
+            .step(interval_us, &u, y)
             .map_err(|e| match e {
-                StepError::TimeNotIncreasing { .. } => RejectReason::TimeBackwards,
+                StepError::ZeroInterval => RejectReason::TimeBackwards,
                 StepError::NonFiniteInput { .. } | StepError::NonFiniteMeasurement { .. } => {
                     RejectReason::NonFinite
                 }
@@ -240,4 +269,34 @@ fn gap(missed: u32) -> RejectReason {
 
 fn masked(y: &OutputVector, mask: &[bool; N_OUTPUTS]) -> [f64; N_OUTPUTS] {
     std::array::from_fn(|i| if mask[i] { y[i] } else { f64::NAN })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_that_moves_the_alarm_gives_its_clear_then_its_raise() {
+        let mut r = Residual::pending(2, 7, 1000);
+        r.alarms = Alarm::Baro.bit();
+        let processed = |decision: Decision| Processed {
+            residual: r,
+            lost: 0,
+            period_us: None,
+            consecutive: false,
+            decision,
+            tested: true,
+            restarted: false,
+        };
+        let moved = processed(Decision::between(Some(Alarm::Gps), Some(Alarm::Baro)));
+        let e: Vec<AlarmEvent> = moved.events().collect();
+        assert_eq!(e.len(), 2);
+        assert_eq!((e[0].alarm, e[0].raised), (Alarm::Gps.bit(), 0));
+        assert_eq!((e[1].alarm, e[1].raised), (Alarm::Baro.bit(), 1));
+        assert!(
+            e.iter()
+                .all(|e| e.instance == 2 && e.frame_count == 7 && e.alarms == r.alarms)
+        );
+        assert_eq!(processed(Decision::default()).events().count(), 0);
+    }
 }

@@ -1,15 +1,15 @@
 //! The configuration file of `serve`, `replay` and `gain`: the observer's `[vehicle]` and
 //! `[observer]` tables, the detector's `[detection]` (written by `sitl-observer calibrate`), and
-//! the service's own `[frames]` (validation limits) and `[service]` (how it waits and reports). Every key is optional and defaults to the report's values; an
-//! unknown key or a bad value is an error that names it.
+//! the service's own `[frames]` (validation limits) and `[service]` (how it waits and reports).
+//! Every key is optional and defaults to the report's values; an unknown key or a bad value is an
+//! error that names it.
 
-use std::path::Path;
-
-use anyhow::Context;
+use std::path::{Path, PathBuf};
 
 use observer::config::{Config, ConfigError, ObserverSettings, parse_toml};
 use observer::detection::settings::{DetectionError, DetectionSettings};
 use observer::params::Params;
+use recording::RunDir;
 use serde::{Deserialize, Serialize};
 
 use crate::validate::FrameLimits;
@@ -65,7 +65,7 @@ pub struct Settings {
 }
 
 /// Why settings cannot be used.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum SettingsError {
     /// The syntax, or the `[vehicle]` and `[observer]` part, is invalid.
     #[error(transparent)]
@@ -76,18 +76,60 @@ pub enum SettingsError {
     /// A `[frames]` or `[service]` value is invalid (the message names the key).
     #[error("{0}")]
     Value(String),
+    /// The file cannot be read.
+    #[error("cannot read configuration {}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the system said.
+        source: std::io::Error,
+    },
+    /// The file's settings are invalid.
+    #[error("invalid configuration {}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        source: Box<SettingsError>,
+    },
 }
 
 impl Settings {
     /// Reads a settings file; `None` gives the defaults.
-    pub fn load(path: Option<&Path>) -> anyhow::Result<Settings> {
+    pub fn load(path: Option<&Path>) -> Result<Settings, SettingsError> {
         let Some(path) = path else {
             return Ok(Settings::default());
         };
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read configuration {}", path.display()))?;
-        Self::from_toml_str(&text)
-            .with_context(|| format!("invalid configuration {}", path.display()))
+        let text = std::fs::read_to_string(path).map_err(|source| SettingsError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml_str(&text).map_err(|e| SettingsError::Invalid {
+            path: path.to_owned(),
+            source: Box::new(e),
+        })
+    }
+
+    /// Reads a settings file; `None` gives the shipped calibration of the built-in simulator
+    /// ([`SIMULATOR_CALIBRATION`]), what `demo`, `evaluate` and `dashboard` test with by default.
+    pub fn load_or_simulator(path: Option<&Path>) -> Result<Settings, SettingsError> {
+        match path {
+            Some(_) => Settings::load(path),
+            None => {
+                Settings::from_toml_str(SIMULATOR_CALIBRATION).map_err(|e| SettingsError::Invalid {
+                    path: PathBuf::from("calibration/simulator.toml (shipped)"),
+                    source: Box::new(e),
+                })
+            }
+        }
+    }
+
+    /// The settings a recorded run was flown with (its `settings.toml`), if it has them.
+    pub fn recorded(run: &RunDir) -> Result<Option<Settings>, SettingsError> {
+        let path = run.settings_path();
+        path.exists()
+            .then(|| Settings::load(Some(&path)))
+            .transpose()
     }
 
     /// Parses and validates settings from TOML text.

@@ -5,11 +5,11 @@
 use std::fmt::Write as _;
 
 use hdrhistogram::Histogram;
-use wire::{RejectReason, Residual, Status};
+use wire::{Alarm, RejectReason, Residual, Status};
 
 /// Longest duration a histogram holds, ns (longer values are recorded as this).
 const HIGHEST_NS: u64 = 60_000_000_000;
-const REASONS: usize = RejectReason::Repeated as usize + 1;
+const REASONS: usize = RejectReason::COUNT;
 
 /// Histograms and counters of one run.
 #[derive(Debug, Clone)]
@@ -29,18 +29,16 @@ pub struct Timing {
     pub lost: u64,
     /// Residuals published later than their frame's deadline.
     pub deadline_misses: u64,
-    /// Residuals that could not be published.
-    pub publish_failures: u64,
     /// Re-linearisations done.
     pub relinearisations: u64,
     /// Re-linearisations whose placement failed.
     pub relinearisation_failures: u64,
     /// Frames the service read on the CPU that published them (SITL's).
     pub on_sitl_cpu: u64,
-    /// Alarms raised, per class (`FaultClass::ALL` order).
-    pub alarms_raised: [u64; 7],
+    /// Alarms raised, per class (`Alarm::ALL` order).
+    pub alarms_raised: [u64; Alarm::COUNT],
     /// Alarms cleared, per class.
-    pub alarms_cleared: [u64; 7],
+    pub alarms_cleared: [u64; Alarm::COUNT],
 }
 
 fn histogram() -> Histogram<u64> {
@@ -59,10 +57,9 @@ impl Default for Timing {
             by_reason: [0; REASONS],
             lost: 0,
             deadline_misses: 0,
-            publish_failures: 0,
             on_sitl_cpu: 0,
-            alarms_raised: [0; 7],
-            alarms_cleared: [0; 7],
+            alarms_raised: [0; Alarm::COUNT],
+            alarms_cleared: [0; Alarm::COUNT],
             relinearisations: 0,
             relinearisation_failures: 0,
         }
@@ -73,18 +70,18 @@ impl Timing {
     /// Counts a frame's alarm raise and clear.
     pub fn record_decision(&mut self, decision: &observer::detection::detector::Decision) {
         if let Some(c) = decision.raised {
-            self.alarms_raised[c as usize] += 1;
+            self.alarms_raised[c.index()] += 1;
         }
         if let Some(c) = decision.cleared {
-            self.alarms_cleared[c as usize] += 1;
+            self.alarms_cleared[c.index()] += 1;
         }
     }
 
     /// The alarms raised and cleared, per class: `raised 2 (gps 1, baro 1), cleared 1 (gps 1)`.
     pub fn alarms(&self) -> String {
-        let per_class = |counts: &[u64; 7]| {
+        let per_class = |counts: &[u64; Alarm::COUNT]| {
             let total: u64 = counts.iter().sum();
-            let named: Vec<String> = observer::detection::FaultClass::ALL
+            let named: Vec<String> = Alarm::ALL
                 .iter()
                 .zip(counts)
                 .filter(|(_, n)| **n > 0)
@@ -194,7 +191,6 @@ impl Timing {
         }
         let _ = writeln!(s, "lost: {}", self.lost);
         let _ = writeln!(s, "deadline misses: {}", self.deadline_misses);
-        let _ = writeln!(s, "publish failures: {}", self.publish_failures);
         let _ = writeln!(s, "frames on sitl's cpu: {}", self.on_sitl_cpu);
         let _ = writeln!(s, "alarms: {}", self.alarms());
         let _ = writeln!(s, "compute: {}", self.compute().long());
@@ -290,5 +286,9 @@ mod tests {
         assert!((499_000..=501_000).contains(&c.p50), "{c:?}");
         assert!(t.latency().max >= 1_999_000);
         assert!(t.report().contains("pwm-out-of-range: 1"), "{}", t.report());
+        // every reason is counted, the last one too (a GPS without its fix yet)
+        r.reason = RejectReason::SensorMissing as u32;
+        t.record_frame(&r, 0, 1000, None);
+        assert!(t.report().contains("  sensor-missing: 1"), "{}", t.report());
     }
 }

@@ -1,5 +1,10 @@
 //! Frame validation: what a frame must satisfy to be taken, and what breaks the observer's
 //! continuity (a SITL restart, a physics reset, a gap) so that it must start again.
+//!
+//! The validator is the one place that remembers the frames before: the last one received and the
+//! last one the observer took. Everything below it (the observer's step, the rotors' lag) and
+//! above it (deadlines, lost frames, the live source's pacing, subscribers reading the status)
+//! takes the intervals, the gaps and the restarts it decides.
 
 use observer::output::{N_OUTPUTS, Output, OutputVector};
 use observer::params::Params;
@@ -49,14 +54,30 @@ pub enum Verdict {
     Take {
         /// Frames missing between the previous frame taken and this one.
         missed: u32,
+        /// Physics time since the previous frame taken, us.
+        interval_us: u64,
     },
-    /// Take it as the first frame of a new run: the observer starts again from it.
-    Restart(RejectReason),
+    /// Take it as the first frame of a run (the first of all, or after a restart, `None`): the
+    /// observer starts from it.
+    Start(Option<RejectReason>),
     /// Refuse it; nothing changes.
     Refuse(RejectReason),
 }
 
-/// Checks each frame against the limits and against the previous frame taken.
+/// A frame against the frame received before it, whatever became of either.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Continuity {
+    /// Frames that never arrived between the previous frame received and this one: only a
+    /// forward jump of `frame_count` loses frames; a restart or a repeat loses none.
+    pub lost: u32,
+    /// Physics time since the previous frame received, us (0 when time went back; `None` for
+    /// the first frame).
+    pub period_us: Option<u64>,
+    /// Whether its `frame_count` directly follows the previous frame's.
+    pub consecutive: bool,
+}
+
+/// Checks each frame against the limits and against the frames before it.
 #[derive(Debug, Clone)]
 pub struct Validator {
     pwm_low: f64,
@@ -65,13 +86,15 @@ pub struct Validator {
     /// The measured channels, and the frame groups that hold them.
     mask: [bool; N_OUTPUTS],
     groups: u32,
-    /// `frame_count` and `time_us` of the last frame taken.
-    last: Option<(u32, u64)>,
+    /// `frame_count` and `time_us` of the last frame received.
+    received: Option<(u32, u64)>,
+    /// `frame_count` and `time_us` of the last frame the observer took.
+    taken: Option<(u32, u64)>,
 }
 
 impl Validator {
     /// A validator for this vehicle's PWM range, these limits and the `measured` channels, with
-    /// no frame taken yet.
+    /// no frame received yet.
     pub fn new(vehicle: &Params, limits: &FrameLimits, measured: &[Output]) -> Self {
         let mut mask = [false; N_OUTPUTS];
         measured.iter().for_each(|c| mask[c.index()] = true);
@@ -81,18 +104,36 @@ impl Validator {
             max_period_us: limits.max_period_us,
             mask,
             groups: crate::measurement::groups(measured),
-            last: None,
+            received: None,
+            taken: None,
         }
     }
 
-    /// Whether a frame has been taken since the start.
-    pub fn started(&self) -> bool {
-        self.last.is_some()
+    /// Judges one frame whose channels read `y` ([`crate::measurement::measure`]) and notes its
+    /// arrival; a frame to take is remembered as taken only once [`Validator::taken`] says so.
+    pub fn judge(&mut self, frame: &Frame, y: &OutputVector) -> (Verdict, Continuity) {
+        let continuity = match self.received {
+            None => Continuity::default(),
+            Some((count, time_us)) => {
+                // frame_count wraps at 2^32: compare by the signed difference
+                let advance = frame.frame_count.wrapping_sub(count) as i32;
+                Continuity {
+                    lost: (advance - 1).max(0) as u32,
+                    period_us: Some(frame.time_us.saturating_sub(time_us)),
+                    consecutive: advance == 1,
+                }
+            }
+        };
+        self.received = Some((frame.frame_count, frame.time_us));
+        (self.verdict(frame, y), continuity)
     }
 
-    /// Judges one frame whose channels read `y` ([`crate::measurement::measure`]), and
-    /// remembers it if it is taken.
-    pub fn judge(&mut self, frame: &Frame, y: &OutputVector) -> Verdict {
+    /// Remembers `frame`, just judged to be taken, as the last frame the observer took.
+    pub fn taken(&mut self, frame: &Frame) {
+        self.taken = Some((frame.frame_count, frame.time_us));
+    }
+
+    fn verdict(&self, frame: &Frame, y: &OutputVector) -> Verdict {
         if frame.valid & self.groups != self.groups {
             return Verdict::Refuse(RejectReason::SensorMissing);
         }
@@ -109,31 +150,25 @@ impl Validator {
                 return Verdict::Refuse(RejectReason::PwmOutOfRange);
             }
         }
-        let verdict = match self.last {
-            None => Verdict::Take { missed: 0 },
-            Some((count, time_us)) => {
-                // frame_count wraps at 2^32: compare by the signed difference
-                let advance = frame.frame_count.wrapping_sub(count) as i32;
-                if advance == 0 {
-                    Verdict::Refuse(RejectReason::Repeated)
-                } else if advance < 0 {
-                    Verdict::Restart(RejectReason::FrameCountDecreased)
-                } else if frame.time_us < time_us {
-                    Verdict::Restart(RejectReason::TimeBackwards)
-                } else if frame.time_us == time_us {
-                    Verdict::Refuse(RejectReason::TimeBackwards)
-                } else if frame.time_us - time_us > self.max_period_us {
-                    Verdict::Restart(RejectReason::FrameGap)
-                } else {
-                    Verdict::Take {
-                        missed: advance as u32 - 1,
-                    }
-                }
-            }
+        let Some((count, time_us)) = self.taken else {
+            return Verdict::Start(None);
         };
-        if !matches!(verdict, Verdict::Refuse(_)) {
-            self.last = Some((frame.frame_count, frame.time_us));
+        let advance = frame.frame_count.wrapping_sub(count) as i32;
+        if advance == 0 {
+            Verdict::Refuse(RejectReason::Repeated)
+        } else if advance < 0 {
+            Verdict::Start(Some(RejectReason::FrameCountDecreased))
+        } else if frame.time_us < time_us {
+            Verdict::Start(Some(RejectReason::TimeBackwards))
+        } else if frame.time_us == time_us {
+            Verdict::Refuse(RejectReason::TimeBackwards)
+        } else if frame.time_us - time_us > self.max_period_us {
+            Verdict::Start(Some(RejectReason::FrameGap))
+        } else {
+            Verdict::Take {
+                missed: advance as u32 - 1,
+                interval_us: frame.time_us - time_us,
+            }
         }
-        verdict
     }
 }

@@ -17,8 +17,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use serde::{Deserialize, Serialize};
-use wire::rendezvous::{Rendezvous, Sleeper};
-use wire::services::sleep_on;
+use wire::rendezvous::{Rendezvous, Sleeper, sleep_on};
 use wire::{Frame, FrameStamp, TransportError};
 
 /// The longest single wait, so that the caller sees stop requests and writes its summaries.
@@ -34,7 +33,7 @@ const LEAD_MAX: Duration = Duration::from_micros(200);
 const SPIN_TURNS_PER_CLOCK: u32 = 16;
 
 /// A way of waiting for frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WaitStrategy {
     /// Poll without pause (a whole core).
@@ -47,6 +46,13 @@ pub enum WaitStrategy {
 }
 
 impl WaitStrategy {
+    /// Every strategy.
+    pub const ALL: [WaitStrategy; 3] = [
+        WaitStrategy::Spin,
+        WaitStrategy::Block,
+        WaitStrategy::Hybrid,
+    ];
+
     /// The name used in configuration files and flags.
     pub fn name(self) -> &'static str {
         match self {
@@ -57,17 +63,21 @@ impl WaitStrategy {
     }
 }
 
-/// Asks the kernel to wake this thread's timed sleeps without its default slack of 50 us, which
-/// the hybrid strategy would otherwise have to spin through. Harmless where it is not granted.
-pub fn precise_timers() {
-    // PR_SET_TIMERSLACK takes the slack in ns; 1 is the smallest
-    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1u64, 0u64, 0u64, 0u64) };
+impl std::str::FromStr for WaitStrategy {
+    type Err = String;
+
+    fn from_str(name: &str) -> Result<WaitStrategy, String> {
+        WaitStrategy::ALL
+            .into_iter()
+            .find(|w| w.name() == name)
+            .ok_or_else(|| format!("`{name}` is not a wait strategy (spin, block, hybrid)"))
+    }
 }
 
 /// The moment a frame stamped `published_ns` (`wire::clock::monotonic_ns`) was published, as an
 /// `Instant`; `None` for an unstamped frame or a stamp that is not from the last 10 s.
 pub fn published_at(published_ns: u64) -> Option<Instant> {
-    let age = wire::clock::monotonic_ns().checked_sub(published_ns)?;
+    let age = wire::sys::monotonic_ns().checked_sub(published_ns)?;
     (published_ns > 0 && age < 10_000_000_000)
         .then(|| Instant::now().checked_sub(Duration::from_nanos(age)))
         .flatten()

@@ -2,8 +2,8 @@
 //! side of the shim, the shim's static library and C and C++ clients built against it, and a
 //! setup of iceoryx2 files of each test's own.
 //!
-//! The suite runs under `cargo test --workspace`, which builds the binary (for the service's own
-//! tests) and the shim's static library (a dependency of this crate, built with every crate type)
+//! The suite runs under `cargo test --workspace`, which builds the binary (for the `cli` crate's
+//! own test) and the shim's static library (a dependency of this crate, built with every crate type)
 //! before any test starts, so nothing is compiled twice.
 
 use std::ffi::OsStr;
@@ -11,7 +11,7 @@ use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 
-use service::shim_link::ShimLink;
+use sitl_shim::link::ShimLink;
 use wire::{Frame, Residual};
 
 pub mod browser;
@@ -48,10 +48,14 @@ pub fn binary() -> PathBuf {
                 "wire",
                 "simulator",
                 "client-sitl-shim",
+                "recording",
+                "service",
                 "campaign",
                 "dashboard",
                 "figures",
-                "service",
+                "peers",
+                "roundtrip",
+                "cli",
             ];
             if let Some(newer) = crates
                 .iter()
@@ -211,6 +215,7 @@ pub struct Reaped(pub Child);
 impl Reaped {
     /// Sends `signal` to it.
     pub fn signal(&self, signal: i32) {
+        // SAFETY: kill takes two integers; the pid is this test's own child, not yet reaped
         assert_eq!(unsafe { libc::kill(self.0.id() as i32, signal) }, 0);
     }
 }
@@ -444,8 +449,8 @@ impl FakeService {
     pub fn new(setup: &Setup) -> FakeService {
         let transport = wire::Transport::new(Some(&setup.0)).unwrap();
         FakeService {
-            residuals: transport.residual_publisher(0).unwrap(),
-            alarms: transport.alarm_publisher(0).unwrap(),
+            residuals: transport.publisher(wire::Residuals, 0).unwrap(),
+            alarms: transport.publisher(wire::Alarms, 0).unwrap(),
             frame: 0,
             _transport: transport,
         }
@@ -465,7 +470,13 @@ impl FakeService {
         for k in 0..frames {
             self.frame += 1;
             let mut r = Residual::pending(0, self.frame, self.time_us());
-            r.status = wire::Status::Ok as u32;
+            // a service's first answer is its observer's start, as the real one's is
+            let status = if self.frame == 1 {
+                wire::Status::Initialising
+            } else {
+                wire::Status::Ok
+            };
+            r.status = status as u32;
             r.alarms = alarms;
             r.compute_ns = 2500;
             for (i, c) in observer::output::Output::SENSORS.iter().enumerate() {

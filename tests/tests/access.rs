@@ -33,6 +33,7 @@ fn nobody_may_open(path: &std::path::Path, write: bool) -> bool {
 #[test]
 fn another_user_can_neither_read_nor_inject_frames_nor_stop_the_setup() {
     assert_eq!(
+        // SAFETY: geteuid takes nothing and cannot fail
         unsafe { libc::geteuid() },
         0,
         "this test runs another user's processes: run the suite as root (CI does)"

@@ -12,7 +12,7 @@ use std::ffi::{CStr, CString, OsStr};
 
 use rand::rngs::StdRng;
 use rand::{Rng, RngExt, SeedableRng};
-use service::frames_csv::{FramesCsv, FramesReader};
+use recording::frames_csv::{FramesCsv, FramesReader};
 use service::pipeline::Pipeline;
 use service::settings::Settings;
 use simulator::model_flight::turning_hover;
@@ -70,6 +70,7 @@ fn frames_of_arbitrary_bytes_never_panic_and_always_say_what_they_are() {
                 // every byte random
                 let mut bytes = [0u8; std::mem::size_of::<Frame>()];
                 rng.fill_bytes(&mut bytes);
+                // SAFETY: Frame is repr(C) of integers and f64s without padding (its layout test pins it): every byte pattern is a Frame
                 frame = unsafe {
                     std::mem::transmute::<[u8; std::mem::size_of::<Frame>()], Frame>(bytes)
                 };
@@ -311,6 +312,7 @@ fn assert_code(code: i32, call: &str, context: &str) {
         "{context}: {call} panicked inside"
     );
     if code < 0 {
+        // SAFETY: sitl_shim_last_error never returns null, and its text stays valid until the next failing call on this thread
         let reason = unsafe { CStr::from_ptr(sitl_shim_last_error()) };
         assert!(
             !reason.is_empty(),
@@ -353,6 +355,7 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
             prefix: prefix.as_ref().map_or(std::ptr::null(), |p| p.as_ptr()),
             spin_us: rng.random_range(0..50),
         };
+        // SAFETY: from a live local of its size into a buffer at least that long, which does not overlap it
         unsafe {
             std::ptr::copy_nonoverlapping(
                 (&options as *const SitlShimOptions).cast::<u8>(),
@@ -364,6 +367,7 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
             bytes[std::mem::size_of::<SitlShimOptions>()..].fill(rng.random());
         }
         let mut shim = std::ptr::null_mut();
+        // SAFETY: null pointers, which every call of the C API refuses without reading
         let code = unsafe { sitl_shim_open(bytes.as_ptr().cast(), &mut shim) };
         assert_code(code, "sitl_shim_open", &context);
         assert_eq!(code == SITL_SHIM_OK, !shim.is_null(), "{context}");
@@ -378,8 +382,11 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
             }
             let mut out = Residual::pending(0, 0, 0);
             let code = match rng.random_range(0..4) {
+                // SAFETY: a shim this test opened and has not closed, and pointers to live locals
                 0 => unsafe { sitl_shim_publish(shim, &frame) },
+                // SAFETY: a shim this test opened and has not closed, and pointers to live locals
                 1 => unsafe { sitl_shim_poll_residual(shim, &mut out) },
+                // SAFETY: a shim this test opened and has not closed, and pointers to live locals
                 2 => unsafe {
                     sitl_shim_wait_residual(
                         shim,
@@ -393,11 +400,13 @@ fn the_c_abi_answers_arguments_of_every_kind_with_a_documented_code() {
                         size: [0, 8, 40, 48, 56][rng.random_range(0..5)],
                         ..SitlShimStats::default()
                     };
+                    // SAFETY: a shim this test opened and has not closed, and pointers to live locals
                     unsafe { sitl_shim_stats(shim, &mut stats) }
                 }
             };
             assert_code(code, "a call on an open shim", &context);
         }
+        // SAFETY: a shim this test opened, not used after this
         unsafe { sitl_shim_close(shim) };
     }
 }

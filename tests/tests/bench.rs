@@ -22,7 +22,7 @@ fn bench_measures_every_transport_and_prints_one_json_line() {
     assert_eq!(v["subscribers"], 2);
     assert_eq!(v["wait"], "hybrid");
     // `auto`: the SITL side on the first CPU, the service side on the last
-    let cpus = service::cpu::allowed().unwrap();
+    let cpus = service::sched::allowed().unwrap();
     match cpus[..] {
         [first, .., last] => assert_eq!(
             v["cpus"],

@@ -6,8 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use observer::detection::FaultClass;
-use service::frames_csv::FramesCsv;
+use recording::frames_csv::FramesCsv;
 use service::settings::{SIMULATOR_CALIBRATION, Settings};
 use simulator::mission::{Mission, Plan};
 use simulator::scenario::{Fault, FaultKind, Scenario};
@@ -55,7 +54,7 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
     let config = write(&dir.path().join("calibrated.toml"), SIMULATOR_CALIBRATION);
     let record = dir.path().join("run");
     let transport = wire::Transport::new(Some(&setup.0)).unwrap();
-    let events = transport.alarm_subscriber(0).unwrap();
+    let events = transport.subscriber(wire::Alarms, 0).unwrap();
     let service = Service::start(
         &setup,
         &[
@@ -256,8 +255,6 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
         ]),
         "no settings.toml",
     );
-    // the class names agree with the C header's bits
-    assert_eq!(FaultClass::Actuator.bit(), Alarm::Actuator.bit());
 }
 
 #[test]

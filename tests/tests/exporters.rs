@@ -152,6 +152,7 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     udp.set_read_timeout(Some(Duration::from_secs(3))).unwrap();
     // room for every datagram of the run, should the listener's thread wait for a core
     let room: libc::c_int = 16 << 20;
+    // SAFETY: the option value is a live c_int of the size passed, and the fd is the open socket's
     let set = unsafe {
         libc::setsockopt(
             std::os::fd::AsRawFd::as_raw_fd(&udp),

@@ -162,6 +162,7 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
     let service = Service::start_with(
         &setup,
         &["--record", record.to_str().unwrap()],
+        // SAFETY: the hook only calls setrlimit, which is async-signal-safe, on a local value
         |c| unsafe {
             c.pre_exec(move || {
                 libc::signal(libc::SIGXFSZ, libc::SIG_IGN);

@@ -31,6 +31,7 @@ fn options(prefix: &CString, timeout_us: u64) -> SitlShimOptions {
 
 fn open(options: &SitlShimOptions) -> Result<*mut SitlShim, (i32, String)> {
     let mut shim = std::ptr::null_mut();
+    // SAFETY: the options and the out pointer are live locals, the prefix NUL-terminated
     let rc = unsafe { sitl_shim_open(options, &mut shim) };
     if rc == SITL_SHIM_OK {
         Ok(shim)
@@ -40,6 +41,7 @@ fn open(options: &SitlShimOptions) -> Result<*mut SitlShim, (i32, String)> {
 }
 
 fn last_error() -> String {
+    // SAFETY: sitl_shim_last_error never returns null, and its text stays valid until the next failing call on this thread
     unsafe { CStr::from_ptr(sitl_shim_last_error()) }
         .to_string_lossy()
         .into_owned()
@@ -211,6 +213,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
     let shim = open(&options(&p, 20_000)).unwrap();
     let start = Instant::now();
     for k in 1..=1000 {
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         assert_eq!(unsafe { sitl_shim_publish(shim, &frame(k)) }, SITL_SHIM_OK);
     }
     assert!(
@@ -220,11 +223,13 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
     );
     let mut r = Residual::pending(0, 0, 0);
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_poll_residual(shim, &mut r) },
         SITL_SHIM_NO_DATA
     );
     let start = Instant::now();
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_wait_residual(shim, 1000, 0, &mut r) },
         SITL_SHIM_TIMEOUT
     );
@@ -235,6 +240,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
     );
     // the shortest timeouts return too: a socket timeout rounded down to zero would never return
     struct Shim(*mut SitlShim);
+    // SAFETY: the shim is used by one thread at a time: the spawned one, until it ends
     unsafe impl Send for Shim {}
     let (done, finished) = std::sync::mpsc::channel();
     let moved = Shim(shim);
@@ -242,6 +248,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
         let moved = moved;
         let mut r = Residual::pending(0, 0, 0);
         let all = (0..2000).all(
+            // SAFETY: a shim this test opened and has not closed, and pointers to live locals
             |_| unsafe { sitl_shim_wait_residual(moved.0, 1000, 1, &mut r) } == SITL_SHIM_TIMEOUT,
         );
         let _ = done.send(all);
@@ -252,6 +259,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
         "2000 waits of 1 us each returned SITL_SHIM_TIMEOUT"
     );
     let mut stats = SitlShimStats::default();
+    // SAFETY: a shim this test opened and has not closed, and pointers to live locals
     assert_eq!(unsafe { sitl_shim_stats(shim, &mut stats) }, SITL_SHIM_OK);
     assert_eq!(
         stats,
@@ -263,6 +271,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
             ..SitlShimStats::default()
         }
     );
+    // SAFETY: a shim this test opened, not used after this
     unsafe { sitl_shim_close(shim) };
 }
 
@@ -270,6 +279,7 @@ fn publishing_without_a_service_returns_at_once_and_counts() {
 fn bad_arguments_are_refused_with_a_reason() {
     let mut r = Residual::pending(0, 0, 0);
     let mut stats = SitlShimStats::default();
+    // SAFETY: null pointers, which every call of the C API refuses without reading
     unsafe {
         assert_eq!(
             sitl_shim_open(std::ptr::null(), std::ptr::null_mut()),
@@ -298,6 +308,7 @@ fn bad_arguments_are_refused_with_a_reason() {
     let p = CString::new(setup.0.clone()).unwrap();
     let shim = open(&options(&p, 20_000)).unwrap();
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_wait_residual(shim, 1, 1, &mut r) },
         SITL_SHIM_ERR_INVALID
     );
@@ -306,8 +317,10 @@ fn bad_arguments_are_refused_with_a_reason() {
         "{}",
         last_error()
     );
+    // SAFETY: a shim this test opened and has not closed, and pointers to live locals
     assert_eq!(unsafe { sitl_shim_publish(shim, &frame(5)) }, SITL_SHIM_OK);
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_wait_residual(shim, 4, 1, &mut r) },
         SITL_SHIM_ERR_INVALID
     );
@@ -321,6 +334,7 @@ fn bad_arguments_are_refused_with_a_reason() {
         ..SitlShimStats::default()
     };
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_stats(shim, &mut unsized_stats) },
         SITL_SHIM_ERR_INVALID
     );
@@ -334,18 +348,22 @@ fn bad_arguments_are_refused_with_a_reason() {
         ..frame(1)
     };
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_publish(shim, &too_many) },
         SITL_SHIM_ERR_INVALID
     );
     assert!(last_error().contains("pwm_count 33"), "{}", last_error());
+    // SAFETY: a shim this test opened, not used after this
     unsafe { sitl_shim_close(shim) };
     let publish_only = SitlShimOptions {
         wait_for_residuals: 0,
         ..options(&p, 20_000)
     };
     let shim = open(&publish_only).unwrap();
+    // SAFETY: a shim this test opened and has not closed, and pointers to live locals
     assert_eq!(unsafe { sitl_shim_publish(shim, &frame(1)) }, SITL_SHIM_OK);
     assert_eq!(
+        // SAFETY: a shim this test opened and has not closed, and pointers to live locals
         unsafe { sitl_shim_poll_residual(shim, &mut r) },
         SITL_SHIM_ERR_INVALID
     );
@@ -354,6 +372,7 @@ fn bad_arguments_are_refused_with_a_reason() {
         "{}",
         last_error()
     );
+    // SAFETY: a shim this test opened, not used after this
     unsafe { sitl_shim_close(shim) };
     let not_a_name = CString::new("no/slashes/allowed").unwrap();
     let (rc, message) = open(&options(&not_a_name, 20_000)).unwrap_err();

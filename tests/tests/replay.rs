@@ -258,7 +258,7 @@ fn every_group_of_a_simulated_flight_comes_back_from_the_recording_bit_for_bit()
 
     let file = std::fs::File::open(record.join("frames.csv")).unwrap();
     let read: Vec<wire::Frame> =
-        service::frames_csv::FramesReader::new(std::io::BufReader::new(file))
+        recording::frames_csv::FramesReader::new(std::io::BufReader::new(file))
             .unwrap()
             .collect::<Result<_, _>>()
             .unwrap();

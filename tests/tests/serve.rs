@@ -87,7 +87,11 @@ fn first_line(stdout: &mut BufReader<ChildStdout>) -> String {
 fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     let setup = Setup::new("subs");
     // pinned to one CPU, as the README advises beside a pinned SITL
-    let cpu = service::cpu::allowed().unwrap().last().unwrap().to_string();
+    let cpu = service::sched::allowed()
+        .unwrap()
+        .last()
+        .unwrap()
+        .to_string();
     let service = Service::start(&setup, &["--wait", "hybrid", "--cpus", &cpu]);
     let status = std::fs::read_to_string(format!("/proc/{}/status", service.child.0.id())).unwrap();
     assert!(
@@ -111,7 +115,7 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
         .collect();
     // the sixteenth subscribes and never reads: its buffer overflows, nobody waits for it
     let transport = Transport::new(Some(&setup.0)).unwrap();
-    let _idle = transport.residual_subscriber(0).unwrap();
+    let _idle = transport.subscriber(wire::Residuals, 0).unwrap();
 
     let mut sitl = Sitl::open(&setup.0);
     let frames = turning_hover(2.0, 833, 0.0, 0.02);
@@ -124,6 +128,7 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
     // let every watcher print at least one more line, then stop them
     std::thread::sleep(Duration::from_millis(300).max(elapsed / 10));
     for (child, stdout) in &mut watchers {
+        // SAFETY: kill takes two integers; the pid is this test's own child, not yet reaped
         assert_eq!(unsafe { libc::kill(child.0.id() as i32, libc::SIGTERM) }, 0);
         assert!(child.0.wait().unwrap().success());
         let mut rest = String::new();
@@ -158,7 +163,7 @@ fn a_killed_service_is_replaced_without_manual_clean_up() {
 
 #[test]
 fn the_report_counts_the_frames_read_on_sitls_cpu() {
-    let cpus = service::cpu::allowed().unwrap();
+    let cpus = service::sched::allowed().unwrap();
     let frames = turning_hover(0.25, 833, 0.0, 0.02);
     // SITL's thread on the first CPU; the service there too, then (given two) on the last
     let mut placements = vec![(cpus[0], frames.len() as u64)];
@@ -170,7 +175,7 @@ fn the_report_counts_the_frames_read_on_sitls_cpu() {
         let service = Service::start(&setup, &["--cpus", &service_cpu.to_string()]);
         let (prefix, sitl_cpu, flown) = (setup.0.clone(), cpus[0], frames.clone());
         std::thread::spawn(move || {
-            service::cpu::pin_current_thread(&[sitl_cpu]).unwrap();
+            service::sched::pin_current_thread(&[sitl_cpu]).unwrap();
             Sitl::open(&prefix).fly(&flown).len()
         })
         .join()

@@ -45,6 +45,7 @@ impl Backend {
 
     /// SIGTERM, then what it printed.
     fn stop(mut self) -> String {
+        // SAFETY: kill takes two integers; the pid is this test's own child, not yet reaped
         unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
         assert!(self.child.wait().unwrap().success());
         let mut out = String::new();
@@ -242,7 +243,7 @@ fn a_stand_in_for_sitl_flies_thousands_of_frames_against_the_json_backend() {
 fn with_publish_every_frame_reaches_the_observer_service() {
     let prefix = format!("simjson{}_", std::process::id());
     let transport = wire::Transport::new(Some(&prefix)).unwrap();
-    let frames = transport.frame_subscriber(0).unwrap();
+    let frames = transport.subscriber(wire::Frames, 0).unwrap();
     let backend = Backend::start(&["--publish", "--iceoryx-prefix", &prefix]);
     let sitl = Sitl::new(backend.address);
     let mut received = Vec::new();

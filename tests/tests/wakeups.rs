@@ -53,8 +53,8 @@ fn a_spinning_service_and_its_shim_exchange_no_wake_up_but_an_older_shim_gets_ev
 
     // a shim of an earlier version: its stamps carry no flags; it reads every answer from a
     // wake-up (iceoryx2 keeps one pending flag per event, so each is looked for in turn)
-    let publisher = transport.frame_publisher(0).unwrap();
-    let answers = transport.residual_subscriber(0).unwrap();
+    let publisher = transport.publisher(wire::Frames, 0).unwrap();
+    let answers = transport.subscriber(wire::Residuals, 0).unwrap();
     for k in 1..=50u32 {
         let mut sample = publisher.loan_uninit().unwrap();
         *sample.user_header_mut() = FrameStamp::now(42, u64::from(k), 0);
@@ -118,6 +118,7 @@ fn thread_cpu() -> Duration {
         tv_nsec: 0,
     };
     assert_eq!(
+        // SAFETY: `ts` is a valid, writable timespec for the call
         unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) },
         0
     );

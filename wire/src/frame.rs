@@ -14,7 +14,7 @@ const _: () = assert!(
     "the arrays below are written out as 2 for the C header"
 );
 
-/// The groups of a [`Frame`] that can hold values, as bits of `Frame::valid`. The first five are
+/// The groups of a frame that can hold values, as bits of its `valid`. The first five are
 /// the true state (SIM_JSON's `Aircraft`); the rest are what the autopilot reads.
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -102,11 +102,11 @@ pub struct Frame {
     /// Physics time of the state, us (`Aircraft::time_now_us`).
     pub time_us: u64,
     /// Servo outputs, us (`input.servos`); 0 where ArduPilot does not drive a channel.
-    /// (32 = [`MAX_CHANNELS`], written out so that the C header carries the number.)
+    /// (32: the most SITL sends, with `SERVO_32_ENABLE=1`.)
     pub pwm: [u16; 32],
     /// How many entries of `pwm` SITL sent (16 or 32).
     pub pwm_count: u32,
-    /// Which groups below hold values (`VALID_*` bits).
+    /// Which groups below hold values: `SITL_VALIDITY_*` bits (`VALID_*` in Rust).
     pub valid: u32,
     /// True position, NED, m from the origin (`Aircraft::position`).
     pub position_ned: [f64; 3],
@@ -140,7 +140,8 @@ pub struct Frame {
     pub ekf_magnetometer_ratio: [f64; 3],
     /// The estimator's airspeed innovation test ratio (0 without an airspeed sensor).
     pub ekf_airspeed_ratio: f64,
-    /// The GPS's fix kind (`AP::gps().status()`, see [`gps_status`]).
+    /// The GPS's fix kind, ArduPilot's `AP_GPS::GPS_Status` (`AP::gps().status()`): 0 no GPS,
+    /// 1 no fix, 2 a 2D fix, 3 a 3D fix, 4 DGPS, 5 RTK float, 6 RTK fixed.
     pub gps_status: u32,
     /// Zero.
     pub reserved: u32,
@@ -155,7 +156,7 @@ pub struct Frame {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
 #[type_name("sitl_observer::FrameStamp@3")]
 pub struct FrameStamp {
-    /// [`crate::clock::monotonic_ns`] at publish.
+    /// [`crate::sys::monotonic_ns`] at publish.
     pub published_ns: u64,
     /// The publishing link: a random number drawn when the shim opened (never 0), so that a
     /// restarted SITL, whose frame counts start again, is another link.
@@ -179,13 +180,11 @@ impl FrameStamp {
     /// The stamp of publish `sequence` of `link`, at this moment, from the calling thread's CPU,
     /// with `flags`.
     pub fn now(link: u64, sequence: u64, flags: u32) -> FrameStamp {
-        // sched_getcpu reads the CPU without a system call where the kernel offers it (vDSO)
-        let cpu = unsafe { libc::sched_getcpu() };
         FrameStamp {
-            published_ns: crate::clock::monotonic_ns(),
+            published_ns: crate::sys::monotonic_ns(),
             link,
             sequence,
-            publisher_cpu: u32::try_from(cpu).unwrap_or(Self::UNKNOWN_CPU),
+            publisher_cpu: crate::sys::current_cpu().unwrap_or(Self::UNKNOWN_CPU),
             flags,
         }
     }
@@ -195,14 +194,13 @@ impl FrameStamp {
 /// process or in two, or a process that reuses a dead one's pid, never share one.
 pub fn new_link_id() -> u64 {
     let mut bytes = [0u8; 8];
-    // getrandom without flags blocks only before the kernel's pool is first seeded, at boot
-    let filled = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
+    let filled = crate::sys::fill_random(&mut bytes);
     let random = u64::from_ne_bytes(bytes);
-    if filled == 8 && random != 0 {
+    if filled && random != 0 {
         random
     } else {
         // no random bytes: the time and the pid still differ between any two links in practice
-        (crate::clock::monotonic_ns() ^ (u64::from(std::process::id()) << 40)) | 1
+        (crate::sys::monotonic_ns() ^ (u64::from(std::process::id()) << 40)) | 1
     }
 }
 
@@ -279,6 +277,7 @@ mod tests {
         assert_eq!(offset_of!(Frame, ekf_airspeed_ratio), 432);
         assert_eq!(offset_of!(Frame, gps_status), 440);
         assert_eq!(
+            // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
             unsafe { <Frame as iceoryx2::prelude::ZeroCopySend>::type_name() },
             "sitl_observer::Frame@2"
         );

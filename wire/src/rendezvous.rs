@@ -33,12 +33,11 @@ use std::ptr::NonNull;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering, fence};
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::ipc;
 
-use crate::TransportError;
-use crate::services::sleep_on;
+use crate::error::TransportError;
 
 /// A counter alone on its cache line, so that one side's writes do not slow the other's reads of
 /// its neighbours.
@@ -72,8 +71,10 @@ pub struct Rendezvous {
     shared: NonNull<Shared>,
 }
 
-// the mapping is shared memory of atomics only
+// SAFETY: the mapping holds atomics only, which any thread may read and write, and it stays
+// mapped for the value's whole life (unmapped in `drop`)
 unsafe impl Send for Rendezvous {}
+// SAFETY: as for Send: every access through `&Rendezvous` is an atomic operation
 unsafe impl Sync for Rendezvous {}
 
 impl Rendezvous {
@@ -97,6 +98,8 @@ impl Rendezvous {
             // extends with zeros; a second opener's call changes nothing
             file.set_len(size as u64).map_err(failed)?;
         }
+        // SAFETY: a fresh shared mapping of `size` bytes of a file at least that long, opened read
+        // and write; no Rust reference points into the region yet
         let map = unsafe {
             libc::mmap(
                 std::ptr::null_mut(),
@@ -116,12 +119,16 @@ impl Rendezvous {
     }
 
     fn shared(&self) -> &Shared {
+        // SAFETY: `shared` is the start of a live mapping of `size_of::<Shared>()` bytes, page
+        // aligned (so aligned for `Shared`), zeroed or written by peers only through atomics: all
+        // zeros and every bit pattern a peer writes are valid values of its atomics
         unsafe { self.shared.as_ref() }
     }
 
     /// Marks the instance as served by this process, a service that counts its sleeps and
-    /// busy-polls for frames if `spins`, until the returned guard is dropped.
-    pub fn serve(&self, spins: bool) -> Serving<'_> {
+    /// busy-polls for frames if `spins`, until the returned guard (which holds this mapping and
+    /// is used as it) is dropped.
+    pub fn serve(self, spins: bool) -> Serving {
         let pid = u64::from(std::process::id());
         let service = &self.shared().service.0;
         service.spins.store(u32::from(spins), Ordering::SeqCst);
@@ -204,6 +211,24 @@ impl Rendezvous {
     }
 }
 
+/// Sleeps on an event until a notification or `timeout`; a signal ends the sleep early, as a
+/// notification would. iceoryx2 gives the timeout to the event's socket in whole microseconds,
+/// where zero means "forever": a timeout under 1 us therefore only looks for a notification.
+pub fn sleep_on(
+    listener: &Listener<ipc::Service>,
+    timeout: std::time::Duration,
+) -> Result<(), TransportError> {
+    let woken = if timeout < std::time::Duration::from_micros(1) {
+        listener.try_wait(|_| {})
+    } else {
+        listener.timed_wait(|_| {}, timeout)
+    };
+    match woken {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(TransportError::Wait(format!("{e:?}"))),
+    }
+}
+
 /// Who sleeps: which event, and which count it is counted in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Sleeper {
@@ -215,18 +240,28 @@ pub enum Sleeper {
 
 impl Drop for Rendezvous {
     fn drop(&mut self) {
+        // SAFETY: the mapping `open` made, of that size; no reference into it outlives `self`
         unsafe { libc::munmap(self.shared.as_ptr().cast(), std::mem::size_of::<Shared>()) };
     }
 }
 
-/// The mark of [`Rendezvous::serve`]; dropping it clears the mark if it is still this process's.
+/// The mark of [`Rendezvous::serve`], holding the rendezvous it marked (it derefs to it);
+/// dropping it clears the mark if it is still this process's.
 #[derive(Debug)]
-pub struct Serving<'a> {
-    rendezvous: &'a Rendezvous,
+pub struct Serving {
+    rendezvous: Rendezvous,
     pid: u64,
 }
 
-impl Drop for Serving<'_> {
+impl std::ops::Deref for Serving {
+    type Target = Rendezvous;
+
+    fn deref(&self) -> &Rendezvous {
+        &self.rendezvous
+    }
+}
+
+impl Drop for Serving {
     fn drop(&mut self) {
         let _ = self.rendezvous.shared().service.0.pid.compare_exchange(
             self.pid,
@@ -269,7 +304,7 @@ mod tests {
         a.wake_service(&notifier);
         assert_eq!(pending(&listener), 1);
         {
-            let _serving = b.serve(true);
+            let b = b.serve(true);
             assert!(a.service_spins());
             a.wake_service(&notifier);
             assert_eq!(pending(&listener), 0, "nobody sleeps: no notification");
@@ -292,6 +327,7 @@ mod tests {
         assert_eq!(pending(&r_listener), 0);
         a.wake_subscribers(&r_notifier, true);
         assert_eq!(pending(&r_listener), 1);
+        let b = t.rendezvous(7).unwrap();
         a.set_service_cpu(Some(3));
         assert_eq!(b.service_cpu(), Some(3));
         a.set_service_cpu(None);
@@ -305,8 +341,7 @@ mod tests {
         let (asleep_tx, asleep) = std::sync::mpsc::channel();
         let sleeper = std::thread::spawn(move || {
             let t = Transport::new(Some(&prefix)).unwrap();
-            let r = t.rendezvous(0).unwrap();
-            let _serving = r.serve(false);
+            let r = t.rendezvous(0).unwrap().serve(false);
             let listener = t.listener("sitl/0/frames/ready").unwrap();
             asleep_tx.send(()).unwrap();
             let started = Instant::now();

@@ -29,8 +29,8 @@ pub enum Status {
     Reinitialised = 3,
 }
 
-/// Why a frame was refused or forced a re-initialisation; with status [`Status::Ok`], what was
-/// unusual about a frame that was taken (only [`RejectReason::FrameGap`]: frames were missed and the
+/// Why a frame was refused or forced a re-initialisation; with status `SITL_STATUS_OK`, what was
+/// unusual about a frame that was taken (only `SITL_REJECT_REASON_FRAME_GAP`: frames were missed and the
 /// observer stepped across the longer interval).
 #[repr(u32)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -57,20 +57,20 @@ pub enum RejectReason {
 }
 
 impl Status {
+    /// Every status, in value order.
+    /// cbindgen:ignore
+    pub const ALL: [Status; 4] = [
+        Status::Initialising,
+        Status::Ok,
+        Status::Rejected,
+        Status::Reinitialised,
+    ];
+
     /// The status a raw wire value stands for, if any.
     pub fn from_raw(raw: u32) -> Option<Status> {
-        [
-            Status::Initialising,
-            Status::Ok,
-            Status::Rejected,
-            Status::Reinitialised,
-        ]
-        .into_iter()
-        .find(|s| *s as u32 == raw)
+        Status::ALL.into_iter().find(|s| *s as u32 == raw)
     }
-}
 
-impl Status {
     /// Its name, as `residuals.csv` and the dashboards write it.
     pub fn name(self) -> &'static str {
         match self {
@@ -83,6 +83,23 @@ impl Status {
 }
 
 impl RejectReason {
+    /// How many reasons there are (their values run from 0 to one less).
+    pub const COUNT: usize = 9;
+
+    /// Every reason, in value order.
+    /// cbindgen:ignore
+    pub const ALL: [RejectReason; RejectReason::COUNT] = [
+        RejectReason::None,
+        RejectReason::NonFinite,
+        RejectReason::PwmOutOfRange,
+        RejectReason::UndrivenMotor,
+        RejectReason::TimeBackwards,
+        RejectReason::FrameCountDecreased,
+        RejectReason::FrameGap,
+        RejectReason::Repeated,
+        RejectReason::SensorMissing,
+    ];
+
     /// Its name, as `residuals.csv`, the report and the dashboards write it.
     pub fn name(self) -> &'static str {
         match self {
@@ -100,26 +117,15 @@ impl RejectReason {
 
     /// The reason a raw wire value stands for, if any.
     pub fn from_raw(raw: u32) -> Option<RejectReason> {
-        [
-            RejectReason::None,
-            RejectReason::NonFinite,
-            RejectReason::PwmOutOfRange,
-            RejectReason::UndrivenMotor,
-            RejectReason::TimeBackwards,
-            RejectReason::FrameCountDecreased,
-            RejectReason::FrameGap,
-            RejectReason::Repeated,
-            RejectReason::SensorMissing,
-        ]
-        .into_iter()
-        .find(|r| *r as u32 == raw)
+        RejectReason::ALL.into_iter().find(|r| *r as u32 == raw)
     }
 }
 
-/// The fault classes an alarm names, as bits of [`Residual::alarms`]. The detector (the observer
-/// crate's `detection::FaultClass`) raises at most one at a time.
+/// The fault classes an alarm names, as bits of a residual's `alarms` (`SITL_ALARM_*`). The
+/// observer's detector names one of them at a time, by the signatures its module documents
+/// (`observer::detection`).
 #[repr(u32)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Alarm {
     /// A GPS fault (a glitch: the fix jumps).
     Gps = 1 << 0,
@@ -138,8 +144,12 @@ pub enum Alarm {
 }
 
 impl Alarm {
+    /// How many classes there are.
+    pub const COUNT: usize = 7;
+
     /// Every class, in bit order.
-    pub const ALL: [Alarm; 7] = [
+    /// cbindgen:ignore
+    pub const ALL: [Alarm; Alarm::COUNT] = [
         Alarm::Gps,
         Alarm::Baro,
         Alarm::Gyro,
@@ -153,13 +163,59 @@ impl Alarm {
     pub const fn bit(self) -> u64 {
         self as u64
     }
+
+    /// Its position in [`Alarm::ALL`] (and its bit's).
+    pub const fn index(self) -> usize {
+        (self as u32).trailing_zeros() as usize
+    }
+
+    /// The classes whose bits `alarms` sets, in bit order.
+    pub fn in_bits(alarms: u64) -> impl Iterator<Item = Alarm> {
+        Alarm::ALL
+            .into_iter()
+            .filter(move |c| alarms & c.bit() != 0)
+    }
+
+    /// Lowercase name, as logs, files, flags and dashboards write it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Alarm::Gps => "gps",
+            Alarm::Baro => "baro",
+            Alarm::Gyro => "gyro",
+            Alarm::Accel => "accel",
+            Alarm::Attitude => "attitude",
+            Alarm::Actuator => "actuator",
+            Alarm::Unexplained => "unexplained",
+        }
+    }
+
+    /// The class of that name.
+    pub fn named(name: &str) -> Option<Alarm> {
+        Alarm::ALL.into_iter().find(|c| c.name() == name)
+    }
+
+    /// The classes standing in `alarms`, as `gps+baro` (`-` for none).
+    pub fn names(alarms: u64) -> String {
+        let names: Vec<&str> = Alarm::in_bits(alarms).map(Alarm::name).collect();
+        if names.is_empty() {
+            "-".to_owned()
+        } else {
+            names.join("+")
+        }
+    }
+}
+
+impl std::fmt::Display for Alarm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 /// A raise or a clear of an alarm, published on the instance's alarm service
-/// ([`ServiceNames::alarms`](crate::services::ServiceNames)) in the frame where it is decided, so
+/// (`sitl/N/alarms`; `sitl_shim_poll_alarm` in C) in the frame where it is decided, so
 /// that a dashboard need not scan every residual.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
 #[type_name("sitl_observer::AlarmEvent@1")]
 pub struct AlarmEvent {
     /// SITL instance.
@@ -168,7 +224,7 @@ pub struct AlarmEvent {
     pub frame_count: u32,
     /// That frame's physics time, us.
     pub time_us: u64,
-    /// The class, as its [`Alarm`] bit.
+    /// The class, as its `SITL_ALARM_*` bit.
     pub alarm: u64,
     /// 1: raised; 0: cleared.
     pub raised: u32,
@@ -178,7 +234,11 @@ pub struct AlarmEvent {
     pub alarms: u64,
 }
 
-/// The residual of one frame. Fields are ordered so that `repr(C)` inserts no padding.
+/// The residual of one frame. `xhat` holds the 12 states in the order `n e d vn ve vd p q r roll
+/// pitch yaw`; `y` and `r` the 28 output channels in the order `gps_n gps_e gps_d gps_vn gps_ve
+/// gps_vd baro_alt gyro_x gyro_y gyro_z accel_x accel_y accel_z ahrs_roll ahrs_pitch ahrs_yaw`,
+/// then the true state `n e d vn ve vd p q r roll pitch yaw`. Fields are ordered so that
+/// `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("sitl_observer::Residual@3")]
@@ -189,24 +249,24 @@ pub struct Residual {
     pub frame_count: u32,
     /// That frame's physics time, us.
     pub time_us: u64,
-    /// A [`Status`] as its `u32` value.
+    /// What became of the frame: a `SITL_STATUS_*` value.
     pub status: u32,
-    /// A [`RejectReason`] as its `u32` value.
+    /// Why, when it was refused or restarted the observer: a `SITL_REJECT_REASON_*` value.
     pub reason: u32,
-    /// Fault alarms standing after this frame, one [`Alarm`] bit per class (0: none).
+    /// Fault alarms standing after this frame, one `SITL_ALARM_*` bit per class (0: none).
     pub alarms: u64,
     /// The service's compute time for this frame, ns.
     pub compute_ns: u64,
-    /// Observer state estimate `xe + xhat`, state order, yaw wrapped to [-pi, pi).
+    /// Observer state estimate `xe + xhat`, yaw wrapped to [-pi, pi).
     pub xhat: [f64; 12],
-    /// Measurement y per output channel ([`OUTPUTS`] order; NaN where a channel is not measured).
+    /// Measurement y per output channel (NaN where a channel is not measured).
     pub y: [f64; 28],
     /// Residual `C xhat + D du - dy` per output channel, angles wrapped (NaN where not measured):
     /// what the model expected the channel to read, minus what it read.
     pub r: [f64; 28],
-    /// The link whose publish this answers ([`FrameStamp::link`](crate::FrameStamp); 0 offline).
+    /// The link whose publish this answers (the link the shim stamped on the frame; 0 offline).
     pub link: u64,
-    /// Which of that link's publishes it answers ([`FrameStamp::sequence`](crate::FrameStamp)).
+    /// Which of that link's publishes it answers (its sequence number, as the shim stamped it).
     pub sequence: u64,
 }
 
@@ -279,6 +339,7 @@ mod tests {
         assert_eq!(offset_of!(Residual, link), 584);
         assert_eq!(offset_of!(Residual, sequence), 592);
         assert_eq!(
+            // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
             unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
             "sitl_observer::Residual@3"
         );
@@ -292,11 +353,21 @@ mod tests {
         assert_eq!(offset_of!(AlarmEvent, raised), 24);
         assert_eq!(offset_of!(AlarmEvent, alarms), 32);
         assert_eq!(
+            // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
             unsafe { <AlarmEvent as iceoryx2::prelude::ZeroCopySend>::type_name() },
             "sitl_observer::AlarmEvent@1"
         );
         let bits: Vec<u64> = Alarm::ALL.iter().map(|a| a.bit()).collect();
         assert_eq!(bits, (0..7).map(|i| 1u64 << i).collect::<Vec<_>>());
+        for (i, class) in Alarm::ALL.into_iter().enumerate() {
+            assert_eq!(class.index(), i);
+            assert_eq!(Alarm::named(class.name()), Some(class));
+        }
+        assert_eq!(Alarm::names(0), "-");
+        assert_eq!(
+            Alarm::names(Alarm::Gps.bit() | Alarm::Actuator.bit()),
+            "gps+actuator"
+        );
     }
 
     #[test]
@@ -311,6 +382,9 @@ mod tests {
         }
         for raw in 0..9 {
             assert_eq!(RejectReason::from_raw(raw).map(|r| r as u32), Some(raw));
+        }
+        for (i, r) in RejectReason::ALL.into_iter().enumerate() {
+            assert_eq!(r as usize, i, "{}", r.name());
         }
         assert_eq!(Status::from_raw(99), None);
         assert_eq!(RejectReason::from_raw(9), None);

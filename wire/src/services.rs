@@ -9,7 +9,7 @@
 
 use std::fmt::Debug;
 
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -19,6 +19,8 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 
 use crate::claim::{ClaimError, InstanceClaim};
+use crate::error::TransportError;
+use crate::rendezvous::Rendezvous;
 use crate::{AlarmEvent, Frame, FrameStamp, Residual};
 
 /// Subscribers a frame service admits: the observer service and a few recorders.
@@ -34,53 +36,6 @@ pub const SUBSCRIBER_BUFFER: usize = 64;
 pub const HISTORY: usize = 1;
 /// Nodes (processes) that may use one service.
 pub const NODES: usize = 64;
-
-/// Why the transport could not be set up.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum TransportError {
-    /// The iceoryx2 node could not be created.
-    #[error("cannot create the iceoryx2 node: {0}")]
-    Node(String),
-    /// A prefix or service name is not acceptable to iceoryx2.
-    #[error("invalid iceoryx2 name {name:?}: {reason}")]
-    Name {
-        /// The offending name.
-        name: String,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-    /// The peer uses another version of the wire type (its type name, size or alignment differ).
-    #[error(
-        "service {service} carries another payload type than {expected}: the peer was built from another version"
-    )]
-    IncompatibleType {
-        /// The service name.
-        service: String,
-        /// Our type name.
-        expected: &'static str,
-    },
-    /// A service could not be opened or created.
-    #[error("cannot open service {service}: {reason}")]
-    Service {
-        /// The service name.
-        service: String,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-    /// Waiting on an event, or looking for samples, failed.
-    #[error("cannot wait on an iceoryx2 event: {0}")]
-    Wait(String),
-    /// A port (publisher, subscriber, notifier, listener) could not be created.
-    #[error("cannot create a {port} on {service}: {reason}")]
-    Port {
-        /// Which kind of port.
-        port: &'static str,
-        /// The service name.
-        service: String,
-        /// What iceoryx2 said.
-        reason: String,
-    },
-}
 
 /// The service names of one SITL instance.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -108,6 +63,59 @@ impl ServiceNames {
             frames_ready: format!("{base}/frames/ready"),
             residuals_ready: format!("{base}/residuals/ready"),
         }
+    }
+}
+
+/// A publish-subscribe service of every SITL instance: what it carries, its name, and how many
+/// subscribers it admits. [`Transport::publisher`] and [`Transport::subscriber`] open any of them
+/// with the same sizes.
+pub trait Topic {
+    /// The payload.
+    type Payload: Debug + ZeroCopySend + 'static;
+    /// The user header each sample carries.
+    type Header: Debug + ZeroCopySend + 'static;
+    /// Subscribers the service admits.
+    const SUBSCRIBERS: usize;
+    /// The service's name for `instance` (one of [`ServiceNames`]).
+    fn name(&self, instance: u32) -> String;
+}
+
+/// `sitl/N/frames`: [`Frame`]s from SITL, stamped with [`FrameStamp`].
+#[derive(Debug, Clone, Copy)]
+pub struct Frames;
+
+/// `sitl/N/residuals`: the service's [`Residual`] of each frame.
+#[derive(Debug, Clone, Copy)]
+pub struct Residuals;
+
+/// `sitl/N/alarms`: the service's [`AlarmEvent`]s.
+#[derive(Debug, Clone, Copy)]
+pub struct Alarms;
+
+impl Topic for Frames {
+    type Payload = Frame;
+    type Header = FrameStamp;
+    const SUBSCRIBERS: usize = FRAME_SUBSCRIBERS;
+    fn name(&self, instance: u32) -> String {
+        ServiceNames::for_instance(instance).frames
+    }
+}
+
+impl Topic for Residuals {
+    type Payload = Residual;
+    type Header = ();
+    const SUBSCRIBERS: usize = RESIDUAL_SUBSCRIBERS;
+    fn name(&self, instance: u32) -> String {
+        ServiceNames::for_instance(instance).residuals
+    }
+}
+
+impl Topic for Alarms {
+    type Payload = AlarmEvent;
+    type Header = ();
+    const SUBSCRIBERS: usize = RESIDUAL_SUBSCRIBERS;
+    fn name(&self, instance: u32) -> String {
+        ServiceNames::for_instance(instance).alarms
     }
 }
 
@@ -160,12 +168,9 @@ impl Transport {
         )
     }
 
-    /// The [`Rendezvous`](crate::rendezvous::Rendezvous) of `instance` in this node's setup.
-    pub fn rendezvous(
-        &self,
-        instance: u32,
-    ) -> Result<crate::rendezvous::Rendezvous, TransportError> {
-        crate::rendezvous::Rendezvous::open(&self.node.config().global.prefix.to_string(), instance)
+    /// The [`Rendezvous`] of `instance` in this node's setup.
+    pub fn rendezvous(&self, instance: u32) -> Result<Rendezvous, TransportError> {
+        Rendezvous::open(&self.node.config().global.prefix.to_string(), instance)
     }
 
     /// Removes what crashed processes left in shared memory; returns how many dead nodes were
@@ -174,90 +179,38 @@ impl Transport {
         self.node.try_cleanup_dead_nodes().cleanups
     }
 
-    /// A publisher of frames for `instance`.
-    pub fn frame_publisher(
+    /// A publisher on `topic` of `instance`.
+    pub fn publisher<T: Topic>(
         &self,
+        topic: T,
         instance: u32,
-    ) -> Result<Publisher<ipc::Service, Frame, FrameStamp>, TransportError> {
-        let name = ServiceNames::for_instance(instance).frames;
-        let service = self.publish_subscribe::<Frame, FrameStamp>(&name, FRAME_SUBSCRIBERS)?;
-        service
+    ) -> Result<Publisher<ipc::Service, T::Payload, T::Header>, TransportError> {
+        let name = topic.name(instance);
+        self.publish_subscribe(&topic, &name)?
             .publisher_builder()
             .create()
             .map_err(|e| port_error("publisher", &name, e))
     }
 
-    /// A subscriber of frames for `instance`.
-    pub fn frame_subscriber(
+    /// A subscriber of `topic` of `instance`.
+    pub fn subscriber<T: Topic>(
         &self,
+        topic: T,
         instance: u32,
-    ) -> Result<Subscriber<ipc::Service, Frame, FrameStamp>, TransportError> {
-        let name = ServiceNames::for_instance(instance).frames;
-        let service = self.publish_subscribe::<Frame, FrameStamp>(&name, FRAME_SUBSCRIBERS)?;
-        service
+    ) -> Result<Subscriber<ipc::Service, T::Payload, T::Header>, TransportError> {
+        let name = topic.name(instance);
+        self.publish_subscribe(&topic, &name)?
             .subscriber_builder()
             .create()
             .map_err(|e| port_error("subscriber", &name, e))
     }
 
-    /// A publisher of residuals for `instance`.
-    pub fn residual_publisher(
-        &self,
-        instance: u32,
-    ) -> Result<Publisher<ipc::Service, Residual, ()>, TransportError> {
-        let name = ServiceNames::for_instance(instance).residuals;
-        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
-        service
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_error("publisher", &name, e))
-    }
-
-    /// A subscriber of residuals for `instance`.
-    pub fn residual_subscriber(
-        &self,
-        instance: u32,
-    ) -> Result<Subscriber<ipc::Service, Residual, ()>, TransportError> {
-        let name = ServiceNames::for_instance(instance).residuals;
-        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
-        service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port_error("subscriber", &name, e))
-    }
-
-    /// How many publishers the residual service of `instance` has: 0 when no observer service
-    /// serves it (a dashboard's "service gone").
-    pub fn residual_publishers(&self, instance: u32) -> Result<usize, TransportError> {
-        let name = ServiceNames::for_instance(instance).residuals;
-        let service = self.publish_subscribe::<Residual, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
+    /// How many publishers `topic` of `instance` has: for [`Residuals`], 0 when no observer
+    /// service serves the instance (a dashboard's "service gone").
+    pub fn publishers<T: Topic>(&self, topic: T, instance: u32) -> Result<usize, TransportError> {
+        let name = topic.name(instance);
+        let service = self.publish_subscribe(&topic, &name)?;
         Ok(service.dynamic_config().number_of_publishers())
-    }
-
-    /// A publisher of alarm events for `instance`.
-    pub fn alarm_publisher(
-        &self,
-        instance: u32,
-    ) -> Result<Publisher<ipc::Service, AlarmEvent, ()>, TransportError> {
-        let name = ServiceNames::for_instance(instance).alarms;
-        let service = self.publish_subscribe::<AlarmEvent, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
-        service
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_error("publisher", &name, e))
-    }
-
-    /// A subscriber of alarm events for `instance`.
-    pub fn alarm_subscriber(
-        &self,
-        instance: u32,
-    ) -> Result<Subscriber<ipc::Service, AlarmEvent, ()>, TransportError> {
-        let name = ServiceNames::for_instance(instance).alarms;
-        let service = self.publish_subscribe::<AlarmEvent, ()>(&name, RESIDUAL_SUBSCRIBERS)?;
-        service
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port_error("subscriber", &name, e))
     }
 
     /// A notifier on the event service `name` (one of [`ServiceNames`]' `*_ready`).
@@ -278,20 +231,24 @@ impl Transport {
             .map_err(|e| port_error("listener", name, e))
     }
 
-    fn publish_subscribe<T: Debug + ZeroCopySend, H: Debug + ZeroCopySend>(
+    fn publish_subscribe<T: Topic>(
         &self,
+        _topic: &T,
         name: &str,
-        subscribers: usize,
     ) -> Result<
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, H>,
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+            ipc::Service,
+            T::Payload,
+            T::Header,
+        >,
         TransportError,
     > {
         self.node
             .service_builder(&service_name(name)?)
-            .publish_subscribe::<T>()
-            .user_header::<H>()
+            .publish_subscribe::<T::Payload>()
+            .user_header::<T::Header>()
             .max_publishers(PUBLISHERS)
-            .max_subscribers(subscribers)
+            .max_subscribers(T::SUBSCRIBERS)
             .max_nodes(NODES)
             .history_size(HISTORY)
             .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
@@ -302,7 +259,9 @@ impl Transport {
                     PublishSubscribeOpenError::IncompatibleTypes,
                 ) => TransportError::IncompatibleType {
                     service: name.to_owned(),
-                    expected: unsafe { <T as ZeroCopySend>::type_name() },
+                    // SAFETY: `type_name` only returns the name the derive wrote; it is unsafe
+                    // to implement, not to call
+                    expected: unsafe { <T::Payload as ZeroCopySend>::type_name() },
                 },
                 other => TransportError::Service {
                     service: name.to_owned(),
@@ -330,24 +289,6 @@ impl Transport {
     }
 }
 
-/// Sleeps on an event until a notification or `timeout`; a signal ends the sleep early, as a
-/// notification would. iceoryx2 gives the timeout to the event's socket in whole microseconds,
-/// where zero means "forever": a timeout under 1 us therefore only looks for a notification.
-pub fn sleep_on(
-    listener: &Listener<ipc::Service>,
-    timeout: std::time::Duration,
-) -> Result<(), TransportError> {
-    let woken = if timeout < std::time::Duration::from_micros(1) {
-        listener.try_wait(|_| {})
-    } else {
-        listener.timed_wait(|_| {}, timeout)
-    };
-    match woken {
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(TransportError::Wait(format!("{e:?}"))),
-    }
-}
-
 /// Closes the setup's global management files that this user owns to other users (mode 0600, as
 /// iceoryx2 makes its other files). iceoryx2 0.10 creates them world-writable (`*.global_mgmt` in
 /// /dev/shm, 16 bytes: the counter that node ids are drawn from), so any local user could
@@ -358,7 +299,7 @@ fn restrict_management_files(prefix: &str) {
     let Ok(entries) = std::fs::read_dir("/dev/shm") else {
         return;
     };
-    let me = unsafe { libc::geteuid() };
+    let me = crate::sys::effective_uid();
     for entry in entries.flatten() {
         let name = entry.file_name();
         let name = name.to_string_lossy();

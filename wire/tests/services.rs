@@ -51,7 +51,7 @@ fn peer_of_another_type_version_is_refused() {
         .open_or_create()
         .unwrap();
     let t = Transport::new(Some(&p)).unwrap();
-    match t.frame_publisher(INSTANCE) {
+    match t.publisher(wire::Frames, INSTANCE) {
         Err(e @ TransportError::IncompatibleType { .. }) => {
             let message = e.to_string();
             assert!(
@@ -68,14 +68,14 @@ fn late_subscriber_gets_the_latest_residual_at_once() {
     let prefix = Prefix::new("hist");
     let p = prefix.0.clone();
     let t = Transport::new(Some(&p)).unwrap();
-    let publisher = t.residual_publisher(INSTANCE).unwrap();
+    let publisher = t.publisher(wire::Residuals, INSTANCE).unwrap();
     for k in 1..=5 {
         publisher
             .send_copy(Residual::pending(INSTANCE, k, 0))
             .unwrap();
     }
     let late = Transport::new(Some(&p)).unwrap();
-    let subscriber = late.residual_subscriber(INSTANCE).unwrap();
+    let subscriber = late.subscriber(wire::Residuals, INSTANCE).unwrap();
     let mut got = Vec::new();
     let start = Instant::now();
     while got.is_empty() && start.elapsed() < Duration::from_secs(1) {
@@ -96,11 +96,11 @@ fn sixteen_subscribers_each_get_every_residual() {
     let prefix = Prefix::new("sub16");
     let p = prefix.0.clone();
     let t = Transport::new(Some(&p)).unwrap();
-    let publisher = t.residual_publisher(INSTANCE).unwrap();
+    let publisher = t.publisher(wire::Residuals, INSTANCE).unwrap();
     let peers: Vec<Transport> = (0..16).map(|_| Transport::new(Some(&p)).unwrap()).collect();
     let subscribers: Vec<_> = peers
         .iter()
-        .map(|t| t.residual_subscriber(INSTANCE).unwrap())
+        .map(|t| t.subscriber(wire::Residuals, INSTANCE).unwrap())
         .collect();
     for k in 1..=20 {
         publisher

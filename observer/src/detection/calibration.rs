@@ -9,8 +9,8 @@
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
 use super::detector::{Detector, Sample};
-use super::residue::{RESIDUES, Residue};
 use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
+use super::signal::{SIGNALS, Signal};
 
 /// Running mean and standard deviation of one residual.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -99,13 +99,13 @@ pub enum CalibrationError {
     },
     /// A flight's residual has a mean the vehicle's model cannot have.
     #[error(
-        "flight {flight}: the {residue} residual averages {mean:.3} {unit}: the frames come from another vehicle than [vehicle] describes (mass, thrust, inertia)"
+        "flight {flight}: the {signal} residual averages {mean:.3} {unit}: the frames come from another vehicle than [vehicle] describes (mass, thrust, inertia)"
     )]
     AnotherVehicle {
         /// 1-based flight number.
         flight: usize,
         /// The residual.
-        residue: Residue,
+        signal: Signal,
         /// Its mean.
         mean: f64,
         /// Its unit.
@@ -113,13 +113,13 @@ pub enum CalibrationError {
     },
     /// A flight's residual is far noisier than the others'.
     #[error(
-        "flight {flight}: the {residue} residual moves {ratio:.1} times as much as in the other flights: it contains a fault or a disturbance"
+        "flight {flight}: the {signal} residual moves {ratio:.1} times as much as in the other flights: it contains a fault or a disturbance"
     )]
     Faulty {
         /// 1-based flight number.
         flight: usize,
         /// The residual.
-        residue: Residue,
+        signal: Signal,
         /// Its departure sigma over the flights' median.
         ratio: f64,
     },
@@ -127,9 +127,9 @@ pub enum CalibrationError {
 
 /// The largest mean a fault-free residual may have, per sensor, in its unit: beyond it the
 /// model's vehicle is not the one flown.
-fn mean_limit(residue: Residue) -> (f64, &'static str) {
-    match residue {
-        Residue::Sensor(o) => match o.sensor() {
+fn mean_limit(signal: Signal) -> (f64, &'static str) {
+    match signal {
+        Signal::Sensor(o) => match o.sensor() {
             Sensor::Gyro => (0.05, "rad/s"),
             Sensor::Accel => (1.0, "m/s^2"),
             Sensor::Ahrs => (0.1, "rad"),
@@ -143,20 +143,20 @@ fn mean_limit(residue: Residue) -> (f64, &'static str) {
 #[derive(Debug, Clone, Copy)]
 struct FlightStats {
     frames: u64,
-    value: [ChannelStats; RESIDUES],
-    departure: [ChannelStats; RESIDUES],
-    block: [ChannelStats; RESIDUES],
-    step: [ChannelStats; RESIDUES],
+    value: [ChannelStats; SIGNALS],
+    departure: [ChannelStats; SIGNALS],
+    block: [ChannelStats; SIGNALS],
+    step: [ChannelStats; SIGNALS],
 }
 
 impl Default for FlightStats {
     fn default() -> Self {
         FlightStats {
             frames: 0,
-            value: [ChannelStats::default(); RESIDUES],
-            departure: [ChannelStats::default(); RESIDUES],
-            block: [ChannelStats::default(); RESIDUES],
-            step: [ChannelStats::default(); RESIDUES],
+            value: [ChannelStats::default(); SIGNALS],
+            departure: [ChannelStats::default(); SIGNALS],
+            block: [ChannelStats::default(); SIGNALS],
+            step: [ChannelStats::default(); SIGNALS],
         }
     }
 }
@@ -169,21 +169,21 @@ pub struct Calibration {
     shape: DetectionSettings,
     measured: Vec<Output>,
     detector: Detector,
-    seen: [u64; RESIDUES],
+    seen: [u64; SIGNALS],
     flights: Vec<FlightStats>,
     current: FlightStats,
     learnt: Option<DetectionSettings>,
-    largest: [[f64; 4]; RESIDUES],
+    largest: [[f64; 4]; SIGNALS],
     /// Sums of the lag fit: n, x, y, xx, xy (x the GPS down velocity, y the unlagged height
     /// disagreement).
     lag_fit: [f64; 5],
 }
 
-fn index(residue: Residue) -> usize {
-    Residue::ALL
+fn index(signal: Signal) -> usize {
+    Signal::ALL
         .iter()
-        .position(|r| *r == residue)
-        .expect("every residue is in ALL")
+        .position(|r| *r == signal)
+        .expect("every signal is in ALL")
 }
 
 impl Calibration {
@@ -208,7 +208,7 @@ impl Calibration {
             variance: f64::MAX,
             onset: f64::MAX,
         };
-        shape.channel = Residue::ALL
+        shape.channel = Signal::ALL
             .iter()
             .map(|r| (r.name().to_owned(), unit))
             .collect();
@@ -217,11 +217,11 @@ impl Calibration {
             shape,
             measured: measured.to_vec(),
             detector,
-            seen: [0; RESIDUES],
+            seen: [0; SIGNALS],
             flights: Vec::new(),
             current: FlightStats::default(),
             learnt: None,
-            largest: [[0.0; 4]; RESIDUES],
+            largest: [[0.0; 4]; SIGNALS],
             lag_fit: [0.0; 5],
         })
     }
@@ -239,13 +239,13 @@ impl Calibration {
             }
         }
         let mut tested = false;
-        for (residue, s) in self.detector.residues().zip(self.detector.statistics()) {
-            let k = index(residue);
+        for (signal, s) in self.detector.signals().zip(self.detector.statistics()) {
+            let k = index(signal);
             if s.count == self.seen[k] {
                 continue;
             }
             self.seen[k] = s.count;
-            tested |= matches!(residue, Residue::Sensor(_));
+            tested |= matches!(signal, Signal::Sensor(_));
             if self.learnt.is_some() {
                 let largest = &mut self.largest[k];
                 for (m, v) in largest.iter_mut().zip([s.z, s.cusum, s.variance, s.step_z]) {
@@ -280,8 +280,8 @@ impl Calibration {
     /// Checks the flights of the first pass and starts the second, with the sigmas learnt.
     pub fn second_pass(&mut self) -> Result<(), CalibrationError> {
         let rate = self.shape.rate_hz;
-        let residues: Vec<Residue> = self.detector.residues().collect();
-        if self.flights.is_empty() || residues.is_empty() {
+        let signals: Vec<Signal> = self.detector.signals().collect();
+        if self.flights.is_empty() || signals.is_empty() {
             return Err(CalibrationError::Empty);
         }
         for (i, f) in self.flights.iter().enumerate() {
@@ -292,13 +292,13 @@ impl Calibration {
                     seconds,
                 });
             }
-            for &residue in &residues {
-                let (limit, unit) = mean_limit(residue);
-                let mean = f.value[index(residue)].mean();
+            for &signal in &signals {
+                let (limit, unit) = mean_limit(signal);
+                let mean = f.value[index(signal)].mean();
                 if mean.abs() > limit {
                     return Err(CalibrationError::AnotherVehicle {
                         flight: i + 1,
-                        residue,
+                        signal,
                         mean,
                         unit,
                     });
@@ -306,8 +306,8 @@ impl Calibration {
             }
         }
         if self.flights.len() >= 3 {
-            for &residue in &residues {
-                let k = index(residue);
+            for &signal in &signals {
+                let k = index(signal);
                 let mut sigmas: Vec<f64> = self
                     .flights
                     .iter()
@@ -320,7 +320,7 @@ impl Calibration {
                     if ratio > OUTLIER_RATIO {
                         return Err(CalibrationError::Faulty {
                             flight: i + 1,
-                            residue,
+                            signal,
                             ratio,
                         });
                     }
@@ -336,8 +336,8 @@ impl Calibration {
             let slope = (xy / n - x * y / (n * n)) / var;
             learnt.gps_lag_s = (-slope).max(0.0);
         }
-        for &residue in &residues {
-            let k = index(residue);
+        for &signal in &signals {
+            let k = index(signal);
             let mut all = [ChannelStats::default(); 4];
             for f in &self.flights {
                 all[0].merge(&f.value[k]);
@@ -351,7 +351,7 @@ impl Calibration {
             // a residual that never moves (a held channel) gets the least sigma its unit allows
             let sigma = |s: &ChannelStats| s.sigma().max(1e-9);
             learnt.channel.insert(
-                residue.name().to_owned(),
+                signal.name().to_owned(),
                 ChannelCalibration {
                     mean: all[0].mean(),
                     sigma: sigma(&all[0]),
@@ -366,7 +366,7 @@ impl Calibration {
             );
         }
         self.detector = Detector::new(&learnt, &self.measured)?;
-        self.seen = [0; RESIDUES];
+        self.seen = [0; SIGNALS];
         self.learnt = Some(learnt);
         Ok(())
     }
@@ -376,8 +376,8 @@ impl Calibration {
     pub fn finish(self) -> Result<DetectionSettings, CalibrationError> {
         let mut learnt = self.learnt.ok_or(CalibrationError::Empty)?;
         for (name, c) in learnt.channel.iter_mut() {
-            let residue = Residue::named(name).expect("learnt from the residues");
-            let [jump, cusum, variance, onset] = self.largest[index(residue)];
+            let signal = Signal::named(name).expect("learnt from the signals");
+            let [jump, cusum, variance, onset] = self.largest[index(signal)];
             c.jump = (jump * learnt.margin).max(FLOORS[0]);
             c.cusum = (cusum * learnt.margin).max(FLOORS[1]);
             c.variance = (variance * learnt.margin).max(FLOORS[2]);

@@ -16,16 +16,16 @@
 //!
 //! Isolation uses the structure of the residuals (structured residuals, Gertler 1998): which
 //! sensor's residuals respond in the first `decide_s` of an alarm, and by which test, gives the
-//! class by the table of [`FaultClass`]. The class holds until every test has been quiet for
+//! class by the table of [`Alarm`]. The class holds until every test has been quiet for
 //! `release_s`: what follows the first frames (the estimate pulled by a faulty sensor, which then
 //! disagrees with the others) is the same fault's consequence. One fault at a time is assumed.
 
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
-use super::FaultClass;
 use super::change::{Cusum, Jump, Variance, settled};
-use super::residue::{Parity, ParityValues, Residue};
 use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
+use super::signal::{Parity, ParityValues, Signal};
+use wire::Alarm;
 
 /// One frame's outcome, as the detector takes it.
 #[derive(Debug, Clone, Copy)]
@@ -101,7 +101,7 @@ pub struct Statistics {
 /// One residual's baseline and tests.
 #[derive(Debug, Clone)]
 struct Monitor {
-    residue: Residue,
+    signal: Signal,
     calibration: ChannelCalibration,
     /// 1 / sigma_departure, 1 / sigma_block, 1 / sigma_step, 1 / block_len.
     inverse: [f64; 4],
@@ -126,11 +126,11 @@ struct Monitor {
 }
 
 impl Monitor {
-    fn new(residue: Residue, c: ChannelCalibration, settings: &DetectionSettings) -> Monitor {
+    fn new(signal: Signal, c: ChannelCalibration, settings: &DetectionSettings) -> Monitor {
         // a GPS step comes once per fix: one sample above is a jump
         // the structured residuals come once per GPS fix: one sample above is a jump, and each
         // sample is its own block
-        let per_fix = matches!(residue, Residue::GpsStep(_) | Residue::BaroGps);
+        let per_fix = matches!(signal, Signal::GpsStep(_) | Signal::BaroGps);
         let (persistence, samples_per_s, block_len) = if per_fix {
             (1, GPS_FIXES_PER_S, 1)
         } else {
@@ -141,7 +141,7 @@ impl Monitor {
             )
         };
         Monitor {
-            residue,
+            signal,
             calibration: c,
             inverse: [
                 c.sigma_departure.recip(),
@@ -160,7 +160,7 @@ impl Monitor {
             shift: false,
             recent: 0.0,
             recent_weight: 1.0 - (-f64::from(block_len) / samples_per_s / RECENT_S).exp(),
-            noise_tested: !matches!(residue, Residue::Sensor(o) if o.sensor() == Sensor::Ahrs),
+            noise_tested: !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs),
             noise: Variance::new(settings.variance_s * samples_per_s, c.variance),
             statistics: Statistics::default(),
         }
@@ -261,19 +261,19 @@ const GPS_FIXES_PER_S: f64 = 5.0;
 /// What the detector decided at one frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Decision {
-    /// The alarms standing after this frame, one bit per class ([`FaultClass::bit`]).
+    /// The alarms standing after this frame, one bit per class ([`Alarm::bit`]).
     pub alarms: u64,
     /// The class raised at this frame.
-    pub raised: Option<FaultClass>,
+    pub raised: Option<Alarm>,
     /// The class cleared at this frame.
-    pub cleared: Option<FaultClass>,
+    pub cleared: Option<Alarm>,
 }
 
 impl Decision {
     /// The decision of a frame that moved the standing alarm from `before` to `now`.
-    pub fn between(before: Option<FaultClass>, now: Option<FaultClass>) -> Decision {
+    pub fn between(before: Option<Alarm>, now: Option<Alarm>) -> Decision {
         Decision {
-            alarms: now.map_or(0, FaultClass::bit),
+            alarms: now.map_or(0, Alarm::bit),
             raised: now.filter(|_| before != now),
             cleared: before.filter(|_| before != now),
         }
@@ -293,11 +293,11 @@ struct Signature {
 }
 
 impl Signature {
-    fn add(&mut self, residue: Residue, e: Evidence) {
-        let slot = match residue {
-            Residue::GpsStep(_) => &mut self.gps_step,
-            Residue::BaroGps => &mut self.baro_gps,
-            Residue::Sensor(output) => match output.sensor() {
+    fn add(&mut self, signal: Signal, e: Evidence) {
+        let slot = match signal {
+            Signal::GpsStep(_) => &mut self.gps_step,
+            Signal::BaroGps => &mut self.baro_gps,
+            Signal::Sensor(output) => match output.sensor() {
                 Sensor::Gps => &mut self.gps,
                 Sensor::Baro => &mut self.baro,
                 Sensor::Gyro => &mut self.gyro,
@@ -352,8 +352,8 @@ impl Signature {
         .any(|e| e.any())
     }
 
-    /// The class this signature points to (the table of [`FaultClass`]).
-    fn class(&self) -> FaultClass {
+    /// The class this signature points to (the table of [`Alarm`]).
+    fn class(&self) -> Alarm {
         // the sensors that measure the vehicle (the AHRS follows them): one fault moves one, or
         // two for a motor (the rates and the thrust); three at once fit no sensor's signature
         let sensors = [
@@ -363,21 +363,21 @@ impl Signature {
             self.accel.any(),
         ];
         if sensors.iter().filter(|s| **s).count() >= 3 {
-            FaultClass::Unexplained
+            Alarm::Unexplained
         } else if self.gps_step.any() {
-            FaultClass::Gps
+            Alarm::Gps
         } else if self.gyro.noise && !self.accel.any() {
-            FaultClass::Gyro
+            Alarm::Gyro
         } else if self.gyro.any() {
-            FaultClass::Actuator
+            Alarm::Actuator
         } else if self.accel.any() {
-            FaultClass::Accel
+            Alarm::Accel
         } else if self.baro.any() || self.baro_gps.any() {
-            FaultClass::Baro
+            Alarm::Baro
         } else if self.gps.any() {
-            FaultClass::Gps
+            Alarm::Gps
         } else {
-            FaultClass::Attitude
+            Alarm::Attitude
         }
     }
 }
@@ -392,7 +392,7 @@ enum Phase {
     /// A test stands; the signature is gathered until the class is decided.
     Deciding { frames: u32, signature: Signature },
     /// An alarm stands; `quiet` frames in a row without evidence.
-    Alarm { class: FaultClass, quiet: u32 },
+    Alarm { class: Alarm, quiet: u32 },
 }
 
 /// The detector of one vehicle. Built once (allocates); [`Detector::update`] never allocates.
@@ -417,7 +417,7 @@ impl Detector {
     ) -> Result<Detector, DetectionError> {
         settings.validate()?;
         let monitors: Vec<Monitor> = if settings.enabled() {
-            Residue::ALL
+            Signal::ALL
                 .into_iter()
                 .filter(|r| r.available(measured))
                 .filter_map(|r| {
@@ -441,11 +441,11 @@ impl Detector {
     }
 
     /// The residuals tested.
-    pub fn residues(&self) -> impl Iterator<Item = Residue> + '_ {
-        self.monitors.iter().map(|m| m.residue)
+    pub fn signals(&self) -> impl Iterator<Item = Signal> + '_ {
+        self.monitors.iter().map(|m| m.signal)
     }
 
-    /// Each tested residual's statistics after the last frame, in [`Detector::residues`] order.
+    /// Each tested residual's statistics after the last frame, in [`Detector::signals`] order.
     pub fn statistics(&self) -> impl Iterator<Item = Statistics> + '_ {
         self.monitors.iter().map(|m| m.statistics)
     }
@@ -456,7 +456,7 @@ impl Detector {
     }
 
     /// The alarm standing, if any.
-    pub fn alarm(&self) -> Option<FaultClass> {
+    pub fn alarm(&self) -> Option<Alarm> {
         match self.phase {
             Phase::Alarm { class, .. } => Some(class),
             _ => None,
@@ -482,14 +482,14 @@ impl Detector {
         }
         let parity = self.parity.update(time_us, y);
         self.parity_values = Some(parity);
-        let value = |residue: Residue| match residue {
-            Residue::Sensor(o) => r[o.index()],
-            Residue::GpsStep(axis) => parity.gps_step[axis],
-            Residue::BaroGps => parity.baro_gps,
+        let value = |signal: Signal| match signal {
+            Signal::Sensor(o) => r[o.index()],
+            Signal::GpsStep(axis) => parity.gps_step[axis],
+            Signal::BaroGps => parity.baro_gps,
         };
         if let Phase::WarmingUp(left) = self.phase {
             for m in &mut self.monitors {
-                let v = value(m.residue);
+                let v = value(m.signal);
                 if v.is_finite() {
                     m.warm(v);
                 }
@@ -506,9 +506,9 @@ impl Detector {
         let adapt = matches!(self.phase, Phase::Quiet);
         let mut signature = Signature::default();
         for m in &mut self.monitors {
-            let v = value(m.residue);
+            let v = value(m.signal);
             if v.is_finite() {
-                signature.add(m.residue, m.update(v, adapt));
+                signature.add(m.signal, m.update(v, adapt));
             }
         }
         self.phase = match self.phase {
@@ -559,7 +559,7 @@ impl Detector {
         self.phase = Phase::WarmingUp(self.warmup);
     }
 
-    fn decision(&self, before: Option<FaultClass>) -> Decision {
+    fn decision(&self, before: Option<Alarm>) -> Decision {
         Decision::between(before, self.alarm())
     }
 }

@@ -7,10 +7,10 @@
 
 use crate::output::{Output, Sensor};
 
-use super::FaultClass;
 use super::change::Jump;
 use super::detector::{Decision, Sample};
 use super::settings::{DetectionError, DetectionSettings};
+use wire::Alarm;
 
 /// The gate, sigmas.
 pub const GATE_SIGMAS: f64 = 5.0;
@@ -21,7 +21,7 @@ pub const PERSISTENCE_S: f64 = 1.0;
 #[derive(Debug, Clone)]
 pub struct Gate {
     channels: Vec<(Output, f64, f64, Jump)>,
-    alarm: Option<FaultClass>,
+    alarm: Option<Alarm>,
 }
 
 impl Gate {
@@ -74,13 +74,13 @@ impl Gate {
     }
 }
 
-fn class_of(sensor: Sensor) -> FaultClass {
+fn class_of(sensor: Sensor) -> Alarm {
     match sensor {
-        Sensor::Gps => FaultClass::Gps,
-        Sensor::Baro => FaultClass::Baro,
-        Sensor::Gyro => FaultClass::Gyro,
-        Sensor::Accel => FaultClass::Accel,
-        Sensor::Ahrs => FaultClass::Attitude,
-        Sensor::Truth => FaultClass::Unexplained,
+        Sensor::Gps => Alarm::Gps,
+        Sensor::Baro => Alarm::Baro,
+        Sensor::Gyro => Alarm::Gyro,
+        Sensor::Accel => Alarm::Accel,
+        Sensor::Ahrs => Alarm::Attitude,
+        Sensor::Truth => Alarm::Unexplained,
     }
 }

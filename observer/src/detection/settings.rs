@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use super::residue::Residue;
+use super::signal::Signal;
 
 /// What the detector of one channel needs, learnt from fault-free flight.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -72,11 +72,11 @@ pub struct DetectionSettings {
     /// How long every test must be quiet before an alarm clears, s.
     pub release_s: f64,
     /// The GPS's lag behind the barometer, s (learnt: see `baro_gps` in
-    /// [`residue`](super::residue)).
+    /// [`signal`](super::signal)).
     pub gps_lag_s: f64,
     /// Thresholds are the largest fault-free value of each statistic times this margin.
     pub margin: f64,
-    /// Per residual, by its name ([`Residue::name`]); a residual without one is not tested.
+    /// Per residual, by its name ([`Signal::name`]); a residual without one is not tested.
     pub channel: BTreeMap<String, ChannelCalibration>,
 }
 
@@ -117,7 +117,7 @@ pub enum DetectionError {
     #[error("detection.channel.{channel}.{key} = {value} {requirement}")]
     Channel {
         /// The residual.
-        channel: Residue,
+        channel: Signal,
         /// The key.
         key: &'static str,
         /// Its value.
@@ -192,7 +192,7 @@ impl DetectionSettings {
             });
         }
         for (name, c) in &self.channel {
-            let Some(channel) = Residue::named(name) else {
+            let Some(channel) = Signal::named(name) else {
                 return Err(DetectionError::Unknown(name.clone()));
             };
             for (key, value) in [

@@ -1,0 +1,71 @@
+//! A small detection campaign on the built-in simulator with the shipped calibration: at the
+//! goal sizes of the issue each fault is raised within its goal delay and named, fault-free
+//! flights raise nothing, and the autopilot-like gate, flown beside, cannot name an actuator.
+//! The simulation is deterministic, so the result is the same at every run.
+
+use campaign::flight::fly;
+use campaign::flights::{CASES, FlightSpec};
+use campaign::run::fly_all;
+use campaign::score::report;
+use service::settings::{SIMULATOR_CALIBRATION, Settings};
+use wire::Alarm;
+
+/// The cases with a goal, and the goal's delay, s.
+const GOALS: [(f64, f64); 5] = [
+    (15.0, 0.2),
+    (0.5, 3.0),
+    (1.0, 0.5),
+    (30.0, 0.25),
+    (0.7, 0.3),
+];
+
+#[test]
+fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet() {
+    let settings = Settings::from_toml_str(SIMULATOR_CALIBRATION).unwrap();
+    assert!(
+        settings.detection.enabled(),
+        "the shipped calibration is calibrated"
+    );
+    let cases: Vec<usize> = GOALS
+        .iter()
+        .map(|(size, _)| CASES.iter().position(|c| c.size == *size).unwrap())
+        .collect();
+    let mut specs: Vec<FlightSpec> = (0..2).map(|i| FlightSpec::fault_free(70 + i)).collect();
+    for &case in &cases {
+        specs.extend((0..2).map(|i| FlightSpec::faulty(7_000 + 10 * case as u64 + i, case)));
+    }
+    let outcomes = fly_all(&specs, 0, |spec| fly(spec, &settings), |_| {}).unwrap();
+    for o in &outcomes[..2] {
+        assert!(
+            o.detector.is_empty(),
+            "fault-free seed {}: {:?}",
+            o.spec.seed,
+            o.detector
+        );
+        assert!(o.fault_free_s > 30.0);
+    }
+    let report = report(&outcomes);
+    for (&case, (_, goal)) in cases.iter().zip(GOALS) {
+        let s = &report.detector.cases[case];
+        let name = format!("{} {}", s.case.kind.name(), s.case.size);
+        assert_eq!(s.flights, 2, "{name}");
+        assert_eq!(s.detected, 2, "{name}: {:?}", s.named);
+        assert_eq!(s.named[s.case.class.name()], 2, "{name}: {:?}", s.named);
+        let delays = s.delay_s.unwrap();
+        assert!(
+            delays.max <= goal,
+            "{name}: {delays:?} over the goal {goal} s"
+        );
+    }
+    // the gate names the motor's sensor, never the actuator
+    let motor = &report.gate.cases[cases[4]];
+    assert_eq!(motor.named[Alarm::Actuator.name()], 0);
+    assert_eq!(report.fault_free_flights, 2);
+    assert!(report.fault_free_hours > 0.0);
+    // the JSON report has the issue's fields
+    let json = serde_json::to_value(&report).unwrap();
+    for key in ["detection_rate", "delay_s", "named", "isolation_rate"] {
+        assert!(json["detector"]["cases"][0].get(key).is_some(), "{key}");
+    }
+    assert!(json["gate"]["false_alarms"]["upper_95"].is_number());
+}

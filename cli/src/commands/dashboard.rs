@@ -1,0 +1,118 @@
+//! `sitl-observer dashboard`: a subscriber process serving the live web page of one SITL
+//! instance, and optionally Foxglove, an MCAP recording and PlotJuggler (the `dashboard` crate).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use dashboard::layout::Layout;
+use observer::output::Output;
+
+use super::Shm;
+
+/// Arguments of `dashboard`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Address of the web page (loopback unless told otherwise; port 0 picks a free one).
+    #[arg(long, value_name = "ADDR:PORT", default_value = "127.0.0.1:8080")]
+    bind: SocketAddr,
+    /// SITL instance whose residuals to show (`-I N`).
+    #[arg(long, default_value_t = 0)]
+    instance: u32,
+    /// The service's configuration: its measured channels and, from its `[detection]` table,
+    /// each channel's alarm band (default: the shipped calibration of the built-in simulator).
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// Also stream every frame to the Foxglove app (Foxglove WebSocket protocol) on this address.
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    foxglove: Option<SocketAddr>,
+    /// Also record every frame as MCAP into this new file (Foxglove and PlotJuggler open it).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
+    /// Also send residuals to PlotJuggler's UDP server (JSON, one object per datagram).
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:9870")]
+    plotjuggler: Option<SocketAddr>,
+    /// Datagrams a second to PlotJuggler, at most (0: every frame).
+    #[arg(long, value_name = "HZ", default_value_t = 100.0)]
+    plotjuggler_rate: f64,
+    /// Seconds of physics time a new viewer sees at once.
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    history: f64,
+    /// Updates a second sent to each viewer.
+    #[arg(long, value_name = "HZ", default_value_t = 30.0)]
+    rate: f64,
+    /// Viewers served at once.
+    #[arg(long, value_name = "N", default_value_t = 32)]
+    max_viewers: usize,
+    #[command(flatten)]
+    shm: Shm,
+}
+
+/// Runs `dashboard`.
+pub fn run(args: &Args) -> Result<()> {
+    for (name, v) in [("--history", args.history), ("--rate", args.rate)] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} {v} must be a positive number");
+        }
+    }
+    if !(args.plotjuggler_rate.is_finite() && args.plotjuggler_rate >= 0.0) {
+        bail!(
+            "--plotjuggler-rate {} must be 0 or more",
+            args.plotjuggler_rate
+        );
+    }
+    if let Some(path) = &args.mcap
+        && path.exists()
+    {
+        bail!(
+            "{} exists: the MCAP recording goes into a new file",
+            path.display()
+        );
+    }
+    let settings = service::settings::Settings::load_or_simulator(args.config.as_deref())?;
+    let calibration = &settings.detection.channel;
+    let layout = Layout::new(args.instance, &settings.observer.measured, |c: Output| {
+        calibration.get(c.name()).map(|k| k.alarm_band())
+    });
+    let options = dashboard::Options {
+        layout,
+        prefix: args.shm.iceoryx_prefix.clone(),
+        web: args.bind,
+        foxglove: args.foxglove,
+        mcap: args.mcap.clone(),
+        plotjuggler: args.plotjuggler.map(|a| (a, args.plotjuggler_rate)),
+        history_s: args.history,
+        tick: Duration::from_secs_f64(1.0 / args.rate),
+        max_viewers: args.max_viewers,
+    };
+    let stop = super::stop_flag()?;
+    let summary = dashboard::run(options, &|| stop.load(Ordering::Relaxed), |at| {
+        let mut line = format!(
+            "dashboard of SITL instance {} at http://{}/",
+            args.instance, at.web
+        );
+        if let Some(f) = at.foxglove {
+            line += &format!(", Foxglove at ws://{f}");
+        }
+        if let Some(p) = args.plotjuggler {
+            line += &format!(", PlotJuggler datagrams to udp://{p}");
+        }
+        if let Some(m) = &args.mcap {
+            line += &format!(", recording {}", m.display());
+        }
+        tracing::info!("{line}");
+    })
+    .context("the dashboard stopped")?;
+    let c = summary.counts;
+    let mut report = format!(
+        "dashboard: {} residuals, {} lost, {} rejected, {} reinitialised; {} viewers dropped for a stalled socket",
+        c.frames, c.lost, c.rejected, c.reinitialised, summary.viewers_dropped
+    );
+    if let Some((sent, refused)) = summary.plotjuggler {
+        report += &format!("; PlotJuggler datagrams: {sent} sent, {refused} refused");
+    }
+    println!("{report}");
+    Ok(())
+}

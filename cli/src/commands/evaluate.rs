@@ -1,0 +1,67 @@
+//! `sitl-observer evaluate`: a detection campaign on the built-in simulator (every core), the
+//! detector against the autopilot-like gate, as a table or one JSON object.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use campaign::flight::fly;
+use campaign::flights::{FlightSpec, campaign};
+use campaign::run::fly_all;
+use campaign::score::report;
+use campaign::tables::markdown;
+use service::settings::Settings;
+
+/// Arguments of `evaluate`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Faulty flights per fault and size (13 of them).
+    #[arg(long, default_value_t = 50)]
+    flights: usize,
+    /// Fault-free flights (random missions of 1 to 5 minutes, flown to their landing).
+    #[arg(long, default_value_t = 200)]
+    fault_free: usize,
+    /// Seed of the first flight; each flight's seed follows from it.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Threads (0: every core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Configuration with the `[detection]` table to evaluate (default: the shipped calibration
+    /// of the built-in simulator); its vehicle is replaced by the simulator's.
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// Print the report as one JSON object instead of tables.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `evaluate`.
+pub fn run(args: &Args) -> Result<()> {
+    let settings = Settings::load_or_simulator(args.config.as_deref())?;
+    if !settings.detection.enabled() {
+        anyhow::bail!(
+            "the configuration has no calibrated [detection] table: run `sitl-observer calibrate` first"
+        );
+    }
+    let specs = campaign(args.seed, args.fault_free, args.flights);
+    let started = Instant::now();
+    let total = specs.len();
+    let fly = |spec: &FlightSpec| fly(spec, &settings);
+    let outcomes = fly_all(&specs, args.threads, fly, |done| {
+        if done % 50 == 0 || done == total {
+            eprint!("\rflown {done}/{total} flights");
+            let _ = std::io::stderr().flush();
+        }
+    })
+    .context("cannot build the service's pipeline")?;
+    eprintln!(" in {:.0} s", started.elapsed().as_secs_f64());
+    let report = report(&outcomes);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", markdown(&report, args.seed, args.flights));
+    }
+    Ok(())
+}

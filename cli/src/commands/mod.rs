@@ -1,0 +1,57 @@
+//! One module per subcommand: its flags, a call into the libraries, and what it prints.
+
+pub mod bench;
+pub mod bench_peer;
+pub mod calibrate;
+pub mod dashboard;
+pub mod demo;
+pub mod evaluate;
+pub mod gain;
+pub mod place;
+pub mod plot;
+pub mod replay;
+pub mod serve;
+pub mod sim;
+pub mod watch;
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use faer::c64;
+use service::wait::WaitStrategy;
+
+/// A complex number as the `[re, im]` pair the JSON interfaces use.
+pub fn pair(z: c64) -> [f64; 2] {
+    [z.re, z.im]
+}
+
+/// Options shared by the commands that use shared memory.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Shm {
+    /// iceoryx2 prefix of a separate setup (several demos side by side, tests); the shim joins it
+    /// with `SITL_SHIM_PREFIX`.
+    #[arg(long, value_name = "PREFIX")]
+    pub iceoryx_prefix: Option<String>,
+}
+
+/// The `--wait` flag's parser: one of the wait strategies, by name.
+pub fn wait_strategy() -> impl clap::builder::TypedValueParser<Value = WaitStrategy> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(WaitStrategy::ALL.map(WaitStrategy::name)).map(
+        |name| {
+            name.parse::<WaitStrategy>()
+                .expect("one of the possible values")
+        },
+    )
+}
+
+/// A flag that turns true on SIGINT or SIGTERM.
+pub fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .context("cannot install the SIGINT and SIGTERM handlers")?;
+    }
+    Ok(stop)
+}

@@ -1,0 +1,199 @@
+//! A run's directory: where each of its files is, and its small files (the settings, the
+//! scenario) read and written whole.
+
+use std::fs::File;
+use std::io::{self, BufReader};
+use std::path::{Path, PathBuf};
+
+use simulator::scenario::Scenario;
+use wire::Frame;
+
+use crate::error::RecordingError;
+use crate::frames_csv::FramesReader;
+use crate::interval::Interval;
+use crate::residuals_csv::{self, Recording};
+
+/// A run's directory.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunDir {
+    path: PathBuf,
+}
+
+impl RunDir {
+    /// The frames: the replay input.
+    pub const FRAMES: &str = "frames.csv";
+    /// The residuals.
+    pub const RESIDUALS: &str = "residuals.csv";
+    /// The configuration the run was flown with.
+    pub const SETTINGS: &str = "settings.toml";
+    /// The faults injected, with their true windows.
+    pub const SCENARIO: &str = "scenario.toml";
+
+    /// The run in `path` (nothing is read or created).
+    pub fn new(path: impl Into<PathBuf>) -> RunDir {
+        RunDir { path: path.into() }
+    }
+
+    /// The run in `path`, its directory created if need be.
+    pub fn create(path: impl Into<PathBuf>) -> Result<RunDir, RecordingError> {
+        let run = RunDir::new(path);
+        std::fs::create_dir_all(&run.path).map_err(|source| RecordingError::Io {
+            what: "create",
+            path: run.path.clone(),
+            source,
+        })?;
+        Ok(run)
+    }
+
+    /// The directory.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// `frames.csv`'s path.
+    pub fn frames_path(&self) -> PathBuf {
+        self.path.join(Self::FRAMES)
+    }
+
+    /// `residuals.csv`'s path.
+    pub fn residuals_path(&self) -> PathBuf {
+        self.path.join(Self::RESIDUALS)
+    }
+
+    /// `settings.toml`'s path.
+    pub fn settings_path(&self) -> PathBuf {
+        self.path.join(Self::SETTINGS)
+    }
+
+    /// The frames, read as they are needed.
+    pub fn frames(&self) -> Result<FramesFile, RecordingError> {
+        FramesFile::open(&self.frames_path())
+    }
+
+    /// The frame rate, Hz: one over the median period of the first 2000 frames; `None` with
+    /// fewer than two frames.
+    pub fn frame_rate_hz(&self) -> Result<Option<f64>, RecordingError> {
+        let first = self.frames()?.take(2000).collect::<Result<Vec<_>, _>>()?;
+        let mut periods: Vec<u64> = first
+            .windows(2)
+            .filter_map(|w| w[1].time_us.checked_sub(w[0].time_us))
+            .filter(|&dt| dt > 0)
+            .collect();
+        periods.sort_unstable();
+        Ok(periods
+            .get(periods.len() / 2)
+            .map(|&dt| (1e6 / dt as f64).round()))
+    }
+
+    /// The residuals' traces (the frames the observer took).
+    pub fn residuals(&self) -> Result<Recording, RecordingError> {
+        residuals_csv::read(&self.residuals_path())
+    }
+
+    /// Writes `settings.toml`.
+    pub fn write_settings(&self, text: &str) -> Result<(), RecordingError> {
+        self.write(&self.settings_path(), text)
+    }
+
+    /// The faults of `scenario.toml`, if the run has one.
+    pub fn scenario(&self) -> Result<Option<Scenario>, RecordingError> {
+        let path = self.path.join(Self::SCENARIO);
+        self.read_optional(&path)?
+            .map(|text| {
+                Scenario::from_toml_str(&text).map_err(|e| RecordingError::Scenario {
+                    path: path.clone(),
+                    reason: e.to_string(),
+                })
+            })
+            .transpose()
+    }
+
+    /// Writes `scenario.toml`, for `plot` to shade the faults' windows.
+    pub fn write_scenario(&self, scenario: &Scenario) -> Result<(), RecordingError> {
+        let path = self.path.join(Self::SCENARIO);
+        let text = toml::to_string(scenario).map_err(|e| RecordingError::Scenario {
+            path: path.clone(),
+            reason: e.to_string(),
+        })?;
+        self.write(&path, &text)
+    }
+
+    /// The true windows of the scenario's faults (none without `scenario.toml`); a fault without
+    /// an end lasts to `end_s`.
+    pub fn fault_windows(&self, end_s: f64) -> Result<Vec<Interval>, RecordingError> {
+        Ok(self
+            .scenario()?
+            .map(|s| {
+                s.fault
+                    .iter()
+                    .map(|f| Interval {
+                        label: f.kind.name().to_owned(),
+                        start: f.start_s,
+                        end: f.end_s.unwrap_or(end_s),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default())
+    }
+
+    fn read_optional(&self, path: &Path) -> Result<Option<String>, RecordingError> {
+        match std::fs::read_to_string(path) {
+            Ok(text) => Ok(Some(text)),
+            Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(None),
+            Err(source) => Err(RecordingError::Io {
+                what: "read",
+                path: path.to_owned(),
+                source,
+            }),
+        }
+    }
+
+    fn write(&self, path: &Path, text: &str) -> Result<(), RecordingError> {
+        std::fs::write(path, text).map_err(|source| RecordingError::Io {
+            what: "write",
+            path: path.to_owned(),
+            source,
+        })
+    }
+}
+
+/// A `frames.csv` read frame by frame, its errors naming the file.
+pub struct FramesFile {
+    path: PathBuf,
+    frames: FramesReader<BufReader<File>>,
+}
+
+impl FramesFile {
+    /// Opens `path` and reads its header.
+    pub fn open(path: &Path) -> Result<FramesFile, RecordingError> {
+        let input = File::open(path).map_err(|source| RecordingError::Io {
+            what: "open",
+            path: path.to_owned(),
+            source,
+        })?;
+        let frames =
+            FramesReader::new(BufReader::new(input)).map_err(|source| RecordingError::Frames {
+                path: path.to_owned(),
+                source,
+            })?;
+        Ok(FramesFile {
+            path: path.to_owned(),
+            frames,
+        })
+    }
+}
+
+impl Iterator for FramesFile {
+    type Item = Result<Frame, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        Some(
+            self.frames
+                .next()?
+                .map_err(|source| RecordingError::Frames {
+                    path: self.path.clone(),
+                    source,
+                }),
+        )
+    }
+}
