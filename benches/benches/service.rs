@@ -6,9 +6,11 @@
 //!   fault detector of the shipped calibration (`sensors+detection`: its 20 residuals' tests and
 //!   the isolation);
 //! - `frame_whole`: one frame through the service's frame loop (`FrameLoop::answer`, what
-//!   `serve` runs for every frame it receives): the sensors with detection, its compute time,
-//!   the residual's publish and wake-up over iceoryx2 (to one subscriber), the alarm events and
-//!   their log, the timing histograms with the latency;
+//!   `serve` runs for every frame it receives): the sensors with detection, the residual's
+//!   publish and wake-up over iceoryx2 (to one subscriber), the alarm events and their log, the
+//!   timing histograms; `live` as `serve` has it (the compute time from the arrival's clock, the
+//!   latency from the publish stamp), `offline` without those clocks (as a recording's or a
+//!   simulation's frames go through);
 //! - `relinearise`: placing H at a new yaw and recomputing the discretisations in use (1 or 4
 //!   frame periods), the work yaw scheduling does between two frames.
 
@@ -101,8 +103,8 @@ impl Source for Handed {
     }
 }
 
-#[divan::bench(sample_count = 1000, sample_size = 100)]
-fn frame_whole(bencher: Bencher) {
+#[divan::bench(sample_count = 1000, sample_size = 100, args = ["live", "offline"])]
+fn frame_whole(bencher: Bencher, arrival: &str) {
     let prefix = format!("bench{}_", std::process::id());
     let transport = Transport::new(Some(&prefix)).unwrap();
     let names = ServiceNames::for_instance(0);
@@ -118,12 +120,18 @@ fn frame_whole(bencher: Bencher) {
     // a shim that does not count its sleeps: the residual's wake-up is sent every frame
     let stamp = FrameStamp::now(1, 1, 0);
     let mut k = 0u32;
+    let live = arrival == "live";
     bencher.bench_local(|| {
-        let arrival = Arrival {
-            frame: *frames.next(),
-            stamp,
-            at: Some(Instant::now()),
-            on_publisher_cpu: false,
+        let frame = *frames.next();
+        let arrival = if live {
+            Arrival {
+                frame,
+                stamp,
+                at: Some(Instant::now()),
+                on_publisher_cpu: false,
+            }
+        } else {
+            Arrival::offline(frame)
         };
         let mut sinks: [&mut dyn Sink; 2] = [&mut publisher, &mut alarm_log];
         frame_loop
