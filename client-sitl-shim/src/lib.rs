@@ -584,8 +584,7 @@ pub unsafe extern "C" fn sitl_shim_poll_residual(shim: *mut SitlShim, out: *mut 
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn sitl_shim_poll_alarm(shim: *mut SitlShim, out: *mut AlarmEvent) -> i32 {
     guarded(|| {
-        // SAFETY: the caller passes null or a live shim from sitl_shim_open and null or a valid
-        // event, neither aliased during the call (the contract above)
+        // SAFETY: null, or a live shim and a valid event, unaliased (the contract above)
         let (Some(shim), Some(out)) = (unsafe { shim.as_mut() }, unsafe { out.as_mut() }) else {
             return Err((
                 SITL_SHIM_ERR_NULL,

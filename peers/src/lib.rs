@@ -144,8 +144,7 @@ fn signal(pid: u32, sig: i32) {
     let Ok(pid) = i32::try_from(pid) else {
         return;
     };
-    // SAFETY: kill takes two integers and touches no memory; `pid` is our own child, which is
-    // not reaped (so its id cannot be another process's) until we wait for it
+    // SAFETY: kill reads no memory; `pid` is our child, unreaped, so no other process's id
     unsafe { libc::kill(pid, sig) };
 }
 

@@ -76,8 +76,7 @@ pub fn current() -> Option<u32> {
 /// Asks the kernel to wake this thread's timed sleeps without its default slack of 50 us, which
 /// the hybrid strategy would otherwise have to spin through. Harmless where it is not granted.
 pub fn precise_timers() {
-    // SAFETY: PR_SET_TIMERSLACK takes the slack in ns by value (1 is the smallest) and touches no
-    // memory of ours
+    // SAFETY: PR_SET_TIMERSLACK takes the slack by value (1 ns, the least); no memory is involved
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1u64, 0u64, 0u64, 0u64) };
 }
 

@@ -259,8 +259,7 @@ impl Transport {
                     PublishSubscribeOpenError::IncompatibleTypes,
                 ) => TransportError::IncompatibleType {
                     service: name.to_owned(),
-                    // SAFETY: `type_name` only returns the name the derive wrote; it is unsafe
-                    // to implement, not to call
+                    // SAFETY: returns the name the derive wrote (unsafe to implement, not to call)
                     expected: unsafe { <T::Payload as ZeroCopySend>::type_name() },
                 },
                 other => TransportError::Service {

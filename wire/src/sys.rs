@@ -22,8 +22,8 @@ pub fn current_cpu() -> Option<u32> {
 
 /// Fills `bytes` from the kernel's random generator; false if it could not fill them all.
 pub fn fill_random(bytes: &mut [u8]) -> bool {
-    // SAFETY: the pointer and length describe `bytes`, writable for the whole call; without flags
-    // getrandom blocks only before the kernel's pool is first seeded, at boot
+    // without flags getrandom blocks only before the kernel's pool is first seeded, at boot
+    // SAFETY: the pointer and length describe `bytes`, writable for the whole call
     let filled = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
     usize::try_from(filled).is_ok_and(|n| n == bytes.len())
 }
