@@ -69,76 +69,138 @@ pub fn expected_class(kind: FaultKind) -> Alarm {
 /// How long after a fault's end an alarm is still its own (the end of a step is a step too), s.
 pub const AFTER_END_S: f64 = 2.0;
 
-/// The verdict of a flight of `flown_s` under `scenario`: each alarm against the faults' true
-/// windows (its delay, whether it named the right class, or that it was false), and each fault
-/// that no alarm answered.
-pub fn verdict(log: &AlarmLog, scenario: &Scenario, flown_s: f64) -> String {
-    let mut lines = Vec::new();
+/// What one alarm answered.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Answered {
+    /// The onset of fault `k` of the scenario, which acted when the alarm rose.
+    Onset(usize),
+    /// The end of fault `k`, within [`AFTER_END_S`] of it (the end of a step is a step too).
+    End(usize),
+    /// No fault: a false alarm.
+    Nothing,
+}
+
+/// One alarm of a flight, judged against its faults' true windows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Judged {
+    /// The alarm.
+    pub alarm: AlarmInterval,
+    /// What it answered.
+    pub answered: Answered,
+    /// Whether it named the class of the fault it answered (false for a false alarm).
+    pub right_class: bool,
+}
+
+/// A flight's alarms against `scenario`'s faults: each alarm judged, and the faults (their
+/// indices) that started within `flown_s` and that no alarm answered.
+pub fn judge(log: &AlarmLog, scenario: &Scenario, flown_s: f64) -> (Vec<Judged>, Vec<usize>) {
     let mut answered = vec![false; scenario.fault.len()];
-    for a in log.intervals() {
+    let judged = log
+        .intervals()
+        .iter()
+        .map(|&a| {
+            let during =
+                |f: &Fault| (f.start_s..f.end_s.unwrap_or(f64::INFINITY)).contains(&a.raised_s);
+            let after = |f: &Fault| {
+                f.end_s
+                    .is_some_and(|end| (end..end + AFTER_END_S).contains(&a.raised_s))
+            };
+            let found = match scenario.fault.iter().position(during) {
+                Some(k) => Answered::Onset(k),
+                None => scenario
+                    .fault
+                    .iter()
+                    .position(after)
+                    .map_or(Answered::Nothing, Answered::End),
+            };
+            let right_class = match found {
+                Answered::Onset(k) | Answered::End(k) => {
+                    answered[k] = true;
+                    a.class == expected_class(scenario.fault[k].kind)
+                }
+                Answered::Nothing => false,
+            };
+            Judged {
+                alarm: a,
+                answered: found,
+                right_class,
+            }
+        })
+        .collect();
+    let missed = scenario
+        .fault
+        .iter()
+        .enumerate()
+        .filter(|(k, f)| !answered[*k] && f.start_s < flown_s)
+        .map(|(k, _)| k)
+        .collect();
+    (judged, missed)
+}
+
+/// The verdict of a flight of `flown_s` under `scenario`, in words: each alarm against the
+/// faults' true windows (its delay, whether it named the right class, or that it was false), and
+/// each fault that no alarm answered.
+pub fn verdict(log: &AlarmLog, scenario: &Scenario, flown_s: f64) -> String {
+    let (judged, missed) = judge(log, scenario, flown_s);
+    let mut lines = Vec::new();
+    for j in &judged {
+        let a = j.alarm;
         let cleared = a.cleared_s.map_or("stood to the end".to_owned(), |t| {
             format!("cleared {t:.3} s")
         });
-        let during =
-            |f: &Fault| (f.start_s..f.end_s.unwrap_or(f64::INFINITY)).contains(&a.raised_s);
-        let after = |f: &Fault| {
-            f.end_s
-                .is_some_and(|end| (end..end + AFTER_END_S).contains(&a.raised_s))
-        };
-        let fault = scenario
-            .fault
-            .iter()
-            .position(during)
-            .map(|k| (k, true))
-            .or_else(|| scenario.fault.iter().position(after).map(|k| (k, false)));
-        let judged = match fault {
-            Some((k, onset)) => {
-                let f = &scenario.fault[k];
-                let expected = expected_class(f.kind);
-                answered[k] = true;
-                let named = if a.class == expected {
-                    "the right class".to_owned()
-                } else {
-                    format!("the wrong class: the fault is {expected}")
-                };
-                let end = f.end_s.unwrap_or(f64::INFINITY);
-                if onset {
-                    let clear = match a.cleared_s {
-                        Some(t) if t < end => ", cleared while it acted".to_owned(),
-                        Some(t) if end.is_finite() => {
-                            format!(", cleared {:.3} s after it ended", t - end)
-                        }
-                        _ => String::new(),
-                    };
-                    format!(
-                        "detected {:.3} s after the {} fault's onset at {:.1} s, {named}{clear}",
-                        a.raised_s - f.start_s,
-                        f.kind.name(),
-                        f.start_s
-                    )
-                } else {
-                    format!(
-                        "raised {:.3} s after the {} fault ended at {end:.1} s (its end is a change too), {named}",
-                        a.raised_s - end,
-                        f.kind.name()
-                    )
-                }
+        let named = |k: usize| {
+            if j.right_class {
+                "the right class".to_owned()
+            } else {
+                format!(
+                    "the wrong class: the fault is {}",
+                    expected_class(scenario.fault[k].kind)
+                )
             }
-            None => "a false alarm: no fault acted then".to_owned(),
+        };
+        let text = match j.answered {
+            Answered::Onset(k) => {
+                let f = &scenario.fault[k];
+                let end = f.end_s.unwrap_or(f64::INFINITY);
+                let clear = match a.cleared_s {
+                    Some(t) if t < end => ", cleared while it acted".to_owned(),
+                    Some(t) if end.is_finite() => {
+                        format!(", cleared {:.3} s after it ended", t - end)
+                    }
+                    _ => String::new(),
+                };
+                format!(
+                    "detected {:.3} s after the {} fault's onset at {:.1} s, {}{clear}",
+                    a.raised_s - f.start_s,
+                    f.kind.name(),
+                    f.start_s,
+                    named(k)
+                )
+            }
+            Answered::End(k) => {
+                let f = &scenario.fault[k];
+                let end = f.end_s.unwrap_or(f64::INFINITY);
+                format!(
+                    "raised {:.3} s after the {} fault ended at {end:.1} s (its end is a change too), {}",
+                    a.raised_s - end,
+                    f.kind.name(),
+                    named(k)
+                )
+            }
+            Answered::Nothing => "a false alarm: no fault acted then".to_owned(),
         };
         lines.push(format!(
-            "  alarm {} raised {:.3} s, {cleared}: {judged}",
+            "  alarm {} raised {:.3} s, {cleared}: {text}",
             a.class, a.raised_s
         ));
     }
-    for (f, answered) in scenario.fault.iter().zip(answered) {
-        if !answered && f.start_s < flown_s {
-            lines.push(format!(
-                "  the {} fault from {:.1} s raised no alarm: missed",
-                f.kind.name(),
-                f.start_s
-            ));
-        }
+    for k in missed {
+        let f = &scenario.fault[k];
+        lines.push(format!(
+            "  the {} fault from {:.1} s raised no alarm: missed",
+            f.kind.name(),
+            f.start_s
+        ));
     }
     if log.intervals().is_empty() && scenario.fault.is_empty() {
         lines.push(format!(

@@ -5,7 +5,7 @@
 // JSON::update() as client-sitl-shim/ardupilot/README.md shows. It needs no ArduPilot header: the
 // types are template parameters (ArduPilot's Vector3 has public x, y, z; its Matrix3 has
 // to_euler(float*, float*, float*); the sensor libraries are passed as AP::ins(), AP::baro(),
-// AP::gps(), AP::ahrs(), and the origin as a Location).
+// AP::gps(), AP::ahrs(), and SITL's home as a Location).
 #pragma once
 
 #include <stdint.h>
@@ -19,7 +19,8 @@
 
 namespace sitl_shim_ardupilot {
 
-// The frame of one physics step: the true state after recv_fdm and the PWM that produced it.
+// The frame of one physics step: the true state after recv_fdm (`position` from SITL's home:
+// `get_position_relhome()`) and the PWM that produced it.
 template <typename Vector3P, typename Vector3F, typename Matrix3F>
 inline void fill_frame(SitlFrame &frame, uint32_t instance, uint32_t frame_count, uint64_t time_now_us,
                        const Vector3P &position, const Vector3F &velocity_ef, const Vector3F &gyro,
@@ -48,6 +49,19 @@ inline void fill_frame(SitlFrame &frame, uint32_t instance, uint32_t frame_count
                   SITL_VALIDITY_ATTITUDE;
 }
 
+// The PWM the autopilot commanded, read back from its servo outputs (`*hal.rcout`), into the
+// frame's channels. SITL's SIM_ENGINE_MUL and SIM_ENGINE_FAIL scale `input.servos`, what the
+// physics receives, after the autopilot's output: a motor fault must show as the commands and the
+// motion parting, so the observer is given what was commanded. A channel SITL does not drive
+// (0xFFFF) reads 0, as in `input.servos`. Call it after fill_frame.
+template <typename RCOutput>
+inline void fill_commanded(SitlFrame &frame, RCOutput &rcout) {
+    for (uint32_t i = 0; i < frame.pwm_count; i++) {
+        const uint16_t pwm = rcout.read(uint8_t(i));
+        frame.pwm[i] = pwm == 0xFFFF ? 0 : pwm;
+    }
+}
+
 // ArduPilot's AP_GPS::GPS_OK_FIX_3D: the least fix the frame's GPS group stands for.
 const int GPS_FIX_3D = 3;
 
@@ -61,11 +75,13 @@ inline void copy3(double *out, const Vector3 &v) {
 // What the autopilot's libraries read this loop, faults included (SIM_ACC*_BIAS, SIM_GYR*_RND,
 // SIM_GPS1_GLTCH_*, SIM_BARO_DRIFT), into the frame's sensor groups, each marked valid only when
 // its library has it: both IMUs (get_gyro(i), get_accel(i)), the GPS fix as NED metres from
-// `origin` with its velocity and status, the barometric altitude, the AHRS attitude, and the
-// EKF's innovation test ratios (get_variances). Call it after fill_frame.
+// `home` (the point fill_frame's true position is measured from: SITL's home, which stays put,
+// not the Aircraft's origin, which SITL moves to the vehicle once a second) with its velocity and
+// status, the barometric altitude, the AHRS attitude, and the EKF's innovation test ratios
+// (get_variances). Call it after fill_frame.
 template <typename Ins, typename Baro, typename Gps, typename Ahrs, typename Location>
 inline void fill_sensors(SitlFrame &frame, const Ins &ins, const Baro &baro, const Gps &gps, const Ahrs &ahrs,
-                         const Location &origin) {
+                         const Location &home) {
     for (uint8_t i = 0; i < 2; i++) {
         if (i < ins.get_gyro_count() && i < ins.get_accel_count()) {
             copy3(frame.imu_gyro[i], ins.get_gyro(i));
@@ -75,7 +91,7 @@ inline void fill_sensors(SitlFrame &frame, const Ins &ins, const Baro &baro, con
     }
     frame.gps_status = uint32_t(gps.status());
     if (int(gps.status()) >= GPS_FIX_3D) {
-        copy3(frame.gps_position_ned, origin.get_distance_NED_double(gps.location()));
+        copy3(frame.gps_position_ned, home.get_distance_NED_double(gps.location()));
         copy3(frame.gps_velocity_ned, gps.velocity());
         frame.valid |= SITL_VALIDITY_GPS;
     }
@@ -101,12 +117,13 @@ inline void fill_sensors(SitlFrame &frame, const Ins &ins, const Baro &baro, con
     }
 }
 
-// The process's link to the observer: opened on first use, for SITL instance $SITL_SHIM_INSTANCE
-// (default 0) under iceoryx2 prefix $SITL_SHIM_PREFIX (default: none). If opening fails it says so
-// once on stderr and tries again at most once a second; SITL runs on either way.
+// The process's link to the observer: for SITL instance $SITL_SHIM_INSTANCE (default 0, read when
+// the link is made, so that instance() is right before the first publish), opened on first use
+// under iceoryx2 prefix $SITL_SHIM_PREFIX (default: none). If opening fails it says so once on
+// stderr and tries again at most once a second; SITL runs on either way.
 class Link {
 public:
-    Link() = default;
+    Link() : instance_(instance_from_environment()) {}
     Link(const Link &) = delete;
     Link &operator=(const Link &) = delete;
     ~Link() { sitl_shim_close(shim_); }
@@ -138,8 +155,6 @@ private:
         }
         tried_ = true;
         last_try_us_ = now_us;
-        const char *instance = getenv("SITL_SHIM_INSTANCE");
-        instance_ = instance != nullptr ? uint32_t(strtoul(instance, nullptr, 10)) : 0u;
         SitlShimOptions options = sitl_shim_options_init();
         options.instance = instance_;
         options.wait_for_residuals = 1;
@@ -155,8 +170,13 @@ private:
         return true;
     }
 
+    static uint32_t instance_from_environment() {
+        const char *instance = getenv("SITL_SHIM_INSTANCE");
+        return instance != nullptr ? uint32_t(strtoul(instance, nullptr, 10)) : 0u;
+    }
+
     SitlShim *shim_ = nullptr;
-    uint32_t instance_ = 0;
+    uint32_t instance_;
     bool tried_ = false;
     bool reported_ = false;
     uint64_t last_try_us_ = 0;

@@ -346,7 +346,8 @@ typedef struct SitlFrame {
    */
   uint32_t valid;
   /**
-   * True position, NED, m from the origin (`Aircraft::position`).
+   * True position, NED, m from SITL's home (`Aircraft::get_position_relhome()`; SITL's
+   * origin moves with the vehicle once a second, its home stays put).
    */
   double position_ned[3];
   /**
@@ -374,7 +375,7 @@ typedef struct SitlFrame {
    */
   double imu_accel[2][3];
   /**
-   * Position the GPS reports, NED, m from the origin (`AP::gps().location()`).
+   * Position the GPS reports, NED, m from SITL's home (`AP::gps().location()`).
    */
   double gps_position_ned[3];
   /**
@@ -382,7 +383,7 @@ typedef struct SitlFrame {
    */
   double gps_velocity_ned[3];
   /**
-   * Barometric altitude, m above the origin, up positive (`AP::baro().get_altitude()`).
+   * Barometric altitude, m above the ground at home, up positive (`AP::baro().get_altitude()`).
    */
   double baro_altitude;
   /**

@@ -8,6 +8,7 @@ use observer::detection::calibration::{Calibration, CalibrationError};
 use observer::detection::detector::{Detector, Sample};
 use observer::detection::gate::Gate;
 use observer::detection::settings::DetectionSettings;
+use observer::output::Sensor::{Accel, Ahrs, Baro, Gps, Gyro, Truth};
 use observer::output::{N_OUTPUTS, Output};
 use wire::Alarm;
 
@@ -52,7 +53,6 @@ enum Injected {
 
 /// The fault-free residual level of a sensor channel.
 fn sigma(o: Output) -> f64 {
-    use observer::output::Sensor::*;
     match o.sensor() {
         Gps => 0.3,
         Baro => 0.15,
@@ -63,16 +63,32 @@ fn sigma(o: Output) -> f64 {
     }
 }
 
-/// One synthetic flight of `seconds`, with `fault` over `window` s, frame by frame.
+/// One synthetic flight of `seconds`, with `fault` over `window` s, frame by frame, its IMU read
+/// every frame.
 fn flight(
     seed: u64,
     seconds: f64,
     fault: Injected,
     window: (f64, f64),
+    each: impl FnMut(u64, &[f64; N_OUTPUTS], &[f64; N_OUTPUTS]),
+) {
+    sampled_flight(seed, seconds, fault, window, 1, each)
+}
+
+/// [`flight`] with the IMU (gyro, accelerometer, attitude) read every `imu_every` frames, as
+/// ArduPilot's loop reads it (SITL's physics at 1200 Hz, the loop at 300 Hz): between two reads
+/// its measurements, their noise and its residuals hold.
+fn sampled_flight(
+    seed: u64,
+    seconds: f64,
+    fault: Injected,
+    window: (f64, f64),
+    imu_every: u64,
     mut each: impl FnMut(u64, &[f64; N_OUTPUTS], &[f64; N_OUTPUTS]),
 ) {
     let (onset, end) = window;
-    let mut noise = Normal::new(seed);
+    // the IMU's noise a stream of its own: how often it is read changes nothing else
+    let (mut noise, mut imu_noise) = (Normal::new(seed), Normal::new(seed ^ 0x5eed_0000));
     let frames = (seconds * RATE) as u64;
     // a track that speeds up and slows down on each axis, climbing and sinking
     let (mean, swing, omega) = ([3.0, -2.0, -0.8], [4.0, 3.0, 2.5], [0.21, 0.13, 0.3]);
@@ -86,7 +102,9 @@ fn flight(
     let mut correlated = [0.0; 16];
     let (mut gps_p, mut gps_v) = ([f64::NAN; 3], [f64::NAN; 3]);
     let mut glitched = false;
+    let mut imu = [0.0; N_OUTPUTS];
     for k in 0..frames {
+        let read = k % imu_every == 0;
         let t = k as f64 / RATE;
         let active = (onset..end).contains(&t);
         let since = (t - onset).max(0.0);
@@ -114,13 +132,23 @@ fn flight(
                 0.0
             };
         for (i, o) in Output::SENSORS.iter().enumerate() {
+            let on_imu = !matches!(o.sensor(), Baro | Gps);
+            if on_imu && !read {
+                // the last read holds: its residual, and its measurement (the residual here)
+                r[i] = imu[i];
+                y[i] = imu[i];
+                continue;
+            }
             // lag-1 correlation 0.97, stationary level sigma(o)
-            correlated[i] = 0.97 * correlated[i] + (1.0f64 - 0.97 * 0.97).sqrt() * noise.next();
+            let stream = if on_imu { &mut imu_noise } else { &mut noise };
+            correlated[i] = 0.97 * correlated[i] + (1.0f64 - 0.97 * 0.97).sqrt() * stream.next();
             r[i] = sigma(*o) * correlated[i];
-            if o.sensor() != observer::output::Sensor::Baro
-                && o.sensor() != observer::output::Sensor::Gps
-            {
-                y[i] = 0.0;
+            if on_imu {
+                if active && fault == Injected::GyroNoise && o.sensor() == Gyro {
+                    r[i] += 0.05 * imu_noise.next();
+                }
+                imu[i] = r[i];
+                y[i] = r[i];
             }
         }
         if active {
@@ -129,11 +157,6 @@ fn flight(
                 Injected::GpsGlitch if glitched => r[0] -= 2.5,
                 Injected::BaroDrift => r[Output::BaroAlt.index()] -= 0.25 * since,
                 Injected::AccelBias => r[Output::AccelX.index()] -= 1.0,
-                Injected::GyroNoise => {
-                    for o in [Output::GyroX, Output::GyroY, Output::GyroZ] {
-                        r[o.index()] += 0.05 * noise.next();
-                    }
-                }
                 Injected::Motor => {
                     r[Output::GyroX.index()] += 0.1 * (since / 0.05).min(1.0);
                     r[Output::AccelZ.index()] += 0.7;
@@ -162,6 +185,7 @@ fn taken<'a>(
         time_us: t,
         tested: true,
         restarted,
+        resumed: false,
         y,
         r,
     }
@@ -173,6 +197,11 @@ const NEVER: (f64, f64) = (f64::INFINITY, f64::INFINITY);
 /// The calibration of three fault-free flights of 60 s. Three minutes of flight show less of the
 /// tails than the shipped calibration's five hours: their thresholds take a wider margin.
 fn calibrated() -> DetectionSettings {
+    calibrated_reading_imu_every(1)
+}
+
+/// [`calibrated`] on flights that read the IMU every `imu_every` frames.
+fn calibrated_reading_imu_every(imu_every: u64) -> DetectionSettings {
     let shape = DetectionSettings {
         margin: 1.5,
         ..DetectionSettings::default()
@@ -183,7 +212,7 @@ fn calibrated() -> DetectionSettings {
             c.second_pass().unwrap();
         }
         for seed in 0..3 {
-            flight(seed, 60.0, Injected::None, NEVER, |t, y, r| {
+            sampled_flight(seed, 60.0, Injected::None, NEVER, imu_every, |t, y, r| {
                 c.add(taken(t, t == 0, y, r))
             });
             c.end_flight();
@@ -199,9 +228,21 @@ fn raised(
     fault: Injected,
     onset: f64,
 ) -> Vec<(f64, Alarm)> {
+    raised_reading_imu_every(settings, seed, fault, onset, 1)
+}
+
+/// [`raised`] in a flight that reads the IMU every `imu_every` frames.
+fn raised_reading_imu_every(
+    settings: &DetectionSettings,
+    seed: u64,
+    fault: Injected,
+    onset: f64,
+    imu_every: u64,
+) -> Vec<(f64, Alarm)> {
     let mut detector = Detector::new(settings, Output::SENSORS).unwrap();
     let mut out = Vec::new();
-    flight(seed, 40.0, fault, (onset, f64::INFINITY), |t, y, r| {
+    let window = (onset, f64::INFINITY);
+    sampled_flight(seed, 40.0, fault, window, imu_every, |t, y, r| {
         if let Some(c) = detector.update(taken(t, t == 0, y, r)).raised {
             out.push((t as f64 * 1e-6, c));
         }
@@ -265,6 +306,96 @@ fn each_fault_is_raised_within_its_window_and_named() {
             assert_eq!(named, class, "{fault:?} seed {seed}");
         }
     }
+}
+
+#[test]
+fn an_imu_read_at_the_autopilots_loop_rate_keeps_its_noise_test() {
+    // SITL's physics at 1200 Hz, its loop (which reads the IMU) at 300 Hz: between two reads
+    // the steps are zero, and the sensor's new samples carry the noise
+    let s = calibrated_reading_imu_every(4);
+    for seed in 10..13 {
+        let alarms = raised_reading_imu_every(&s, seed, Injected::None, f64::INFINITY, 4);
+        assert!(alarms.is_empty(), "seed {seed}: {alarms:?}");
+    }
+    let onset = 20.0;
+    for seed in [21, 22] {
+        let alarms = raised_reading_imu_every(&s, seed, Injected::GyroNoise, onset, 4);
+        match alarms.first() {
+            Some(&(t, named)) => {
+                assert!((onset..onset + 0.25).contains(&t), "seed {seed}: at {t} s");
+                assert_eq!(named, Alarm::Gyro, "seed {seed}: {alarms:?}");
+            }
+            None => panic!("seed {seed}: gyro noise raised no alarm"),
+        }
+    }
+}
+
+#[test]
+fn the_transient_after_lost_frames_raises_no_alarm_when_the_tests_are_told() {
+    // 50 frames lost at 20 s; the observer, stepped across them with inputs it did not see,
+    // leaves a transient on the rates and the accelerations that decays with its poles
+    let s = calibrated();
+    let (lost_from, lost_to) = ((20.0 * RATE) as u64, (20.0 * RATE) as u64 + 50);
+    let alarms = |told: bool| {
+        let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+        let mut raised = Vec::new();
+        let mut k = 0;
+        flight(40, 40.0, Injected::None, NEVER, |t, y, r| {
+            k += 1;
+            let frame = k - 1;
+            if (lost_from..lost_to).contains(&frame) {
+                return;
+            }
+            let mut r = *r;
+            if frame >= lost_to {
+                let since = (frame - lost_to) as f64 / RATE;
+                for (o, size) in [(Output::GyroZ, 0.05), (Output::AccelX, 1.0)] {
+                    r[o.index()] += size * (-12.0 * since).exp();
+                }
+            }
+            let sample = Sample {
+                resumed: told && frame == lost_to,
+                ..taken(t, t == 0, y, &r)
+            };
+            if let Some(c) = detector.update(sample).raised {
+                raised.push((t as f64 * 1e-6, c));
+            }
+        });
+        raised
+    };
+    assert!(
+        !alarms(false).is_empty(),
+        "the transient is one the tests see"
+    );
+    assert_eq!(
+        alarms(true),
+        vec![],
+        "told of the lost frames, they wait it out"
+    );
+}
+
+#[test]
+fn a_warm_up_whose_gps_steps_disagree_with_their_velocity_leaves_the_gps_step_test_unbiased() {
+    // through the warm-up (a take-off's first acceleration), each fix's north velocity lags its
+    // position by 10 m/s, so that its step disagrees by 2 m; then the fixes agree again: the GPS step's
+    // baseline, the calibrated mean, is not learnt from those few fixes, so the agreeing fixes
+    // after them raise nothing
+    let s = calibrated();
+    let lagging = (s.warmup_s * RATE) as u64 - FIX_EVERY;
+    let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+    let mut raised = Vec::new();
+    let mut k = 0;
+    flight(41, 30.0, Injected::None, NEVER, |t, y, r| {
+        let mut y = *y;
+        if k < lagging {
+            y[Output::GpsVn.index()] -= 10.0;
+        }
+        k += 1;
+        if let Some(c) = detector.update(taken(t, t == 0, &y, r)).raised {
+            raised.push((t as f64 * 1e-6, c));
+        }
+    });
+    assert_eq!(raised, vec![]);
 }
 
 #[test]

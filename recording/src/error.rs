@@ -9,7 +9,7 @@ use crate::frames_csv::FramesCsvError;
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// A file could not be opened, read or written.
-    #[error("cannot {what} {}: {source}", path.display())]
+    #[error("cannot {what} {}", path.display())]
     Io {
         /// What was attempted.
         what: &'static str,
@@ -19,7 +19,7 @@ pub enum RecordingError {
         source: io::Error,
     },
     /// `frames.csv` is malformed.
-    #[error("cannot read {}: {source}", path.display())]
+    #[error("cannot read {}", path.display())]
     Frames {
         /// The file.
         path: PathBuf,

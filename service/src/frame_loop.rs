@@ -21,6 +21,8 @@ use std::io;
 use std::time::{Duration, Instant};
 
 use observer::schedule::Relinearisation;
+use wire::frame::{VALID_SENSORS, VALID_TRUE_STATE};
+use wire::{Frame, RejectReason};
 
 use crate::answer::Answer;
 use crate::pipeline::Pipeline;
@@ -50,6 +52,7 @@ pub struct FrameLoop {
     summary_every: Duration,
     next_summary: Option<Instant>,
     warned_of_shared_cpu: bool,
+    warned_of_true_state_only: bool,
 }
 
 impl FrameLoop {
@@ -62,6 +65,7 @@ impl FrameLoop {
             summary_every: Duration::from_secs_f64(service.summary_interval_s),
             next_summary: None,
             warned_of_shared_cpu: false,
+            warned_of_true_state_only: false,
         }
     }
 
@@ -163,6 +167,25 @@ impl FrameLoop {
         self.timing.record_decision(&processed.decision);
         if on_publisher_cpu {
             self.timing.on_sitl_cpu += 1;
+        }
+        if processed.residual.reason() == Some(RejectReason::SensorMissing) {
+            self.warn_of_true_state_only(answer.frame);
+        }
+    }
+
+    /// Says once, when frames that carry the true state alone are refused for their missing
+    /// sensors, that the observer measures the sensors and how to measure the true state.
+    fn warn_of_true_state_only(&mut self, frame: &Frame) {
+        let true_state_only =
+            frame.valid & VALID_SENSORS == 0 && frame.valid & VALID_TRUE_STATE != 0;
+        if true_state_only && !self.warned_of_true_state_only {
+            self.warned_of_true_state_only = true;
+            tracing::warn!(
+                "the frames carry the true state only (`sim --json --publish`, or a shim that does \
+                 not call fill_sensors), and the observer measures the sensors, so every frame is \
+                 refused: measure the true state with `[observer] measured = \"truth\"` \
+                 (sitl-observer.example.toml), or link the shim into SITL"
+            );
         }
     }
 

@@ -33,6 +33,8 @@ pub struct Processed {
     pub tested: bool,
     /// Whether the tests started again at this frame (the observer (re)initialised, or lift-off).
     pub restarted: bool,
+    /// Whether the observer stepped across lost frames to this one.
+    pub resumed: bool,
 }
 
 impl Processed {
@@ -43,6 +45,7 @@ impl Processed {
             time_us: self.residual.time_us,
             tested: self.tested,
             restarted: self.restarted,
+            resumed: self.resumed,
             y: &self.residual.y,
             r: &self.residual.r,
         }
@@ -179,10 +182,13 @@ impl Pipeline {
             || (airborne && !self.airborne);
         self.airborne = airborne;
         let tested = taken && airborne;
+        // stepped across frames it never saw (lost, or refused)
+        let resumed = status == Status::Ok && reason == RejectReason::FrameGap;
         let decision = self.detector.update(Sample {
             time_us: frame.time_us,
             tested,
             restarted,
+            resumed,
             y: &residual.y,
             r: &residual.r,
         });
@@ -195,6 +201,7 @@ impl Pipeline {
             decision,
             tested,
             restarted,
+            resumed,
         }
     }
 
@@ -287,6 +294,7 @@ mod tests {
             decision,
             tested: true,
             restarted: false,
+            resumed: false,
         };
         let moved = processed(Decision::between(Some(Alarm::Gps), Some(Alarm::Baro)));
         let e: Vec<AlarmEvent> = moved.events().collect();

@@ -23,8 +23,10 @@ pub struct Timing {
     pub rejected: u64,
     /// Frames that re-initialised the observer.
     pub reinitialised: u64,
-    /// Frames refused or re-initialising, by reason.
-    pub by_reason: [u64; REASONS],
+    /// Frames refused, by reason.
+    pub rejected_by: [u64; REASONS],
+    /// Frames that re-initialised the observer, by reason.
+    pub reinitialised_by: [u64; REASONS],
     /// Frames that never arrived (gaps in `frame_count`).
     pub lost: u64,
     /// Residuals published later than their frame's deadline.
@@ -54,7 +56,8 @@ impl Default for Timing {
             frames: 0,
             rejected: 0,
             reinitialised: 0,
-            by_reason: [0; REASONS],
+            rejected_by: [0; REASONS],
+            reinitialised_by: [0; REASONS],
             lost: 0,
             deadline_misses: 0,
             on_sitl_cpu: 0,
@@ -111,16 +114,18 @@ impl Timing {
     ) {
         self.frames += 1;
         self.lost += u64::from(lost);
-        match residual.status() {
-            Some(Status::Rejected) => self.rejected += 1,
-            Some(Status::Reinitialised) => self.reinitialised += 1,
-            _ => {}
-        }
-        if matches!(
-            residual.status(),
-            Some(Status::Rejected | Status::Reinitialised)
-        ) && let Some(count) = self.by_reason.get_mut(residual.reason as usize)
-        {
+        let by_reason = match residual.status() {
+            Some(Status::Rejected) => {
+                self.rejected += 1;
+                Some(&mut self.rejected_by)
+            }
+            Some(Status::Reinitialised) => {
+                self.reinitialised += 1;
+                Some(&mut self.reinitialised_by)
+            }
+            _ => None,
+        };
+        if let Some(count) = by_reason.and_then(|counts| counts.get_mut(residual.reason as usize)) {
             *count += 1;
         }
         self.compute.saturating_record(compute_ns.max(1));
@@ -180,15 +185,17 @@ impl Timing {
     pub fn report(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "frames: {}", self.frames);
-        let _ = writeln!(s, "rejected: {}", self.rejected);
-        let _ = writeln!(s, "reinitialised: {}", self.reinitialised);
-        for (raw, &count) in self.by_reason.iter().enumerate().skip(1) {
-            if count > 0
-                && let Some(reason) = RejectReason::from_raw(raw as u32)
-            {
-                let _ = writeln!(s, "  {}: {count}", reason.name());
+        let reasons = |s: &mut String, counts: &[u64; REASONS]| {
+            for (reason, &count) in RejectReason::ALL.iter().zip(counts) {
+                if count > 0 && *reason != RejectReason::None {
+                    let _ = writeln!(s, "  {}: {count}", reason.name());
+                }
             }
-        }
+        };
+        let _ = writeln!(s, "rejected: {}", self.rejected);
+        reasons(&mut s, &self.rejected_by);
+        let _ = writeln!(s, "reinitialised: {}", self.reinitialised);
+        reasons(&mut s, &self.reinitialised_by);
         let _ = writeln!(s, "lost: {}", self.lost);
         let _ = writeln!(s, "deadline misses: {}", self.deadline_misses);
         let _ = writeln!(s, "frames on sitl's cpu: {}", self.on_sitl_cpu);
@@ -279,16 +286,28 @@ mod tests {
         r.reason = RejectReason::PwmOutOfRange as u32;
         t.record_frame(&r, 3, 1000, None);
         assert_eq!((t.frames, t.rejected, t.lost), (1001, 1, 3));
-        assert_eq!(t.by_reason[RejectReason::PwmOutOfRange as usize], 1);
+        assert_eq!(t.rejected_by[RejectReason::PwmOutOfRange as usize], 1);
         // latencies 2 us .. 2000 us against a 1500 us deadline: 250 misses
         assert_eq!(t.deadline_misses, 250);
         let c = t.compute();
         assert!((499_000..=501_000).contains(&c.p50), "{c:?}");
         assert!(t.latency().max >= 1_999_000);
         assert!(t.report().contains("pwm-out-of-range: 1"), "{}", t.report());
-        // every reason is counted, the last one too (a GPS without its fix yet)
+        // every reason is counted, the last one too (a GPS without its fix yet), each under its
+        // status
         r.reason = RejectReason::SensorMissing as u32;
         t.record_frame(&r, 0, 1000, None);
-        assert!(t.report().contains("  sensor-missing: 1"), "{}", t.report());
+        (r.status, r.reason) = (
+            Status::Reinitialised as u32,
+            RejectReason::TimeBackwards as u32,
+        );
+        t.record_frame(&r, 0, 1000, None);
+        let report = t.report();
+        assert!(
+            report.contains(
+                "rejected: 2\n  pwm-out-of-range: 1\n  sensor-missing: 1\nreinitialised: 1\n  time-backwards: 1\n"
+            ),
+            "{report}"
+        );
     }
 }

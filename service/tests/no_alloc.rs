@@ -104,7 +104,8 @@ fn the_live_loop_does_not_allocate() {
     frames[150].valid &= !wire::frame::VALID_GPS;
     frames[200].pwm[1] = 0;
     frames[300].pwm[2] = 2500;
-    frames.drain(400..405);
+    // lost frames after the glitch: the tests wait a quarter second after a gap
+    frames.drain(1000..1005);
     for f in &mut frames[700..] {
         f.time_us -= 500_000;
     }

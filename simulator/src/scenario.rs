@@ -35,6 +35,20 @@ pub enum FaultKind {
 }
 
 impl FaultKind {
+    /// Every kind.
+    pub const ALL: [FaultKind; 5] = [
+        FaultKind::GpsGlitch,
+        FaultKind::AccelBias,
+        FaultKind::GyroNoise,
+        FaultKind::BaroDrift,
+        FaultKind::Motor,
+    ];
+
+    /// The kind of that name.
+    pub fn named(name: &str) -> Option<FaultKind> {
+        FaultKind::ALL.into_iter().find(|k| k.name() == name)
+    }
+
     /// The name used in files and flags.
     pub fn name(self) -> &'static str {
         match self {

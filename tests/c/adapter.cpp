@@ -30,7 +30,7 @@ struct Matrix3f {
 
 // Stand-ins of ArduPilot's sensor libraries, with the accessors the adapter calls.
 struct Location {
-    double north_m, east_m, down_m;  // stands for lat/lng/alt: NED of a point from the origin
+    double north_m, east_m, down_m;  // stands for lat/lng/alt: NED of a point from home
     Vector3<double> get_distance_NED_double(const Location &to) const {
         return {to.north_m - north_m, to.east_m - east_m, to.down_m - down_m};
     }
@@ -165,7 +165,15 @@ void check_reporter() {
 
 }  // namespace
 
+// hal.rcout: what the autopilot commanded on each channel; channel 20 not driven
+struct RCOutput {
+    uint16_t read(uint8_t ch) const { return ch == 20 ? 0xFFFF : uint16_t(1600 + ch); }
+};
+
 int main() {
+    // the instance is known before the link opens, for the first frame's fill_frame
+    check(sitl_shim_ardupilot::link().instance() == 3, "the instance of SITL_SHIM_INSTANCE before the first publish");
+    RCOutput rcout;
     const Vector3<double> position = {10.5, -3.25, -100.0};
     const Vector3<float> velocity = {1.0f, 2.0f, -0.5f};
     const Vector3<float> gyro = {0.01f, -0.02f, 0.03f};
@@ -187,11 +195,15 @@ int main() {
           "validity");
     sitl_shim_ardupilot::fill_frame(frame, 2, 78, 123457622u, position, velocity, gyro, accel, dcm, servos, 40);
     check(frame.pwm_count == 32 && frame.pwm[20] == 1900, "at most 32 channels");
+    // the commanded PWM replaces what the physics got (SIM_ENGINE_MUL scales the latter)
+    sitl_shim_ardupilot::fill_commanded(frame, rcout);
+    check(frame.pwm[0] == 1600 && frame.pwm[3] == 1603 && frame.pwm[20] == 0 && frame.pwm[31] == 1631,
+          "the commanded PWM, 0xFFFF read as 0");
 
     // the sensor groups, each from its library, valid only when the library has it
-    const Location origin = {10.0, 0.0, 2.0};
+    const Location home = {10.0, 0.0, 2.0};
     sitl_shim_ardupilot::fill_sensors(frame, InertialSensor{2}, Baro{true}, Gps{GPS_Status::RTK_FIXED},
-                                      Ahrs{true}, origin);
+                                      Ahrs{true}, home);
     const uint32_t truth = SITL_VALIDITY_POSITION | SITL_VALIDITY_VELOCITY | SITL_VALIDITY_GYRO |
                            SITL_VALIDITY_ACCEL | SITL_VALIDITY_ATTITUDE;
     check(frame.valid == (truth | SITL_VALIDITY_IMU1 | SITL_VALIDITY_IMU2 | SITL_VALIDITY_GPS |
@@ -201,7 +213,7 @@ int main() {
     check(frame.imu_accel[1][1] == -0.5 && frame.imu_accel[0][2] == -9.75, "accels per IMU");
     check(frame.gps_position_ned[0] == 100.0 && frame.gps_position_ned[1] == -20.0 &&
               frame.gps_position_ned[2] == -42.0,
-          "GPS position as NED from the origin");
+          "GPS position as NED from home");
     check(frame.gps_velocity_ned[0] == 3.0 && frame.gps_velocity_ned[2] == 0.5, "GPS velocity");
     check(frame.gps_status == 6, "GPS status as AP_GPS reports it");
     check(frame.baro_altitude == 42.5, "baro altitude");
@@ -213,7 +225,7 @@ int main() {
     // one IMU, a 2D fix, a sick barometer, no EKF: those groups stay invalid
     sitl_shim_ardupilot::fill_frame(frame, 2, 79, 123458455u, position, velocity, gyro, accel, dcm, servos, 16);
     sitl_shim_ardupilot::fill_sensors(frame, InertialSensor{1}, Baro{false}, Gps{GPS_Status::GPS_OK_FIX_2D},
-                                      Ahrs{false}, origin);
+                                      Ahrs{false}, home);
     check(frame.valid == (truth | SITL_VALIDITY_IMU1 | SITL_VALIDITY_AHRS), "only what the libraries have");
     check(frame.gps_status == 2 && frame.gps_position_ned[0] == 0.0, "a 2D fix is not a position");
 

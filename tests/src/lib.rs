@@ -14,6 +14,7 @@ use std::process::{Child, Command, Output, Stdio};
 use sitl_shim::link::ShimLink;
 use wire::{Frame, Residual};
 
+pub mod ardupilot;
 pub mod browser;
 
 /// The directory cargo builds into for this profile (`target/debug`), from this test's own path.

@@ -310,6 +310,9 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
 
     let frames = dir.path().join("frames.csv");
     let out = dir.path().join("out.csv");
+    // the rows below hold the true state alone, which the observer measures with this
+    let truth = dir.path().join("truth.toml");
+    std::fs::write(&truth, "[observer]\nmeasured = \"truth\"\n").unwrap();
     let replay = || {
         sitl_observer(&[
             "replay",
@@ -317,12 +320,17 @@ fn serve_replay_and_watch_refuse_bad_settings_and_files_with_one_line() {
             frames.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
+            "--config",
+            truth.to_str().unwrap(),
         ])
     };
     assert_refused(&replay(), "cannot open");
     let header = "time_us,frame_count,n,e,d,vn,ve,vd,p,q,r,roll,pitch,yaw,pwm1,pwm2,pwm3,pwm4";
     std::fs::write(&frames, format!("{header}\n10,1,0,0,0,0,0,0,0,0,0,0,0,0,1500,1500,1500,1500\n11,2,0,0,0,0,zero,0,0,0,0,0,0,0,1500,1500,1500,1500\n")).unwrap();
-    assert_refused(&replay(), "line 3: ve `zero`");
+    let out = replay();
+    assert_refused(&out, "line 3: ve `zero`");
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(said.matches("is not a number").count(), 1, "{said}");
     std::fs::write(&frames, header.replace("pitch", "tilt")).unwrap();
     assert_refused(&replay(), "tilt");
 

@@ -74,7 +74,7 @@ fn a_service_stopped_for_two_seconds_costs_sitl_its_timeouts_only_and_counts_wha
     let (frames, lost) = (count(&report, "frames"), count(&report, "lost"));
     // each frame was read or counted lost, none twice; what waited in the buffer was bounded by it
     assert_eq!(frames + lost, flight.len() as u64, "{report}");
-    let buffer = wire::services::SUBSCRIBER_BUFFER as u64;
+    let buffer = wire::services::FRAME_BUFFER as u64;
     assert!(
         lost + buffer + 10 >= stalled as u64,
         "lost {lost} of a {stalled}-frame stall: the service read more than its buffer held\n{report}"
@@ -297,4 +297,56 @@ fn four_instances_side_by_side_have_no_crosstalk() {
         assert_eq!(count(&report, "frames"), flight.len() as u64, "{report}");
         assert_eq!(count(&report, "rejected"), 0, "{report}");
     }
+}
+
+#[test]
+fn a_second_sitl_on_the_instance_is_not_answered_and_said_once_and_takes_over_when_the_first_goes()
+{
+    let setup = Setup::new("twositl");
+    let service = Service::start(&setup, &[]);
+    let (mut first, mut second) = (Sitl::open(&setup.0), Sitl::open(&setup.0));
+    let flight = turning_hover(1.0, 833, 0.0, 0.01);
+    // two SITL processes publishing on one instance, frame for frame
+    for f in &flight[..300] {
+        assert!(first.publish(f));
+        assert!(
+            first.wait(f.frame_count, 2_000_000).is_some(),
+            "the first is answered"
+        );
+        second.publish(f);
+        assert!(
+            second.wait(f.frame_count, 5_000).is_none(),
+            "the second is not"
+        );
+    }
+    assert_eq!(first.stats().timeouts, 0);
+    drop(first);
+    // the first one gone, the second is followed, as a restarted SITL is
+    let started = Instant::now();
+    let mut next = flight[300..].iter();
+    let answered = loop {
+        let f = next.next().expect("frames left");
+        second.publish(f);
+        if second.wait(f.frame_count, 10_000).is_some() {
+            break started.elapsed();
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "the second was never followed"
+        );
+    };
+    assert!(answered < Duration::from_secs(2), "{answered:?}");
+    for f in next.take(100) {
+        second.publish(f);
+        assert!(second.wait(f.frame_count, 2_000_000).is_some());
+    }
+    let (report, log) = service.stop_with_log();
+    let unanswered = count(&report, "frames of a second SITL, not answered");
+    assert!((300..400).contains(&unanswered), "{report}");
+    assert_eq!(
+        log.matches("SITL processes publish frames on instance 0")
+            .count(),
+        1,
+        "{log}"
+    );
 }

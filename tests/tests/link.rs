@@ -196,6 +196,7 @@ fn ardupilot_adapter_fills_frames_and_publishes() {
     let program = build_client("adapter.cpp", "c++", &ARDUPILOT_CXX);
     let out = std::process::Command::new(&program)
         .env("SITL_SHIM_PREFIX", &setup.0)
+        .env("SITL_SHIM_INSTANCE", "3")
         .output()
         .unwrap();
     assert!(

@@ -346,3 +346,40 @@ fn datagrams_of_any_shape_never_stop_the_backend_and_are_counted_exactly() {
         bad + good
     );
 }
+
+#[test]
+fn a_default_service_says_once_that_published_true_states_need_measured_truth_and_then_takes_them()
+{
+    let setup = system_tests::Setup::new("simtruth");
+    let frames = 100u32;
+    for (config, answered) in [
+        (None, false),
+        (Some("[observer]\nmeasured = \"truth\"\n"), true),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut extra = vec!["--frames".to_owned(), frames.to_string()];
+        if let Some(text) = config {
+            let path = dir.path().join("truth.toml");
+            std::fs::write(&path, text).unwrap();
+            extra.extend(["--config".to_owned(), path.to_string_lossy().into_owned()]);
+        }
+        let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+        let service = system_tests::Service::start(&setup, &extra);
+        let backend = Backend::start(&["--publish", "--iceoryx-prefix", &setup.0]);
+        let sitl = Sitl::new(backend.address);
+        for k in 1..=frames {
+            sitl.send(&packet(k, 1500, 16)).expect("answered");
+        }
+        backend.stop();
+        let (report, log) = service.stop_with_log();
+        let hints = log.matches("the frames carry the true state only").count();
+        let refused = system_tests::count(&report, "rejected");
+        if answered {
+            assert_eq!((hints, refused), (0, 0), "{report}{log}");
+        } else {
+            assert_eq!(hints, 1, "{log}");
+            assert_eq!(refused, u64::from(frames), "{report}");
+            assert!(report.contains("  sensor-missing: 100"), "{report}");
+        }
+    }
+}

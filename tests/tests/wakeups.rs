@@ -51,8 +51,10 @@ fn a_spinning_service_and_its_shim_exchange_no_wake_up_but_an_older_shim_gets_ev
         "the service woke a polling shim"
     );
 
-    // a shim of an earlier version: its stamps carry no flags; it reads every answer from a
-    // wake-up (iceoryx2 keeps one pending flag per event, so each is looked for in turn)
+    // a shim of an earlier version, once this one has gone (the service answers one SITL per
+    // instance): its stamps carry no flags; it reads every answer from a wake-up (iceoryx2
+    // keeps one pending flag per event, so each is looked for in turn)
+    drop(sitl);
     let publisher = transport.publisher(wire::Frames, 0).unwrap();
     let answers = transport.subscriber(wire::Residuals, 0).unwrap();
     for k in 1..=50u32 {
@@ -78,7 +80,6 @@ fn a_spinning_service_and_its_shim_exchange_no_wake_up_but_an_older_shim_gets_ev
             within("wake-up");
         }
     }
-    drop(sitl);
     let report = service.stop();
     assert_eq!(count(&report, "frames"), 350, "{report}");
 }

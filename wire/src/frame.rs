@@ -108,7 +108,8 @@ pub struct Frame {
     pub pwm_count: u32,
     /// Which groups below hold values: `SITL_VALIDITY_*` bits (`VALID_*` in Rust).
     pub valid: u32,
-    /// True position, NED, m from the origin (`Aircraft::position`).
+    /// True position, NED, m from SITL's home (`Aircraft::get_position_relhome()`; SITL's
+    /// origin moves with the vehicle once a second, its home stays put).
     pub position_ned: [f64; 3],
     /// True velocity, NED, m/s (`Aircraft::velocity_ef`).
     pub velocity_ned: [f64; 3],
@@ -122,11 +123,11 @@ pub struct Frame {
     pub imu_gyro: [[f64; 3]; 2],
     /// Specific force each IMU reads, body FRD, m/s^2 (`AP::ins().get_accel(i)`).
     pub imu_accel: [[f64; 3]; 2],
-    /// Position the GPS reports, NED, m from the origin (`AP::gps().location()`).
+    /// Position the GPS reports, NED, m from SITL's home (`AP::gps().location()`).
     pub gps_position_ned: [f64; 3],
     /// Velocity the GPS reports, NED, m/s (`AP::gps().velocity()`).
     pub gps_velocity_ned: [f64; 3],
-    /// Barometric altitude, m above the origin, up positive (`AP::baro().get_altitude()`).
+    /// Barometric altitude, m above the ground at home, up positive (`AP::baro().get_altitude()`).
     pub baro_altitude: f64,
     /// The autopilot's attitude estimate: roll, pitch, yaw, rad (`AP::ahrs()`).
     pub ahrs_attitude: [f64; 3],

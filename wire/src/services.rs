@@ -30,8 +30,12 @@ pub const RESIDUAL_SUBSCRIBERS: usize = 32;
 /// Publishers a service admits: one live peer, and room for a restarted one while its dead
 /// predecessor is being cleaned up.
 pub const PUBLISHERS: usize = 4;
-/// Samples a subscriber can hold before the oldest is overwritten.
+/// Residuals and alarm events a subscriber can hold before the oldest is overwritten.
 pub const SUBSCRIBER_BUFFER: usize = 64;
+/// Frames the service can hold before the oldest is overwritten: about 0.85 s at SITL's 1200 Hz,
+/// so that a service the machine stalls (or SITL far faster than real time) catches up rather
+/// than loses frames.
+pub const FRAME_BUFFER: usize = 1024;
 /// Samples a late subscriber receives at once (the latest).
 pub const HISTORY: usize = 1;
 /// Nodes (processes) that may use one service.
@@ -76,6 +80,8 @@ pub trait Topic {
     type Header: Debug + ZeroCopySend + 'static;
     /// Subscribers the service admits.
     const SUBSCRIBERS: usize;
+    /// Samples each subscriber holds before the oldest is overwritten.
+    const BUFFER: usize;
     /// The service's name for `instance` (one of [`ServiceNames`]).
     fn name(&self, instance: u32) -> String;
 }
@@ -96,6 +102,7 @@ impl Topic for Frames {
     type Payload = Frame;
     type Header = FrameStamp;
     const SUBSCRIBERS: usize = FRAME_SUBSCRIBERS;
+    const BUFFER: usize = FRAME_BUFFER;
     fn name(&self, instance: u32) -> String {
         ServiceNames::for_instance(instance).frames
     }
@@ -105,6 +112,7 @@ impl Topic for Residuals {
     type Payload = Residual;
     type Header = ();
     const SUBSCRIBERS: usize = RESIDUAL_SUBSCRIBERS;
+    const BUFFER: usize = SUBSCRIBER_BUFFER;
     fn name(&self, instance: u32) -> String {
         ServiceNames::for_instance(instance).residuals
     }
@@ -114,6 +122,7 @@ impl Topic for Alarms {
     type Payload = AlarmEvent;
     type Header = ();
     const SUBSCRIBERS: usize = RESIDUAL_SUBSCRIBERS;
+    const BUFFER: usize = SUBSCRIBER_BUFFER;
     fn name(&self, instance: u32) -> String {
         ServiceNames::for_instance(instance).alarms
     }
@@ -251,7 +260,7 @@ impl Transport {
             .max_subscribers(T::SUBSCRIBERS)
             .max_nodes(NODES)
             .history_size(HISTORY)
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size(T::BUFFER)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| match e {

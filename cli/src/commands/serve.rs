@@ -136,13 +136,16 @@ pub fn run(args: &Args) -> Result<()> {
     print!("{}", frame_loop.timing().report());
     println!("publish failures: {}", publisher.failures());
     println!(
-        "linearised at psi0 {:.4} rad, {} discretisation(s) computed, frame period {}",
+        "frames of a second SITL, not answered: {}",
+        source.other_link_frames()
+    );
+    println!(
+        "linearised at psi0 {:.4} rad, {} discretisation(s) computed, {}",
         pipeline.psi0(),
         pipeline.discretisations_computed(),
-        source.period().map_or("unknown".to_owned(), |p| format!(
-            "{:.1} us",
-            p.as_secs_f64() * 1e6
-        ))
+        source
+            .pace()
+            .map_or("frame period unknown".to_owned(), |p| p.to_string())
     );
     if let (Some(recorder), Some(dir)) = (recorder, &args.record) {
         let summary = recorder

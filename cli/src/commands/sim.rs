@@ -47,6 +47,12 @@ pub fn run(args: &Args) -> Result<()> {
         ),
         false => None,
     };
+    if link.is_some() {
+        tracing::info!(
+            "publishing the true state of every frame (SITL's sensors are not in this process): \
+             observe it with `[observer] measured = \"truth\"` in serve's configuration"
+        );
+    }
     let stop = super::stop_flag()?;
     let mut backend = JsonBackend::new(&Airframe::default());
     tracing::info!(

@@ -272,6 +272,7 @@ impl Calibration {
             time_us: 0,
             tested: false,
             restarted: true,
+            resumed: false,
             y: &nan,
             r: &nan,
         });

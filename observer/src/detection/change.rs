@@ -128,6 +128,10 @@ impl Jump {
     }
 }
 
+/// The fewest samples of its sensor a variance window must hold for the test to run (a window
+/// of one sample has no spread).
+pub const MIN_SAMPLES: f64 = 4.0;
+
 /// An exponentially weighted variance of `z` about its own weighted mean, against a threshold
 /// above its fault-free level 1: added noise raises it, a drift or a ramp (whose steps have a
 /// mean but no spread) does not.
@@ -154,10 +158,23 @@ impl Variance {
         }
     }
 
-    /// Takes one sample; whether the test stands in alarm.
+    /// Takes one sample, one frame after the last; whether the test stands in alarm.
     pub fn update(&mut self, z: f64) -> bool {
-        self.mean = settled(self.mean + self.weight * (z - self.mean));
-        self.square = settled(self.square + self.weight * (z * z - self.square));
+        self.update_spanning(z, 1)
+    }
+
+    /// Takes one sample `frames` frames after the last (a sensor read more slowly than the
+    /// frames): it weighs as much as the frames it spans, so that the window keeps its length in
+    /// time. A sample that spans more than a [`MIN_SAMPLES`]th of the window starts the test
+    /// afresh, in no alarm: a sensor read that slowly (a GPS) shows the window no noise.
+    pub fn update_spanning(&mut self, z: f64, frames: u32) -> bool {
+        let weight = self.weight * f64::from(frames);
+        if weight > MIN_SAMPLES.recip() {
+            self.reset();
+            return false;
+        }
+        self.mean = settled(self.mean + weight * (z - self.mean));
+        self.square = settled(self.square + weight * (z * z - self.square));
         let clear = 1.0 + CLEAR_SHARE * (self.threshold - 1.0);
         let v = self.statistic();
         self.alarm = if self.alarm {
@@ -171,6 +188,11 @@ impl Variance {
     /// The current variance ratio.
     pub fn statistic(&self) -> f64 {
         self.square - self.mean * self.mean
+    }
+
+    /// Whether the test stood in alarm after its last sample.
+    pub fn standing(&self) -> bool {
+        self.alarm
     }
 
     /// Forgets the past.
@@ -274,5 +296,23 @@ mod tests {
             held.update(0.0);
         });
         assert_eq!(held.statistic(), 0.0);
+        // samples four frames apart weigh four frames each: the window keeps its time
+        let (mut every, mut fourth) = (Variance::new(24.0, 2.0), Variance::new(24.0, 2.0));
+        for z in &noise[..400] {
+            every.update(3.0 * z);
+        }
+        for z in noise[..100].iter() {
+            fourth.update_spanning(3.0 * z, 4);
+        }
+        assert!(
+            (every.statistic() / fourth.statistic() - 1.0).abs() < 0.5,
+            "{} {}",
+            every.statistic(),
+            fourth.statistic()
+        );
+        assert!(fourth.standing());
+        // a sample slower than a quarter of the window starts the test afresh, in no alarm
+        assert!(!fourth.update_spanning(3.0 * noise[100], 7));
+        assert_eq!(fourth.statistic(), 1.0);
     }
 }

@@ -38,6 +38,10 @@ pub struct Sample<'a> {
     /// Whether the tests start again at it (the observer (re)initialised, or the vehicle lifted
     /// off): they wait out their warm-up.
     pub restarted: bool,
+    /// Whether frames were lost just before it (the observer stepped across them): the
+    /// residuals move for a while by the inputs the observer did not see, so the tests wait
+    /// [`GAP_SETTLE_S`] and take their steps afresh.
+    pub resumed: bool,
     /// The measurement over all output channels (NaN where not measured).
     pub y: &'a [f64; N_OUTPUTS],
     /// The residual over all output channels (NaN where not measured).
@@ -83,7 +87,8 @@ pub struct Statistics {
     pub value: f64,
     /// The departure from the baseline, in the residual's unit.
     pub departure: f64,
-    /// The change since the previous sample, in the residual's unit (NaN for the first).
+    /// The change since the previous frame, in the residual's unit (NaN for the first, and for a
+    /// frame that repeats its sensor's last sample).
     pub step: f64,
     /// The departure's mean over the block this sample ended, in the residual's unit (NaN when
     /// it ended none).
@@ -105,6 +110,9 @@ struct Monitor {
     calibration: ChannelCalibration,
     /// 1 / sigma_departure, 1 / sigma_block, 1 / sigma_step, 1 / block_len.
     inverse: [f64; 4],
+    /// How far the baseline follows each sample (0 for a GPS step, whose baseline is the
+    /// calibrated mean: it is zero-mean by construction, and a baseline learnt from the few fixes
+    /// of a warm-up, a take-off's, is off by more than the test's threshold).
     baseline_weight: f64,
     baseline: f64,
     previous: f64,
@@ -122,6 +130,10 @@ struct Monitor {
     /// steps follow the autopilot's own fusion, not a sensor's noise).
     noise_tested: bool,
     noise: Variance,
+    /// The measurement of the last frame (NaN for a structured residual), and the frames since
+    /// it last changed: a sensor read more slowly than the frames repeats its sample between.
+    measurement: f64,
+    since_sample: u32,
     statistics: Statistics,
 }
 
@@ -149,7 +161,11 @@ impl Monitor {
                 c.sigma_step.recip(),
                 f64::from(block_len).recip(),
             ],
-            baseline_weight: 1.0 / (settings.baseline_s * samples_per_s).max(1.0),
+            baseline_weight: if matches!(signal, Signal::GpsStep(_)) {
+                0.0
+            } else {
+                1.0 / (settings.baseline_s * samples_per_s).max(1.0)
+            },
             baseline: f64::NAN,
             previous: f64::NAN,
             block_len,
@@ -162,8 +178,18 @@ impl Monitor {
             recent_weight: 1.0 - (-f64::from(block_len) / samples_per_s / RECENT_S).exp(),
             noise_tested: !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs),
             noise: Variance::new(settings.variance_s * samples_per_s, c.variance),
+            measurement: f64::NAN,
+            since_sample: 1,
             statistics: Statistics::default(),
         }
+    }
+
+    /// Forgets the last sample, not the baseline nor the tests' sums: the next is no step from it
+    /// (frames were lost in between).
+    fn resume(&mut self) {
+        self.previous = f64::NAN;
+        (self.measurement, self.since_sample) = (f64::NAN, 1);
+        self.jump.reset();
     }
 
     fn reset(&mut self) {
@@ -174,26 +200,50 @@ impl Monitor {
         self.cusum.reset();
         (self.shift, self.recent) = (false, 0.0);
         self.noise.reset();
+        (self.measurement, self.since_sample) = (f64::NAN, 1);
     }
 
-    /// Takes one sample of the warm-up: the baseline starts as the warm-up's mean.
-    fn warm(&mut self, r: f64) {
-        if self.baseline.is_nan() {
+    /// Takes one sample of the warm-up (the residual `r` of the measurement `y`): the baseline
+    /// starts as the warm-up's mean (a fixed baseline, as the calibrated mean).
+    fn warm(&mut self, r: f64, y: f64) {
+        if self.baseline_weight == 0.0 {
+            self.baseline = self.calibration.mean;
+        } else if self.baseline.is_nan() {
             (self.baseline, self.block_n) = (r, 1);
         } else {
             self.block_n += 1;
             self.baseline += (r - self.baseline) / f64::from(self.block_n);
         }
         self.previous = r;
+        self.take_measurement(y);
     }
 
-    /// Takes one sample; `adapt`: whether the baseline may follow it (when no test flags it).
-    fn update(&mut self, r: f64, adapt: bool) -> Evidence {
+    /// Takes the frame's measurement; whether it is a new sample of its sensor, and the frames
+    /// since the last new one (this one included).
+    fn take_measurement(&mut self, y: f64) -> (bool, u32) {
+        let fresh = y != self.measurement;
+        let spanned = self.since_sample;
+        self.measurement = y;
+        self.since_sample = if fresh { 1 } else { spanned + 1 };
+        (fresh, spanned)
+    }
+
+    /// Takes one sample, the residual `r` of the measurement `y` (NaN for a structured
+    /// residual); `adapt`: whether the baseline may follow it (when no test flags it).
+    fn update(&mut self, r: f64, y: f64, adapt: bool) -> Evidence {
         if self.baseline.is_nan() {
-            self.baseline = r;
+            self.baseline = if self.baseline_weight == 0.0 {
+                self.calibration.mean
+            } else {
+                r
+            };
         }
         let departure = r - self.baseline;
-        let step = r - self.previous;
+        // the step tests take the sensor's new samples only: between two, a sensor read more
+        // slowly than the frames (the autopilot's loop, a GPS's fix) repeats its last, and the
+        // residual moves by the estimate alone
+        let (fresh, spanned) = self.take_measurement(y);
+        let step = if fresh { r - self.previous } else { f64::NAN };
         self.previous = r;
         // reciprocals, so that a frame divides nothing
         let [per_departure, per_block, per_step, per_block_len] = self.inverse;
@@ -218,13 +268,17 @@ impl Monitor {
         };
         let step_n = step * per_step;
         let step_z = step_n.abs();
+        let noise = if step.is_finite() {
+            self.noise
+                .update_spanning(step_n.clamp(-STEP_CLIP, STEP_CLIP), spanned)
+        } else {
+            self.noise.standing()
+        };
         let evidence = Evidence {
             onset: step_z > self.calibration.onset,
             jump: self.jump.update(z),
             shift: self.shift,
-            noise: self.noise_tested
-                && step.is_finite()
-                && self.noise.update(step_n.clamp(-STEP_CLIP, STEP_CLIP)),
+            noise: self.noise_tested && noise,
         };
         // the baseline follows the fault-free residual only: not a sample any test flags
         if adapt && !evidence.any() {
@@ -254,6 +308,10 @@ const RECENT_FLOOR: f64 = 1.0;
 /// fills its window with large steps, a single step (the onset of a bias, of a lost motor's
 /// torque) adds only one.
 const STEP_CLIP: f64 = 4.0;
+
+/// How long the tests wait after lost frames, s: three time constants of the default observer's
+/// slowest pole (12 rad/s), after which 5 % of the transient is left.
+pub const GAP_SETTLE_S: f64 = 0.25;
 
 /// Nominal GPS fixes per second, for the windows of the structured residuals.
 const GPS_FIXES_PER_S: f64 = 5.0;
@@ -405,6 +463,9 @@ pub struct Detector {
     warmup: u32,
     decide: u32,
     release: u32,
+    /// Frames the tests still wait out after lost frames, and how many they wait.
+    settling: u32,
+    settle: u32,
 }
 
 impl Detector {
@@ -437,6 +498,8 @@ impl Detector {
             warmup,
             decide: settings.frames(settings.decide_s),
             release: settings.frames(settings.release_s),
+            settling: 0,
+            settle: settings.frames(GAP_SETTLE_S),
         })
     }
 
@@ -469,6 +532,7 @@ impl Detector {
             time_us,
             tested,
             restarted,
+            resumed,
             y,
             r,
         } = sample;
@@ -480,18 +544,27 @@ impl Detector {
         if !tested || self.monitors.is_empty() {
             return self.decision(standing);
         }
+        if resumed {
+            self.settling = self.settle;
+            self.monitors.iter_mut().for_each(Monitor::resume);
+            self.parity.reset();
+        }
+        if self.settling > 0 {
+            self.settling -= 1;
+            return self.decision(standing);
+        }
         let parity = self.parity.update(time_us, y);
         self.parity_values = Some(parity);
         let value = |signal: Signal| match signal {
-            Signal::Sensor(o) => r[o.index()],
-            Signal::GpsStep(axis) => parity.gps_step[axis],
-            Signal::BaroGps => parity.baro_gps,
+            Signal::Sensor(o) => (r[o.index()], y[o.index()]),
+            Signal::GpsStep(axis) => (parity.gps_step[axis], f64::NAN),
+            Signal::BaroGps => (parity.baro_gps, f64::NAN),
         };
         if let Phase::WarmingUp(left) = self.phase {
             for m in &mut self.monitors {
-                let v = value(m.signal);
+                let (v, measured) = value(m.signal);
                 if v.is_finite() {
-                    m.warm(v);
+                    m.warm(v, measured);
                 }
             }
             self.phase = if left > 1 {
@@ -506,9 +579,9 @@ impl Detector {
         let adapt = matches!(self.phase, Phase::Quiet);
         let mut signature = Signature::default();
         for m in &mut self.monitors {
-            let v = value(m.signal);
+            let (v, measured) = value(m.signal);
             if v.is_finite() {
-                signature.add(m.signal, m.update(v, adapt));
+                signature.add(m.signal, m.update(v, measured, adapt));
             }
         }
         self.phase = match self.phase {
@@ -556,6 +629,7 @@ impl Detector {
     fn restart(&mut self) {
         self.monitors.iter_mut().for_each(Monitor::reset);
         self.parity.reset();
+        self.settling = 0;
         self.phase = Phase::WarmingUp(self.warmup);
     }
 

@@ -103,11 +103,40 @@ pub struct ParityValues {
     pub baro_gps_unlagged: (f64, f64),
 }
 
+/// Intervals between fixes the fix period is the median of.
+const PERIOD_INTERVALS: usize = 15;
+
+/// The last intervals between fixes, s: their median is the GPS's fix period, whatever a few
+/// fixes seen late or early (or missed) did.
+#[derive(Debug, Clone, Copy, Default)]
+struct FixIntervals {
+    seen: [f64; PERIOD_INTERVALS],
+    count: usize,
+}
+
+impl FixIntervals {
+    fn add(&mut self, seen: f64) {
+        self.seen[self.count % PERIOD_INTERVALS] = seen;
+        self.count += 1;
+    }
+
+    /// The median of the intervals held (none before the first).
+    fn period_s(&self) -> Option<f64> {
+        let n = self.count.min(PERIOD_INTERVALS);
+        let mut sorted = self.seen;
+        let held = &mut sorted[..n];
+        held.sort_unstable_by(f64::total_cmp);
+        (n > 0).then(|| held[n / 2])
+    }
+}
+
 /// Computes the structured residuals from each frame's measurement.
 #[derive(Debug, Clone, Default)]
 pub struct Parity {
     gps_lag_s: f64,
     last: Option<Fix>,
+    /// The intervals between fixes, for the fix period.
+    intervals: FixIntervals,
     baro_sum: f64,
     baro_count: u32,
 }
@@ -121,9 +150,10 @@ impl Parity {
         }
     }
 
-    /// Forgets the last fix.
+    /// Forgets the last fix and the fix period.
     pub fn reset(&mut self) {
         self.last = None;
+        self.intervals = FixIntervals::default();
         (self.baro_sum, self.baro_count) = (0.0, 0);
     }
 
@@ -151,8 +181,9 @@ impl Parity {
             return values;
         }
         if let Some(last) = self.last {
-            let dt = time_us.saturating_sub(last.time_us) as f64 * 1e-6;
-            if dt > 0.0 && dt <= MAX_FIX_INTERVAL_S {
+            let seen = time_us.saturating_sub(last.time_us) as f64 * 1e-6;
+            let dt = self.fix_interval(seen);
+            if dt > 0.0 && seen <= MAX_FIX_INTERVAL_S {
                 values.gps_step = std::array::from_fn(|i| {
                     fix.position[i]
                         - last.position[i]
@@ -170,6 +201,19 @@ impl Parity {
         self.last = Some(fix);
         (self.baro_sum, self.baro_count) = (baro, 1);
         values
+    }
+
+    /// The time between two fixes the frames saw `seen` s apart. A receiver fixes at exact
+    /// epochs, but the frames see each fix when the autopilot's GPS driver has read it, tens of
+    /// milliseconds late or early at times (ArduPilot SITL: 0.241 s, then 0.159 s, for a 5 Hz
+    /// GPS), and 40 ms at 5 m/s is a 0.2 m step: the interval is taken as the whole number of
+    /// fix periods nearest to it, the period the median of the last intervals.
+    fn fix_interval(&mut self, seen: f64) -> f64 {
+        self.intervals.add(seen);
+        match self.intervals.period_s() {
+            Some(period) if period > 0.0 => (seen / period).round().max(1.0) * period,
+            _ => seen,
+        }
     }
 }
 
@@ -221,5 +265,33 @@ mod tests {
         );
         // the barometer reads 0.3 m above the GPS height, held over the fix interval
         assert!((glitch.baro_gps - 0.3).abs() < 1e-9, "{}", glitch.baro_gps);
+    }
+
+    #[test]
+    fn fixes_seen_late_or_early_are_stepped_across_their_epochs() {
+        // a track at 5 m/s north, fixed every 0.2 s; the frames see every fifth fix 40 ms late
+        // (as in SITL: 0.241 s, then 0.159 s)
+        let y_at = |epoch: u64| {
+            let mut y = [f64::NAN; N_OUTPUTS];
+            let t = epoch as f64 * 0.2;
+            y[..6].copy_from_slice(&[5.0 * t, 0.0, -10.0, 5.0, 0.0, 0.0]);
+            y[Output::BaroAlt.index()] = 10.0;
+            y
+        };
+        let mut parity = Parity::default();
+        let mut worst = 0.0f64;
+        for epoch in 0..60 {
+            let jitter = if epoch % 5 == 3 { 40_000 } else { 0 };
+            let seen_us = (epoch * 200_000) as i64 + jitter;
+            let step = parity.update(seen_us as u64, &y_at(epoch)).gps_step[0];
+            if epoch > 1 {
+                worst = worst.max(step.abs());
+            }
+        }
+        // 40 ms late is 0.2 m at 5 m/s
+        assert!(worst < 1e-9, "a step of {worst} m from the jitter alone");
+        // a missed fix is two epochs
+        let across = parity.update(62 * 200_000, &y_at(62)).gps_step[0];
+        assert!(across.abs() < 1e-9, "{across}");
     }
 }
