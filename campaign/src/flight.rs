@@ -12,9 +12,10 @@ use service::frame_loop::{FrameLoop, LoopError};
 use service::pipeline::{Pipeline, PipelineError};
 use service::settings::Settings;
 use service::sources::{Arrival, Next, Source};
+use simulator::airframe::Airframe;
 use simulator::mission::Mission;
 use simulator::scenario::Scenario;
-use simulator::simulation::{SimSettings, Simulation};
+use simulator::simulation::{ACCEL_DELAY_FRAMES, SimSettings, Simulation};
 use wire::{Residual, Status};
 
 use crate::flights::{FAULT_S, FlightSpec};
@@ -143,27 +144,58 @@ pub fn residuals_in_window(
     Ok(stats)
 }
 
-/// The service settings of a campaign's flights: `base` for the simulated vehicle.
-pub fn flight_settings(base: &Settings, sim: &SimSettings) -> Settings {
-    Settings {
-        vehicle: sim.airframe.observer_params(),
-        ..base.clone()
+/// The vehicle a campaign's flights fly, and the model the observer has of it.
+#[derive(Debug, Clone, Copy)]
+pub enum Vehicle<'a> {
+    /// The lab drone, which the observer's model describes (the service's `[vehicle]` is set
+    /// to it).
+    Lab,
+    /// Another airframe; the observer keeps the service's `[vehicle]` (identified, or a
+    /// datasheet's).
+    Other(&'a Airframe),
+}
+
+impl Vehicle<'_> {
+    /// The airframe flown.
+    pub fn airframe(self) -> Airframe {
+        match self {
+            Vehicle::Lab => Airframe::default(),
+            Vehicle::Other(a) => a.clone(),
+        }
+    }
+
+    /// The service settings the flights are observed with: `base`, for the lab drone with its
+    /// vehicle set to the simulator's and the accelerometer's delay to the simulator's.
+    pub fn service_settings(self, base: &Settings) -> Settings {
+        match self {
+            Vehicle::Lab => {
+                let mut settings = Settings {
+                    vehicle: Airframe::default().observer_params(),
+                    ..base.clone()
+                };
+                settings.observer.accel_delay_frames = ACCEL_DELAY_FRAMES;
+                settings
+            }
+            Vehicle::Other(_) => base.clone(),
+        }
     }
 }
 
-/// Flies one flight through a pipeline of `service` (its vehicle set to the simulator's), and
-/// calls `each` with every frame's answer.
+/// Flies one flight of `vehicle` through a pipeline of `service` (its vehicle as
+/// [`Vehicle::service_settings`] says), and calls `each` with every frame's answer.
 pub fn fly_with(
     spec: &FlightSpec,
+    vehicle: Vehicle<'_>,
     service: &Settings,
     each: impl FnMut(&Answer<'_>),
 ) -> Result<(), PipelineError> {
     let sim = SimSettings {
         seed: spec.seed,
         wind: spec.wind.clone(),
+        airframe: vehicle.airframe(),
         ..SimSettings::default()
     };
-    let settings = flight_settings(service, &sim);
+    let settings = vehicle.service_settings(service);
     let scenario = Scenario {
         fault: spec.fault.iter().map(|(_, f)| f.clone()).collect(),
     };
@@ -179,8 +211,12 @@ pub fn fly_with(
     )
 }
 
-/// Flies one flight and gathers its alarms.
-pub fn fly(spec: &FlightSpec, service: &Settings) -> Result<FlightOutcome, PipelineError> {
+/// Flies one flight of `vehicle` and gathers its alarms.
+pub fn fly(
+    spec: &FlightSpec,
+    vehicle: Vehicle<'_>,
+    service: &Settings,
+) -> Result<FlightOutcome, PipelineError> {
     let measured = service.observer.measured.clone();
     let mut gate = Gate::new(&service.detection, &measured)?;
     let onset = spec
@@ -196,7 +232,7 @@ pub fn fly(spec: &FlightSpec, service: &Settings) -> Result<FlightOutcome, Pipel
         flown_through: false,
     };
     let mut last_time = 0.0;
-    fly_with(spec, service, |answer| {
+    fly_with(spec, vehicle, service, |answer| {
         let (t, processed) = (time_s(answer), answer.processed);
         last_time = t;
         if let Some(class) = processed.decision.raised {

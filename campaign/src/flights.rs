@@ -10,12 +10,64 @@ use simulator::scenario::{Fault, FaultKind};
 use simulator::wind::WindSpec;
 use wire::Alarm;
 
+/// The three disjoint ranges a simulated flight's seed falls in: calibrations fly one, the
+/// detector was designed on another, and what is reported comes from the third, drawn after the
+/// design was frozen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SeedRange {
+    /// Seeds 1 to 99 999 999: the flights the detector was designed and tuned on (`evaluate`'s
+    /// default); figures from them are not a held-out result.
+    Development,
+    /// Seeds 100 000 000 to 899 999 999: flights nobody looked at while designing.
+    HeldOut,
+    /// Seeds 900 000 000 and up: the flights `calibrate --simulated` learns from.
+    Calibration,
+}
+
+impl SeedRange {
+    /// The range `seed` falls in.
+    pub fn of(seed: u64) -> SeedRange {
+        match seed {
+            0..100_000_000 => SeedRange::Development,
+            100_000_000..900_000_000 => SeedRange::HeldOut,
+            _ => SeedRange::Calibration,
+        }
+    }
+
+    /// The range all `seeds` fall in, or two of the ranges they straddle.
+    pub fn of_all(
+        mut seeds: impl Iterator<Item = u64>,
+    ) -> Result<SeedRange, (SeedRange, SeedRange)> {
+        let first = SeedRange::of(seeds.next().unwrap_or(1));
+        match seeds.map(SeedRange::of).find(|r| *r != first) {
+            Some(other) => Err((first, other)),
+            None => Ok(first),
+        }
+    }
+
+    /// What the range is, in a phrase.
+    pub fn describe(self) -> &'static str {
+        match self {
+            SeedRange::Development => {
+                "the development range (seeds below 100000000: the detector was designed on them, so this is not a held-out result)"
+            }
+            SeedRange::HeldOut => {
+                "a held-out range (seeds 100000000 to 899999999: never used while the detector was designed)"
+            }
+            SeedRange::Calibration => {
+                "the calibration range (seeds 900000000 and up: calibrate --simulated learns from them)"
+            }
+        }
+    }
+}
+
 /// How long a fault lasts in a campaign flight, s; the flight ends 2 s after it.
 pub const FAULT_S: f64 = 10.0;
 /// Onsets are drawn in this interval of flight time, s (after take-off, in the mission's legs).
 pub const ONSET_S: (f64, f64) = (25.0, 60.0);
 /// Largest mean wind of a flight, m/s.
-pub const MAX_WIND: f64 = 5.0;
+pub const MAX_WIND: f64 = 8.0;
 /// Largest turbulence of a flight, m/s.
 pub const MAX_TURBULENCE: f64 = 1.0;
 
@@ -139,6 +191,15 @@ impl FlightSpec {
             )),
         }
     }
+}
+
+/// The seeds of a campaign's flights ([`campaign`]'s).
+pub fn campaign_seeds(seed: u64, fault_free: usize, per_case: usize) -> impl Iterator<Item = u64> {
+    let cases = (0..CASES.len() as u64).flat_map(move |case| {
+        let base = seed + 1_000_000 * (case + 1);
+        base..base + per_case as u64
+    });
+    (seed..seed + fault_free as u64).chain(cases)
 }
 
 /// A campaign's flights: `fault_free` fault-free ones from seed `seed` on, then `per_case` per

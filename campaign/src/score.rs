@@ -1,13 +1,15 @@
 //! Scoring a campaign: per fault and size the detection rate within [`DETECTION_WINDOW_S`] of
 //! onset, the delays, the classes named; the false alarms per flight hour in fault-free flight
-//! with their 95 % upper bound.
+//! with their 95 % interval, beside the rates the calibration predicted.
 
 use std::collections::BTreeMap;
 
 use serde::Serialize;
 use wire::Alarm;
 
-use crate::flights::{CASES, Case, FlightSpec, class_name};
+use observer::detection::settings::Promise;
+
+use crate::flights::{CASES, Case, FlightSpec, SeedRange, class_name};
 
 /// An alarm raised later than this after onset counts as a missed detection, s.
 pub const DETECTION_WINDOW_S: f64 = 5.0;
@@ -74,8 +76,36 @@ pub struct FalseAlarms {
     pub count: usize,
     /// Per flight hour.
     pub per_hour: f64,
-    /// The one-sided 95 % upper bound of the rate per flight hour (Poisson).
-    pub upper_95: f64,
+    /// Hours of fault-free flight behind the rate.
+    pub hours: f64,
+    /// The rate's two-sided 95 % interval, per flight hour (Poisson, Garwood 1936).
+    pub interval_95: [f64; 2],
+    /// The calibration's predicted rate per hour, `[low, fit, high]`, when it made a promise.
+    pub predicted: Option<[f64; 3]>,
+    /// Whether the count is one the prediction allows: within the 95 % range of a Poisson count
+    /// over these hours at a rate in the predicted interval.
+    pub as_predicted: Option<bool>,
+}
+
+impl FalseAlarms {
+    /// `count` alarms in `hours`, against the rate `predicted` per hour, if any.
+    pub fn new(count: usize, hours: f64, predicted: Option<[f64; 3]>) -> FalseAlarms {
+        let per = |events: f64| events / hours.max(f64::MIN_POSITIVE);
+        FalseAlarms {
+            count,
+            per_hour: per(count as f64),
+            hours,
+            interval_95: [
+                per(poisson_lower(count, 0.025)),
+                per(poisson_upper(count, 0.025)),
+            ],
+            predicted,
+            as_predicted: predicted.map(|[low, _, high]| {
+                (poisson_quantile(low * hours, 0.025)..=poisson_quantile(high * hours, 0.975))
+                    .contains(&count)
+            }),
+        }
+    }
 }
 
 /// One detector's scores over a campaign.
@@ -92,6 +122,8 @@ pub struct Scores {
 /// A campaign's result.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Report {
+    /// The seed range the flights come from.
+    pub range: SeedRange,
     /// Flights flown.
     pub flights: usize,
     /// Fault-free flights (flown to their landing).
@@ -107,23 +139,25 @@ pub struct Report {
     pub gate: Scores,
 }
 
-/// The one-sided 95 % upper bound of a Poisson mean after `count` events: the mean whose
-/// probability of `count` events or fewer is 5 % (bisection on the Poisson distribution).
-pub fn poisson_upper_95(count: usize) -> f64 {
-    let below = |mean: f64| {
-        let (mut term, mut sum) = ((-mean).exp(), 0.0);
-        for k in 0..=count {
-            if k > 0 {
-                term *= mean / k as f64;
-            }
-            sum += term;
+/// Probability of `count` events or fewer from a Poisson distribution of mean `mean`.
+fn poisson_cdf(count: usize, mean: f64) -> f64 {
+    let (mut term, mut sum) = ((-mean).exp(), 0.0);
+    for k in 0..=count {
+        if k > 0 {
+            term *= mean / k as f64;
         }
-        sum
-    };
+        sum += term;
+    }
+    sum
+}
+
+/// The Poisson mean whose probability of `count` events or fewer is `tail`: the upper bound of
+/// the mean after `count` events at that tail (bisection).
+pub fn poisson_upper(count: usize, tail: f64) -> f64 {
     let (mut lo, mut hi) = (0.0, 10.0 + 3.0 * count as f64);
     for _ in 0..100 {
         let mid = 0.5 * (lo + hi);
-        if below(mid) > 0.05 {
+        if poisson_cdf(count, mid) > tail {
             lo = mid
         } else {
             hi = mid
@@ -132,18 +166,46 @@ pub fn poisson_upper_95(count: usize) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// The Poisson mean whose probability of `count` events or more is `tail` (0 for no event).
+pub fn poisson_lower(count: usize, tail: f64) -> f64 {
+    if count == 0 {
+        return 0.0;
+    }
+    let (mut lo, mut hi) = (0.0, 10.0 + 3.0 * count as f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if 1.0 - poisson_cdf(count - 1, mid) < tail {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The least count whose Poisson probability (of mean `mean`) of it or fewer is at least `q`.
+pub fn poisson_quantile(mean: f64, q: f64) -> usize {
+    (0..)
+        .find(|&k| poisson_cdf(k, mean) >= q)
+        .expect("a CDF reaches q")
+}
+
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let rank = (q * sorted.len() as f64).ceil() as usize;
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
-/// Scores one detector's alarms (`alarms` picks them from an outcome).
-pub fn score(outcomes: &[FlightOutcome], alarms: impl Fn(&FlightOutcome) -> &[Raised]) -> Scores {
+/// Scores one detector's alarms (`alarms` picks them from an outcome), against the rates
+/// `promise` predicted.
+pub fn score(
+    outcomes: &[FlightOutcome],
+    alarms: impl Fn(&FlightOutcome) -> &[Raised],
+    promise: Option<&Promise>,
+) -> Scores {
     let hours: f64 = outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0;
-    let rate = |count: usize| FalseAlarms {
-        count,
-        per_hour: count as f64 / hours.max(f64::MIN_POSITIVE),
-        upper_95: poisson_upper_95(count) / hours.max(f64::MIN_POSITIVE),
+    let rate = |count: usize, class: &str| {
+        let predicted = promise.map(|p| p.per_hour.get(class).copied().unwrap_or([0.0; 3]));
+        FalseAlarms::new(count, hours, predicted)
     };
     let mut false_by_class = BTreeMap::new();
     let mut false_total = 0;
@@ -213,17 +275,22 @@ pub fn score(outcomes: &[FlightOutcome], alarms: impl Fn(&FlightOutcome) -> &[Ra
         .collect();
     Scores {
         cases,
-        false_alarms: rate(false_total),
+        false_alarms: rate(false_total, "all"),
         false_alarms_by_class: Alarm::ALL
             .iter()
-            .map(|c| (c.name(), rate(*false_by_class.get(c.name()).unwrap_or(&0))))
+            .map(|c| {
+                let count = *false_by_class.get(c.name()).unwrap_or(&0);
+                (c.name(), rate(count, c.name()))
+            })
             .collect(),
     }
 }
 
-/// The report of a campaign's outcomes.
-pub fn report(outcomes: &[FlightOutcome]) -> Report {
+/// The report of a campaign's outcomes on the flights of `range`, the detector's false alarms
+/// against what its calibration's `promise` predicted.
+pub fn report(outcomes: &[FlightOutcome], range: SeedRange, promise: Option<&Promise>) -> Report {
     Report {
+        range,
         flights: outcomes.len(),
         fault_free_flights: outcomes.iter().filter(|o| o.spec.fault.is_none()).count(),
         fault_free_hours: outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0,
@@ -231,8 +298,8 @@ pub fn report(outcomes: &[FlightOutcome]) -> Report {
             .iter()
             .filter(|o| o.spec.fault.is_some() && !o.flown_through)
             .count(),
-        detector: score(outcomes, |o| &o.detector),
-        gate: score(outcomes, |o| &o.gate),
+        detector: score(outcomes, |o| &o.detector, promise),
+        gate: score(outcomes, |o| &o.gate, None),
     }
 }
 
@@ -241,14 +308,37 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_poisson_upper_bound_matches_the_tables() {
-        // chi-square tables: 0.5 * chi2(0.95; 2k + 2)
-        for (k, bound) in [(0, 2.9957), (1, 4.7439), (5, 10.5130)] {
-            assert!(
-                (poisson_upper_95(k) - bound).abs() < 1e-3,
-                "{k}: {}",
-                poisson_upper_95(k)
-            );
+    fn the_poisson_bounds_match_the_chi_square_tables() {
+        // Garwood: 0.5 chi2(tail; 2k) and 0.5 chi2(1 - tail; 2k + 2)
+        for (k, upper) in [(0, 2.9957), (1, 4.7439), (5, 10.5130)] {
+            assert!((poisson_upper(k, 0.05) - upper).abs() < 1e-3, "{k}");
         }
+        for (k, lower, upper) in [(1, 0.0253, 5.5716), (4, 1.0899, 10.2416)] {
+            assert!((poisson_lower(k, 0.025) - lower).abs() < 1e-3, "{k}");
+            assert!((poisson_upper(k, 0.025) - upper).abs() < 1e-3, "{k}");
+        }
+        assert_eq!(poisson_lower(0, 0.025), 0.0);
+        // mean 3: P(X <= 0) = 0.0498, P(X <= 6) = 0.9665, P(X <= 7) = 0.9881
+        assert_eq!(poisson_quantile(3.0, 0.025), 0);
+        assert_eq!(poisson_quantile(3.0, 0.975), 7);
+    }
+
+    #[test]
+    fn a_count_is_as_predicted_only_within_the_predictions_poisson_range() {
+        // 30 h at 0.1 per hour: 3 expected; at 0.05-0.2 per hour, 0 to 11 allowed
+        let predicted = Some([0.05, 0.1, 0.2]);
+        assert_eq!(
+            FalseAlarms::new(0, 30.0, predicted).as_predicted,
+            Some(true)
+        );
+        assert_eq!(
+            FalseAlarms::new(11, 30.0, predicted).as_predicted,
+            Some(true)
+        );
+        assert_eq!(
+            FalseAlarms::new(12, 30.0, predicted).as_predicted,
+            Some(false)
+        );
+        assert_eq!(FalseAlarms::new(3, 30.0, None).as_predicted, None);
     }
 }

@@ -22,9 +22,10 @@ pub fn markdown(report: &Report, seed: u64, per_case: usize) -> String {
         out.push('\n');
     };
     line(format!(
-        "{} flights (seed {}): {} fault-free, {} per fault and size; {:.1} h of fault-free flight tested; {} faulty flight(s) landed before their window ended",
+        "{} flights (seed {}, {}): {} fault-free, {} per fault and size; {:.1} h of fault-free flight tested; {} faulty flight(s) landed before their window ended",
         report.flights,
         seed,
+        report.range.describe(),
         report.fault_free_flights,
         per_case,
         report.fault_free_hours,
@@ -80,21 +81,39 @@ pub fn markdown(report: &Report, seed: u64, per_case: usize) -> String {
         }
         line(String::new());
     }
-    line("False alarms in fault-free flight, per flight hour (count; 95 % upper bound):".into());
+    line(format!(
+        "False alarms in {:.1} h of fault-free flight, per flight hour (count; 95 % interval):",
+        report.fault_free_hours
+    ));
     line(String::new());
     let header: Vec<&str> = Alarm::ALL.iter().map(|c| c.name()).collect();
     line(format!("| | all | {} |", header.join(" | ")));
     line(format!("| --- | --- |{}", " --- |".repeat(header.len())));
-    for (name, scores) in [("detector", &report.detector), ("gate", &report.gate)] {
-        let cell = |f: &FalseAlarms| format!("{:.2} ({}; {:.2})", f.per_hour, f.count, f.upper_95);
+    let by_class = |f: &dyn Fn(&FalseAlarms) -> String, scores: &Scores| {
         let cells: Vec<String> = header
             .iter()
-            .map(|c| cell(&scores.false_alarms_by_class[c]))
+            .map(|c| f(&scores.false_alarms_by_class[c]))
             .collect();
+        format!("{} | {}", f(&scores.false_alarms), cells.join(" | "))
+    };
+    let measured = |f: &FalseAlarms| {
+        let [low, high] = f.interval_95;
+        format!("{:.2} ({}; {low:.2}-{high:.2})", f.per_hour, f.count)
+    };
+    for (name, scores) in [("detector", &report.detector), ("gate", &report.gate)] {
+        line(format!("| {name} | {} |", by_class(&measured, scores)));
+    }
+    if report.detector.false_alarms.predicted.is_some() {
+        let predicted = |f: &FalseAlarms| match (f.predicted, f.as_predicted) {
+            (Some([low, fit, high]), Some(held)) => format!(
+                "{fit:.3} ({low:.3}-{high:.3}) {}",
+                if held { "held" } else { "**not held**" }
+            ),
+            _ => "-".into(),
+        };
         line(format!(
-            "| {name} | {} | {} |",
-            cell(&scores.false_alarms),
-            cells.join(" | ")
+            "| detector, as calibrated (fit; 95 % interval; whether the count is one it allows) | {} |",
+            by_class(&predicted, &report.detector)
         ));
     }
     out

@@ -34,7 +34,13 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
     for &case in &cases {
         specs.extend((0..2).map(|i| FlightSpec::faulty(7_000 + 10 * case as u64 + i, case)));
     }
-    let outcomes = fly_all(&specs, 0, |spec| fly(spec, &settings), |_| {}).unwrap();
+    let outcomes = fly_all(
+        &specs,
+        0,
+        |spec| fly(spec, campaign::flight::Vehicle::Lab, &settings),
+        |_| {},
+    )
+    .unwrap();
     for o in &outcomes[..2] {
         assert!(
             o.detector.is_empty(),
@@ -44,7 +50,7 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         );
         assert!(o.fault_free_s > 30.0);
     }
-    let report = report(&outcomes);
+    let report = report(&outcomes, campaign::flights::SeedRange::Development, None);
     for (&case, (_, goal)) in cases.iter().zip(GOALS) {
         let s = &report.detector.cases[case];
         let name = format!("{} {}", s.case.kind.name(), s.case.size);
@@ -67,5 +73,5 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
     for key in ["detection_rate", "delay_s", "named", "isolation_rate"] {
         assert!(json["detector"]["cases"][0].get(key).is_some(), "{key}");
     }
-    assert!(json["gate"]["false_alarms"]["upper_95"].is_number());
+    assert!(json["gate"]["false_alarms"]["interval_95"][1].is_number());
 }

@@ -35,6 +35,8 @@ enum Command {
     Demo(commands::demo::Args),
     /// Learn the fault detector's [detection] table from fault-free flights.
     Calibrate(commands::calibrate::Args),
+    /// Learn the vehicle's model ([vehicle]) from recordings of its fault-free flights.
+    Identify(commands::identify::Args),
     /// Measure fault detection on a campaign of simulated flights against the autopilot's gate.
     Evaluate(commands::evaluate::Args),
     /// Run the built-in quadrotor as ArduPilot SITL's JSON physics backend.
@@ -69,6 +71,7 @@ fn main() -> ExitCode {
         Command::Plot(args) => commands::plot::run(&args),
         Command::Demo(args) => commands::demo::run(&args),
         Command::Calibrate(args) => commands::calibrate::run(&args),
+        Command::Identify(args) => commands::identify::run(&args),
         Command::Evaluate(args) => commands::evaluate::run(&args),
         Command::Sim(args) => commands::sim::run(&args),
         Command::Bench(args) => commands::bench::run(&args),

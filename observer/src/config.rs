@@ -48,7 +48,14 @@ pub struct ObserverSettings {
     /// Re-linearise at the current yaw when the estimate's yaw is more than this far from the
     /// linearisation point, degrees (0: never).
     pub relinearise_yaw_deg: f64,
+    /// Frames the accelerometer reads the rotors' thrust late by: its model is fed the thrust of
+    /// the rotors at the end of the frame this many frames before (0: the frame's own end).
+    /// `sitl-observer identify` measures it; the built-in simulator's is 2.
+    pub accel_delay_frames: u32,
 }
+
+/// Most frames the accelerometer may read the rotors late by.
+pub const MAX_ACCEL_DELAY_FRAMES: u32 = 8;
 
 impl Default for ObserverSettings {
     fn default() -> Self {
@@ -58,6 +65,7 @@ impl Default for ObserverSettings {
             psi0: 0.0,
             method: Method::TitsYang,
             relinearise_yaw_deg: 10.0,
+            accel_delay_frames: 0,
         }
     }
 }
@@ -105,6 +113,9 @@ pub enum ConfigError {
     /// The re-linearisation angle is negative, not finite, or 180 degrees or more.
     #[error("observer.relinearise_yaw_deg = {0} must be in [0, 180) degrees (0: never)")]
     RelineariseAngle(f64),
+    /// The accelerometer's delay is beyond [`MAX_ACCEL_DELAY_FRAMES`].
+    #[error("observer.accel_delay_frames = {0} must be at most {MAX_ACCEL_DELAY_FRAMES}")]
+    AccelDelay(u32),
 }
 
 impl Config {
@@ -142,6 +153,9 @@ impl Config {
         let angle = self.observer.relinearise_yaw_deg;
         if !(0.0..180.0).contains(&angle) {
             return Err(ConfigError::RelineariseAngle(angle));
+        }
+        if self.observer.accel_delay_frames > MAX_ACCEL_DELAY_FRAMES {
+            return Err(ConfigError::AccelDelay(self.observer.accel_delay_frames));
         }
         Ok(())
     }

@@ -242,6 +242,19 @@ impl Observer {
         u: &InputVector,
         y: &OutputVector,
     ) -> Result<Estimate, StepError> {
+        self.step_reading(interval_us, u, u, y)
+    }
+
+    /// [`Observer::step`] with the input the sensors read (`read`: what the feedthrough `D`
+    /// takes, the thrust at the moment the accelerometer samples) apart from the input the state
+    /// integrates over the interval (`u`).
+    pub fn step_reading(
+        &mut self,
+        interval_us: u64,
+        u: &InputVector,
+        read: &InputVector,
+        y: &OutputVector,
+    ) -> Result<Estimate, StepError> {
         for (i, &value) in y.iter().enumerate() {
             if self.mask[i] && !value.is_finite() {
                 return Err(StepError::NonFiniteMeasurement {
@@ -250,22 +263,25 @@ impl Observer {
                 });
             }
         }
-        if let Some(index) = u.iter().position(|v| !v.is_finite()) {
-            return Err(StepError::NonFiniteInput {
-                index,
-                value: u[index],
-            });
+        for input in [u, read] {
+            if let Some(index) = input.iter().position(|v| !v.is_finite()) {
+                return Err(StepError::NonFiniteInput {
+                    index,
+                    value: input[index],
+                });
+            }
         }
         let du = u - self.ue;
+        let du_read = read - self.ue;
         // dy of the measured channels, in their order (the drive's order)
         let mut dy = [0.0; N_OUTPUTS];
         if !self.started {
-            self.start(y, &(self.d * du));
-            self.deviation(y, &stacked(&self.xhat, &du), &mut dy);
+            self.start(y, &(self.d * du_read));
+            self.deviation(y, &stacked(&self.xhat, &du_read), &mut dy);
         } else if interval_us == 0 {
             return Err(StepError::ZeroInterval);
         } else {
-            self.deviation(y, &stacked(&self.xhat, &du), &mut dy);
+            self.deviation(y, &stacked(&self.xhat, &du_read), &mut dy);
             let w = DriveVector::from_fn(|i, _| {
                 if i < N_INPUTS {
                     du[i]
@@ -281,7 +297,7 @@ impl Observer {
         self.started = true;
 
         let state = self.estimate().expect("a frame was just taken");
-        let z = stacked(&self.xhat, &du);
+        let z = stacked(&self.xhat, &du_read);
         let mut residual = OutputVector::repeat(f64::NAN);
         for (row, dy) in self.rows.measured().iter().zip(dy) {
             let r = row.expected(&z) - dy;

@@ -152,6 +152,11 @@ impl RotorLag {
         }
     }
 
+    /// The rotors' `w_i^2` at the end of the last frame (none before the first).
+    pub fn end_speeds_sq(&self) -> Option<[f64; 4]> {
+        self.speeds.map(|s| s.map(|w| w * w))
+    }
+
     /// The mean `w_i^2` over a frame of `dt` s with the commanded `target_sq` held, and the rotors
     /// moved on to the frame's end. The first frame, and a frame of `dt` 0 (the first of a new
     /// run), is steady: the rotors turn at the commanded speeds.

@@ -70,16 +70,17 @@ impl YawScheduled {
         self.due = None;
     }
 
-    /// Takes one frame `interval_us` after the one before, as [`Observer::step`], and notes
-    /// whether the estimate's yaw has left the linearisation point by more than the threshold.
-    /// Never allocates.
+    /// Takes one frame `interval_us` after the one before, as [`Observer::step_reading`], and
+    /// notes whether the estimate's yaw has left the linearisation point by more than the
+    /// threshold. Never allocates.
     pub fn step(
         &mut self,
         interval_us: u64,
         u: &InputVector,
+        read: &InputVector,
         y: &OutputVector,
     ) -> Result<Estimate, StepError> {
-        let estimate = self.observer.step(interval_us, u, y)?;
+        let estimate = self.observer.step_reading(interval_us, u, read, y)?;
         let yaw = estimate.state[State::Yaw.index()];
         let away = |from: f64| wrap_angle(yaw - from).abs() > self.threshold;
         self.due =

@@ -204,6 +204,7 @@ fn calibrated() -> DetectionSettings {
 fn calibrated_reading_imu_every(imu_every: u64) -> DetectionSettings {
     let shape = DetectionSettings {
         margin: 1.5,
+        false_alarms_per_hour: 0.0,
         ..DetectionSettings::default()
     };
     let mut c = Calibration::new(&shape, RATE, Output::SENSORS).unwrap();
@@ -212,6 +213,7 @@ fn calibrated_reading_imu_every(imu_every: u64) -> DetectionSettings {
             c.second_pass().unwrap();
         }
         for seed in 0..3 {
+            c.begin_flight(seed as usize);
             sampled_flight(seed, 60.0, Injected::None, NEVER, imu_every, |t, y, r| {
                 c.add(taken(t, t == 0, y, r))
             });
@@ -489,20 +491,26 @@ fn the_autopilot_gate_needs_a_second_outside_five_sigma() {
 
 #[test]
 fn calibration_refuses_short_faulty_and_foreign_flights() {
-    let learn = |flights: &[(u64, f64, Injected, f64)]| {
+    let learn_in_wind = |flights: &[(u64, f64, Injected, f64)], wind: f64| {
         let mut c = Calibration::new(&DetectionSettings::default(), RATE, Output::SENSORS).unwrap();
-        for &(seed, seconds, fault, bias) in flights {
+        for (i, &(seed, seconds, fault, bias)) in flights.iter().enumerate() {
+            c.begin_flight(i);
             flight(seed, seconds, fault, (0.0, f64::INFINITY), |t, y, r| {
                 let mut r = *r;
+                // a bias on z, and beside it the offset a steady wind leaves on x
                 r[Output::AccelZ.index()] += bias;
+                r[Output::AccelX.index()] += wind;
                 c.add(taken(t, t == 0, y, &r))
             });
             c.end_flight();
         }
         c.second_pass()
     };
+    let learn = |flights: &[(u64, f64, Injected, f64)]| learn_in_wind(flights, 0.0);
     let ok = (1, 40.0, Injected::None, 0.0);
     assert!(learn(&[ok, ok, ok]).is_ok());
+    // the drag of a high-drag vehicle in an 8 m/s wind offsets x by 1.6 m/s^2: no other vehicle
+    assert!(learn_in_wind(&[ok, ok, ok], 1.6).is_ok());
     match learn(&[ok, (2, 10.0, Injected::None, 0.0)]) {
         Err(CalibrationError::TooShort { flight: 2, seconds }) => {
             assert!(
@@ -528,5 +536,70 @@ fn calibration_refuses_short_faulty_and_foreign_flights() {
             );
         }
         other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn a_calibration_for_a_false_alarm_rate_promises_it_only_on_enough_hours() {
+    // flights of 60 s, fed to two workers as `calibrate` does on two cores
+    let learn = |target: f64, flights: u64| {
+        let shape = DetectionSettings {
+            false_alarms_per_hour: target,
+            ..DetectionSettings::default()
+        };
+        let mut c = Calibration::new(&shape, RATE, Output::SENSORS).unwrap();
+        for pass in 0..2 {
+            if pass == 1 {
+                c.second_pass().unwrap();
+            }
+            let mut workers = [c.worker(), c.worker()];
+            for seed in 0..flights {
+                let w = &mut workers[(seed % 2) as usize];
+                w.begin_flight(seed as usize);
+                flight(seed, 60.0, Injected::None, NEVER, |t, y, r| {
+                    w.add(taken(t, t == 0, y, r))
+                });
+                w.end_flight();
+            }
+            workers.into_iter().for_each(|w| c.merge(w));
+        }
+        c.finish()
+    };
+    // 3 minutes cannot promise anything: the refusal says how much would do
+    match learn(0.04, 3) {
+        Err(e @ CalibrationError::TooFewHours { .. }) => {
+            let text = e.to_string();
+            assert!(
+                text.contains("cannot promise 0.04 false alarms per hour"),
+                "{text}"
+            );
+            assert!(text.contains("that needs about 0.5 h"), "{text}");
+            assert!(!text.contains('\n'), "{text}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // 40 flights of 57 s tested: 40 whole blocks, too few for a tail; 80 flights are enough
+    // for a rate of 5 per hour per class
+    assert!(matches!(
+        learn(5.0, 40),
+        Err(CalibrationError::TooFewHours { .. })
+    ));
+    let learnt = learn(5.0, 80).unwrap();
+    let promise = learnt.promise.as_ref().expect("a promise");
+    assert_eq!(promise.hours, 80.0 * 30.0 / 3600.0);
+    for (class, [low, fit, high]) in &promise.per_hour {
+        // each class's tests share its rate; floors only lower it
+        let limit = if class == "all" { 5.0 * 6.0 } else { 5.0 };
+        assert!(*fit <= limit * (1.0 + 1e-9), "{class}: {fit}");
+        assert!(low <= fit && fit <= high, "{class}: {low} {fit} {high}");
+    }
+    // a lower rate sets every threshold at least as high
+    let stricter = learn(2.5, 80).unwrap();
+    for (name, c) in &learnt.channel {
+        let s = &stricter.channel[name];
+        assert!(
+            s.jump >= c.jump && s.cusum >= c.cusum && s.onset >= c.onset,
+            "{name}"
+        );
     }
 }

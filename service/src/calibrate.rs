@@ -1,6 +1,10 @@
 //! Calibration of the detector from fault-free flights, recorded or simulated: every flight is
 //! run through the pipeline twice (the two passes of
-//! [`observer::detection::calibration::Calibration`]), and the result is the `[detection]` table.
+//! [`observer::detection::calibration::Calibration`]), on every core, and the result is the
+//! `[detection]` table.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use observer::detection::calibration::{Calibration, CalibrationError};
 use observer::detection::settings::DetectionSettings;
@@ -20,27 +24,65 @@ pub enum CalibrateError<E> {
 }
 
 /// Learns the `[detection]` table of `settings` (its shapes kept) from `flights` flights at
-/// `rate_hz`. `fly(i, settings, each)` runs flight `i` through a pipeline of `settings` (its
-/// detection off) and calls `each` with every frame's outcome.
-pub fn calibrate<E>(
+/// `rate_hz`, on `threads` threads (0: every core). `fly(i, settings, each)` runs flight `i`
+/// through a pipeline of `settings` (its detection off) and calls `each` with every frame's
+/// outcome; a failed flight fails the calibration (the first by number).
+pub fn calibrate<E: Send>(
     settings: &Settings,
     rate_hz: f64,
     flights: usize,
-    mut fly: impl FnMut(usize, &Settings, &mut dyn FnMut(&Processed)) -> Result<(), E>,
+    threads: usize,
+    fly: impl Fn(usize, &Settings, &mut dyn FnMut(&Processed)) -> Result<(), E> + Sync,
 ) -> Result<DetectionSettings, CalibrateError<E>> {
     let mut calibration =
         Calibration::new(&settings.detection, rate_hz, &settings.observer.measured)?;
     let mut quiet = settings.clone();
     quiet.detection.channel.clear();
+    let threads = match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    }
+    .clamp(1, flights.max(1));
     for pass in 0..2 {
         if pass == 1 {
             calibration.second_pass()?;
         }
-        for i in 0..flights {
-            fly(i, &quiet, &mut |p: &Processed| calibration.add(p.sample()))
-                .map_err(CalibrateError::Flight)?;
-            calibration.end_flight();
+        let next = AtomicUsize::new(0);
+        let failed: Mutex<Option<(usize, E)>> = Mutex::new(None);
+        let workers: Vec<Calibration> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|_| {
+                    let mut worker = calibration.worker();
+                    let (next, failed, quiet, fly) = (&next, &failed, &quiet, &fly);
+                    scope.spawn(move || {
+                        loop {
+                            let i = next.fetch_add(1, Ordering::Relaxed);
+                            if i >= flights {
+                                break;
+                            }
+                            worker.begin_flight(i);
+                            let flown = fly(i, quiet, &mut |p: &Processed| worker.add(p.sample()));
+                            worker.end_flight();
+                            if let Err(e) = flown {
+                                let mut first = failed.lock().expect("no thread panics holding it");
+                                if first.as_ref().is_none_or(|(j, _)| i < *j) {
+                                    *first = Some((i, e));
+                                }
+                            }
+                        }
+                        worker
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a calibration worker does not panic"))
+                .collect()
+        });
+        if let Some((_, e)) = failed.into_inner().expect("no thread panics holding it") {
+            return Err(CalibrateError::Flight(e));
         }
+        workers.into_iter().for_each(|w| calibration.merge(w));
     }
     Ok(calibration.finish()?)
 }

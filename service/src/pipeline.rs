@@ -2,6 +2,7 @@
 //! fault detection, and the alarm events of the frame. The same code runs live (`serve`) and
 //! offline (`replay`, campaigns), which is why their residuals (alarms included) agree bit for bit.
 
+use observer::config::MAX_ACCEL_DELAY_FRAMES;
 use observer::design::DesignError;
 use observer::detection::detector::{Decision, Detector, Sample};
 use observer::detection::settings::DetectionError;
@@ -87,6 +88,7 @@ pub enum PipelineError {
 pub struct Pipeline {
     mixer: Mixer,
     rotors: RotorLag,
+    read: ReadDelay,
     validator: Validator,
     observer: YawScheduled,
     detector: Detector,
@@ -111,6 +113,7 @@ impl Pipeline {
         Ok(Pipeline {
             mixer: Mixer::new(&config.vehicle),
             rotors: RotorLag::new(config.vehicle.motor_time_constant),
+            read: ReadDelay::new(config.observer.accel_delay_frames),
             validator: Validator::new(&config.vehicle, &settings.frames, measured),
             observer,
             detector,
@@ -236,22 +239,55 @@ impl Pipeline {
         } else {
             0.0
         };
-        let mut rotors = self.rotors.clone();
+        let (mut rotors, mut read) = (self.rotors.clone(), self.read.clone());
         let u = self.mixer.wrench(&rotors.mean_speeds_sq(&commanded, dt));
+        let ended = rotors.end_speeds_sq().expect("a frame was just taken");
+        let u_read = self.mixer.wrench(&read.push(ended, dt == 0.0));
         let estimate = self
             .observer
-            .step(interval_us, &u, y)
+            .step(interval_us, &u, &u_read, y)
             .map_err(|e| match e {
                 StepError::ZeroInterval => RejectReason::TimeBackwards,
                 StepError::NonFiniteInput { .. } | StepError::NonFiniteMeasurement { .. } => {
                     RejectReason::NonFinite
                 }
             })?;
-        self.rotors = rotors;
+        (self.rotors, self.read) = (rotors, read);
         self.last_state = estimate.state;
         residual.xhat = estimate.state.into();
         residual.r = estimate.residual.into();
         Ok(())
+    }
+}
+
+/// The rotors' `w_i^2` at the end of the last frames taken: what the accelerometer reads, some
+/// frames late.
+#[derive(Debug, Clone)]
+struct ReadDelay {
+    ring: [[f64; 4]; MAX_ACCEL_DELAY_FRAMES as usize + 1],
+    newest: usize,
+    delay: usize,
+}
+
+impl ReadDelay {
+    fn new(delay: u32) -> ReadDelay {
+        ReadDelay {
+            ring: [[0.0; 4]; MAX_ACCEL_DELAY_FRAMES as usize + 1],
+            newest: 0,
+            delay: delay as usize,
+        }
+    }
+
+    /// Takes a frame's end-of-frame `w_i^2` (`fresh`: the first of a run, which starts
+    /// steady) and gives the one `delay` frames before.
+    fn push(&mut self, ended: [f64; 4], fresh: bool) -> [f64; 4] {
+        if fresh {
+            self.ring = [ended; MAX_ACCEL_DELAY_FRAMES as usize + 1];
+        }
+        let len = self.ring.len();
+        self.newest = (self.newest + 1) % len;
+        self.ring[self.newest] = ended;
+        self.ring[(self.newest + len - self.delay) % len]
     }
 }
 

@@ -291,3 +291,46 @@ fn yaw_scheduling_keeps_the_residual_small_through_a_whole_turn() {
         "scheduled {sched:e} against fixed {fixed_turned:e}"
     );
 }
+
+/// The frame-to-frame steps of the accelerometer's z residual over five minutes of a simulated
+/// mission, with the accelerometer read `delay` frames late: the largest.
+fn accel_z_steps(delay: u32) -> f64 {
+    use simulator::mission::{Mission, Plan};
+    use simulator::scenario::Scenario;
+    use simulator::simulation::{SimSettings, Simulation};
+    let sim = SimSettings::default();
+    let mut settings = Settings {
+        vehicle: sim.airframe.observer_params(),
+        ..Settings::default()
+    };
+    settings.observer.accel_delay_frames = delay;
+    let mut pipeline = Pipeline::new(&settings).unwrap();
+    let mut flight = Simulation::new(&sim, Mission::new(Plan::random(5)), Scenario::default());
+    let (mut largest, mut previous) = (0.0f64, f64::NAN);
+    for k in 0..360_000 {
+        let frame = flight.step();
+        let r = pipeline.process(&frame).residual.r[Output::AccelZ.index()];
+        // from the take-off's end, in the air (the model knows no ground)
+        let airborne = frame.position_ned[2] < -2.0;
+        if k > 12_000 && airborne && (r - previous).is_finite() {
+            largest = largest.max((r - previous).abs());
+        }
+        previous = r;
+    }
+    largest
+}
+
+#[test]
+fn the_accelerometer_is_modelled_with_the_thrust_it_reads() {
+    // the simulator's accelerometer reads the rotors two frames late: fed the thrust of then,
+    // the residual's largest frame-to-frame step (where the motor commands change) shrinks to
+    // the sensor's noise
+    let (now, late) = (
+        accel_z_steps(0),
+        accel_z_steps(simulator::simulation::ACCEL_DELAY_FRAMES),
+    );
+    assert!(
+        late < 0.6 * now,
+        "largest step {late} read late against {now}"
+    );
+}

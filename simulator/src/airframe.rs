@@ -66,7 +66,78 @@ impl Default for Airframe {
     }
 }
 
+/// A vehicle file that cannot be flown.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AirframeError {
+    /// The file is no TOML of the airframe's keys.
+    #[error("{0}")]
+    Syntax(String),
+    /// A value is out of range.
+    #[error("{name} = {value} must be a positive number")]
+    Value {
+        /// The key.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The PWM range is empty.
+    #[error("pwm_max = {max} must be above pwm_min = {min}")]
+    Pwm {
+        /// `pwm_min`.
+        min: f64,
+        /// `pwm_max`.
+        max: f64,
+    },
+}
+
 impl Airframe {
+    /// The airframe a vehicle file (TOML, the keys of [`Airframe`]; those left out are the lab
+    /// drone's) describes.
+    pub fn from_toml_str(text: &str) -> Result<Airframe, AirframeError> {
+        let airframe: Airframe =
+            observer::config::parse_toml(text).map_err(|e| AirframeError::Syntax(e.to_string()))?;
+        airframe.validate()?;
+        Ok(airframe)
+    }
+
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), AirframeError> {
+        let [ix, iy, iz] = self.inertia;
+        for (name, value) in [
+            ("mass", self.mass),
+            ("gravity", self.gravity),
+            ("inertia[0]", ix),
+            ("inertia[1]", iy),
+            ("inertia[2]", iz),
+            ("arm_length", self.arm_length),
+            ("thrust_coefficient", self.thrust_coefficient),
+            ("power_coefficient", self.power_coefficient),
+            ("propeller_diameter", self.propeller_diameter),
+            ("air_density", self.air_density),
+            ("max_rpm", self.max_rpm),
+            ("motor_time_constant", self.motor_time_constant),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(AirframeError::Value { name, value });
+            }
+        }
+        for (name, value) in [
+            ("linear_drag", self.linear_drag),
+            ("angular_drag", self.angular_drag),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(AirframeError::Value { name, value });
+            }
+        }
+        if !(self.pwm_max > self.pwm_min && self.pwm_min >= 0.0) {
+            return Err(AirframeError::Pwm {
+                min: self.pwm_min,
+                max: self.pwm_max,
+            });
+        }
+        Ok(())
+    }
+
     /// Rotor speed at full command, rad/s.
     pub fn max_rotor_speed(&self) -> f64 {
         self.max_rpm / 60.0 * std::f64::consts::TAU

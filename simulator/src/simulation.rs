@@ -49,6 +49,12 @@ impl Default for SimSettings {
     }
 }
 
+/// Frames the simulator's accelerometer reads the rotors late by: a frame's sensors are read
+/// before its physics step, and a step's specific force is that of the state it starts from, so
+/// the reading follows the rotors as they were at the end of the frame two before (what
+/// `sitl-observer identify` finds from the frames alone).
+pub const ACCEL_DELAY_FRAMES: u32 = 2;
+
 /// A simulated flight.
 #[derive(Debug)]
 pub struct Simulation {

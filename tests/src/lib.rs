@@ -52,6 +52,7 @@ pub fn binary() -> PathBuf {
                 "recording",
                 "service",
                 "campaign",
+                "identify",
                 "dashboard",
                 "figures",
                 "peers",

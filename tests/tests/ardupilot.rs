@@ -297,6 +297,9 @@ fn the_detector_calibrated_on_three_real_flights_names_sitls_faults_and_nothing_
     let calibration = dir.join("calibration.toml");
     let mut args = vec![
         "calibrate".to_owned(),
+        // minutes of flight promise no false-alarm rate: thresholds from the largest statistics
+        "--false-alarms-per-hour".to_owned(),
+        "0".to_owned(),
         "--out".to_owned(),
         calibration.to_string_lossy().into_owned(),
         "--recording".to_owned(),

@@ -13,10 +13,12 @@ use system_tests::browser::{Browser, Page};
 use system_tests::{FakeService, Service, Setup, build_dir};
 use wire::{Alarm, Residual};
 
-/// What the test publishes on the measured channels: channel k reads this residual.
+/// What the test publishes on the measured channels: channel k reads this residual (gps_n's
+/// well apart from the others, which it would otherwise share its pixels with, and well inside
+/// its calibrated band).
 fn value(k: usize) -> f64 {
     if k == 0 {
-        0.25
+        1.5
     } else {
         0.001 * (k as f64 + 1.0)
     }
@@ -188,9 +190,11 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         1,
         "exactly one tick holds the spike"
     );
-    // the plots are drawn: gps_n's colour fills the position panel
+    // the plots are drawn: gps_n's colour in the position panel, its trace over the 4 s
+    // published (about 50 pixels of the 60 s window; its dashed band may lie under gps_e's,
+    // whose calibrated band is within 0.3 % of its own)
     let ink = pixels(&mut browser, &page, "position", [0x15, 0x65, 0xc0], 12);
-    assert!(ink > 300, "only {ink} pixels of gps_n's trace");
+    assert!(ink > 30, "only {ink} pixels of gps_n's trace");
 
     // an alarm: logged, named in the header while it stands, shaded
     // the canvas is transparent: a shaded pixel holds the fill's own colour, at its alpha

@@ -179,6 +179,17 @@ fn recording(root: &Path, name: &str, frames: &[Frame], settings: &Settings) -> 
     dir
 }
 
+/// `command --out OUT --recording DIR`.
+fn on_recording<'a>(command: &'a str, out: &'a Path, dir: &'a Path) -> [&'a str; 5] {
+    [
+        command,
+        "--out",
+        out.to_str().unwrap(),
+        "--recording",
+        dir.to_str().unwrap(),
+    ]
+}
+
 #[test]
 fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
     let dir = tempfile::tempdir().unwrap();
@@ -198,9 +209,35 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
         })
         .collect();
     let out = root.join("learnt.toml");
+    // 2 minutes of flight promise no false-alarm rate: calibrate says so, and how much would
     let mut args: Vec<&str> = vec!["calibrate", "--out", out.to_str().unwrap(), "--recording"];
     args.extend(good.iter().map(|p| p.to_str().unwrap()));
-    let said = run_ok(&args);
+    assert_refused(
+        &run(&args),
+        "cannot promise 0.04 false alarms per hour per class",
+    );
+    // without a promise, thresholds from the largest statistics
+    let unpromised = |recordings: &[&Path]| {
+        let mut args: Vec<&str> = vec![
+            "calibrate",
+            "--false-alarms-per-hour",
+            "0",
+            "--out",
+            out.to_str().unwrap(),
+            "--recording",
+        ];
+        args.extend(recordings.iter().map(|p| p.to_str().unwrap()));
+        run(&args)
+    };
+    let good_paths: Vec<&Path> = good.iter().map(PathBuf::as_path).collect();
+    let done = unpromised(&good_paths);
+    assert!(
+        done.status.success(),
+        "{}",
+        String::from_utf8_lossy(&done.stderr)
+    );
+    let said = String::from_utf8_lossy(&done.stdout).into_owned();
+    assert!(said.contains("no false-alarm rate promised"), "{said}");
     assert!(
         said.contains("calibrated 20 residual(s) from 3 recording(s)"),
         "{said}"
@@ -216,10 +253,7 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
     );
 
     let refused = |extra: &Path, needle: &str| {
-        let mut args: Vec<&str> = vec!["calibrate", "--out", out.to_str().unwrap(), "--recording"];
-        args.extend(good[..2].iter().map(|p| p.to_str().unwrap()));
-        args.push(extra.to_str().unwrap());
-        assert_refused(&run(&args), needle);
+        assert_refused(&unpromised(&[good_paths[0], good_paths[1], extra]), needle);
     };
     let short = recording(root, "short", &hover(8.0, Scenario::default(), 5), &flown);
     refused(&short, "flight 3 has");
@@ -246,13 +280,7 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
     // a recording without its settings needs --config
     std::fs::remove_file(foreign.join("settings.toml")).unwrap();
     assert_refused(
-        &run(&[
-            "calibrate",
-            "--out",
-            out.to_str().unwrap(),
-            "--recording",
-            foreign.to_str().unwrap(),
-        ]),
+        &run(&on_recording("calibrate", &out, &foreign)),
         "no settings.toml",
     );
 }
@@ -272,18 +300,74 @@ fn evaluate_runs_a_campaign_as_tables_or_one_json_object_and_needs_a_calibration
     assert_eq!(json["fault_free_flights"], 1);
     for side in ["detector", "gate"] {
         assert_eq!(json[side]["cases"].as_array().unwrap().len(), 13, "{side}");
-        assert!(json[side]["false_alarms"]["upper_95"].is_number(), "{side}");
+        let [low, high] = [0, 1].map(|k| json[side]["false_alarms"]["interval_95"][k].as_f64());
+        assert!(low.unwrap() <= high.unwrap(), "{side}");
     }
     let tables = run_ok(&["evaluate", "--flights", "1", "--fault-free", "1"]);
     assert!(tables.contains("| gps-glitch | 15 m | 1 |"), "{tables}");
     assert!(
-        tables.contains("False alarms in fault-free flight"),
+        tables.contains("h of fault-free flight, per flight hour (count; 95 % interval)"),
         "{tables}"
     );
+    assert!(tables.contains("the development range"), "{tables}");
     let dir = tempfile::tempdir().unwrap();
     let plain = write(&dir.path().join("plain.toml"), "");
     assert_refused(
         &run(&["evaluate", "--config", plain.to_str().unwrap()]),
         "no calibrated [detection] table",
     );
+    // the seed ranges stay apart: no campaign on the calibration's flights, none across ranges,
+    // and calibration flies its own
+    assert_refused(
+        &run(&["evaluate", "--seed", "900000000"]),
+        "the calibration range",
+    );
+    assert_refused(
+        &run(&["evaluate", "--flights", "1", "--seed", "99999990"]),
+        "keep a campaign's flights in one seed range",
+    );
+    let out = dir.path().join("out.toml");
+    assert_refused(
+        &run(&[
+            "calibrate",
+            "--simulated",
+            "2",
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]),
+        "calibration flights come from the calibration range",
+    );
+    let held_out = run_ok(&[
+        "evaluate",
+        "--flights",
+        "1",
+        "--fault-free",
+        "1",
+        "--seed",
+        "500000000",
+    ]);
+    assert!(held_out.contains("a held-out range"), "{held_out}");
+}
+
+#[test]
+fn identify_refuses_too_little_flight_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let flown = Settings {
+        vehicle: SimSettings::default().airframe.observer_params(),
+        ..Settings::default()
+    };
+    let short = recording(
+        dir.path(),
+        "short",
+        &hover(40.0, Scenario::default(), 3),
+        &flown,
+    );
+    let out = dir.path().join("identified.toml");
+    assert_refused(
+        &run(&on_recording("identify", &out, &short)),
+        "identification needs 60 s or more",
+    );
+    assert!(!out.exists());
 }

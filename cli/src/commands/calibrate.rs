@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use campaign::flight::{flight_settings, fly_with};
-use campaign::flights::FlightSpec;
+use campaign::flight::{Vehicle, fly_with};
+use campaign::flights::{FlightSpec, SeedRange};
 use recording::RunDir;
 use service::calibrate::{CalibrateError, calibrate};
 use service::frame_loop::{FrameLoop, LoopError};
@@ -25,14 +25,24 @@ pub struct Args {
     /// random wind, as `evaluate` draws them).
     #[arg(long, value_name = "FLIGHTS", group = "source")]
     simulated: Option<usize>,
-    /// Seed of the first simulated flight (the next ones follow it).
+    /// Seed of the first simulated flight (the next ones follow it), in the calibration range
+    /// (900000000 and up), which no campaign evaluates.
     #[arg(long, default_value_t = 900_000_000)]
     seed: u64,
+    /// False alarms per flight hour and class to set the thresholds for (default: the
+    /// configuration's `[detection] false_alarms_per_hour`); 0: thresholds from the largest
+    /// statistics times the margin, with no rate promised (for a few minutes of flight).
+    #[arg(long, value_name = "RATE")]
+    false_alarms_per_hour: Option<f64>,
     /// Configuration whose vehicle and observer the recordings were flown with (default: the
     /// recordings' own settings.toml; with --simulated, the simulator's vehicle). Its
     /// `[detection]` shapes (windows, margin) are kept.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
+    /// With --simulated: fly this vehicle (a TOML of the simulator's airframe) instead of the
+    /// lab drone, observed with the configuration's `[vehicle]`.
+    #[arg(long, value_name = "FILE.toml", requires = "simulated")]
+    vehicle: Option<PathBuf>,
     /// Where to write the configuration with the learnt `[detection]` table.
     #[arg(long, value_name = "FILE.toml")]
     out: PathBuf,
@@ -63,20 +73,39 @@ pub fn run(args: &Args) -> Result<()> {
         .as_deref()
         .map(|p| Settings::load(Some(p)))
         .transpose()?;
+    // the rate asked for, over the flights' own settings
+    let with_rate = |mut settings: Settings| {
+        if let Some(rate) = args.false_alarms_per_hour {
+            settings.detection.false_alarms_per_hour = rate;
+        }
+        settings
+    };
     let (settings, learnt, source) = if let Some(count) = args.simulated {
-        let settings = flight_settings(&config.unwrap_or_default(), &SimSettings::default());
+        let seeds = args.seed..args.seed + count as u64;
+        if SeedRange::of_all(seeds.clone()) != Ok(SeedRange::Calibration) {
+            bail!(
+                "calibration flights come from the calibration range, seeds 900000000 and up (seeds {}..{} are not): the other ranges are evaluated",
+                seeds.start,
+                seeds.end
+            );
+        }
+        let airframe = super::vehicle(args.vehicle.as_deref())?;
+        let vehicle = airframe.as_ref().map_or(Vehicle::Lab, Vehicle::Other);
+        let settings = with_rate(vehicle.service_settings(&config.unwrap_or_default()));
         let rate = f64::from(SimSettings::default().rate_hz);
-        let learnt = calibrate(&settings, rate, count, |i, settings, each| {
+        let learnt = calibrate(&settings, rate, count, 0, |i, settings, each| {
             fly_with(
                 &FlightSpec::fault_free(args.seed + i as u64),
+                vehicle,
                 settings,
                 |answer| each(answer.processed),
             )
         })
         .context("cannot calibrate from the simulated flights")?;
         let source = format!(
-            "{count} fault-free flights of the built-in simulator, seeds {}..",
-            args.seed
+            "{count} fault-free flights of the built-in simulator, seeds {}..={} (the calibration range)",
+            args.seed,
+            seeds.end - 1
         );
         (settings, learnt, source)
     } else {
@@ -99,7 +128,7 @@ pub fn run(args: &Args) -> Result<()> {
                 .with_context(|| format!("{} holds fewer than two frames", dir.display()))?;
             recordings.push((rate, dir));
         }
-        let settings = settings.expect("at least one recording");
+        let settings = with_rate(settings.expect("at least one recording"));
         let rate = recordings[0].0;
         if let Some((k, (other, _))) = recordings.iter().enumerate().find(|(_, (r, _))| *r != rate)
         {
@@ -109,7 +138,7 @@ pub fn run(args: &Args) -> Result<()> {
                 args.recording[0].display()
             );
         }
-        let learnt = calibrate(&settings, rate, recordings.len(), |i, settings, each| {
+        let learnt = calibrate(&settings, rate, recordings.len(), 0, |i, settings, each| {
             let pipeline = Pipeline::new(settings).context("cannot design the observer")?;
             let mut frames = RecordedFrames(RunDir::new(recordings[i].1).frames()?);
             let mut each = |answer: &service::answer::Answer<'_>| each(answer.processed);
@@ -147,5 +176,20 @@ pub fn run(args: &Args) -> Result<()> {
         out.detection.channel.len(),
         args.out.display()
     );
+    match &out.detection.promise {
+        Some(promise) => {
+            println!(
+                "thresholds for {} false alarms per hour per class, from {:.1} h of flight; predicted per hour (fit, 95 % interval):",
+                out.detection.false_alarms_per_hour, promise.hours
+            );
+            for (class, [low, fit, high]) in &promise.per_hour {
+                println!("  {class:<10} {fit:.3} ({low:.3}-{high:.3})");
+            }
+        }
+        None => println!(
+            "thresholds: the largest statistics times {} (no false-alarm rate promised)",
+            out.detection.margin
+        ),
+    }
     Ok(())
 }

@@ -10,7 +10,7 @@ use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use campaign::flight::{ResidualWindow, fault_window, residuals_in_window};
+use campaign::flight::{ResidualWindow, Vehicle, fault_window, residuals_in_window};
 use campaign::verdict::{AlarmLog, verdict};
 use observer::output::Output;
 use peers::Peer;
@@ -72,10 +72,16 @@ pub struct Args {
     #[arg(long, value_name = "SECONDS", default_value_t = 2.0)]
     watch_every: f64,
     /// Configuration whose `[detection]` table the service tests with (as `calibrate` writes
-    /// it; default: the shipped calibration of the built-in simulator). The vehicle stays the
-    /// simulator's.
+    /// it; default: the shipped calibration of the built-in simulator). Its `[vehicle]` is
+    /// replaced by the simulator's, unless `--vehicle` is given.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
+    /// Fly this vehicle (a TOML of the simulator's airframe: mass, inertia, thrust_coefficient,
+    /// motor_time_constant, ...) instead of the lab drone; the service then observes it with
+    /// `--config`'s `[vehicle]` (default: the lab drone's), as a real vehicle's observer has only
+    /// its model.
+    #[arg(long, value_name = "FILE.toml")]
+    vehicle: Option<PathBuf>,
     /// Record the run (as `serve --record`) into DIR, with the scenario (`scenario.toml`) that
     /// `plot` shades.
     #[arg(long, value_name = "DIR")]
@@ -165,13 +171,15 @@ where
 }
 
 /// The settings the demo's service runs with: the defaults (the sensor channels, as the
-/// autopilot reads them), for the vehicle the simulator flies, with the detection of `config`.
-fn service_settings(sim: &SimSettings, config: Option<&std::path::Path>) -> Result<Settings> {
-    let mut settings = Settings {
-        vehicle: sim.airframe.observer_params(),
-        detection: Settings::load_or_simulator(config)?.detection,
+/// autopilot reads them), with the detection of `config`, for the vehicle the simulator flies
+/// (the lab drone) or, for another `vehicle`, with `config`'s model of it.
+fn service_settings(vehicle: Vehicle<'_>, config: Option<&std::path::Path>) -> Result<Settings> {
+    let loaded = Settings::load_or_simulator(config)?;
+    let mut settings = vehicle.service_settings(&Settings {
+        vehicle: loaded.vehicle,
+        detection: loaded.detection,
         ..Settings::default()
-    };
+    });
     settings.service.summary_interval_s = 0.0;
     Ok(settings)
 }
@@ -224,12 +232,15 @@ pub fn run(args: &Args) -> Result<()> {
         .unwrap_or(own_prefix.clone());
     let work = std::env::temp_dir().join(&own_prefix);
     std::fs::create_dir_all(&work).context("cannot create the demo's work directory")?;
+    let airframe = super::vehicle(args.vehicle.as_deref())?;
+    let vehicle = airframe.as_ref().map_or(Vehicle::Lab, Vehicle::Other);
     let settings = SimSettings {
         seed: args.seed,
         wind,
+        airframe: vehicle.airframe(),
         ..SimSettings::default()
     };
-    let service_settings = service_settings(&settings, args.config.as_deref())?;
+    let service_settings = service_settings(vehicle, args.config.as_deref())?;
     let config = work.join("service.toml");
     std::fs::write(&config, service_settings.to_toml())
         .context("cannot write the service's settings")?;

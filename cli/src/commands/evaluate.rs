@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use campaign::flight::fly;
-use campaign::flights::{FlightSpec, campaign};
+use campaign::flight::{Vehicle, fly};
+use campaign::flights::{FlightSpec, SeedRange, campaign, campaign_seeds};
 use campaign::run::fly_all;
 use campaign::score::report;
 use campaign::tables::markdown;
@@ -29,9 +29,15 @@ pub struct Args {
     #[arg(long, default_value_t = 0)]
     threads: usize,
     /// Configuration with the `[detection]` table to evaluate (default: the shipped calibration
-    /// of the built-in simulator); its vehicle is replaced by the simulator's.
+    /// of the built-in simulator); its vehicle is replaced by the simulator's, unless
+    /// `--vehicle` is given.
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
+    /// Fly this vehicle (a TOML of the simulator's airframe: mass, inertia, thrust_coefficient,
+    /// motor_time_constant, ...) instead of the lab drone; the observer keeps the configuration's
+    /// `[vehicle]`, as a real vehicle's observer has only its model.
+    #[arg(long, value_name = "FILE.toml")]
+    vehicle: Option<PathBuf>,
     /// Print the report as one JSON object instead of tables.
     #[arg(long)]
     json: bool,
@@ -45,10 +51,29 @@ pub fn run(args: &Args) -> Result<()> {
             "the configuration has no calibrated [detection] table: run `sitl-observer calibrate` first"
         );
     }
+    let range = SeedRange::of_all(campaign_seeds(args.seed, args.fault_free, args.flights))
+        .map_err(|(a, b)| {
+            anyhow::anyhow!(
+                "the campaign from seed {} reaches from {} into {}: keep a campaign's flights in one seed range",
+                args.seed,
+                a.describe(),
+                b.describe()
+            )
+        })?;
+    if range == SeedRange::Calibration {
+        anyhow::bail!(
+            "seed {} is in {}: evaluate on flights no calibration learnt from (seeds below 900000000)",
+            args.seed,
+            range.describe()
+        );
+    }
+    eprintln!("flights from {}", range.describe());
     let specs = campaign(args.seed, args.fault_free, args.flights);
     let started = Instant::now();
     let total = specs.len();
-    let fly = |spec: &FlightSpec| fly(spec, &settings);
+    let airframe = super::vehicle(args.vehicle.as_deref())?;
+    let vehicle = airframe.as_ref().map_or(Vehicle::Lab, Vehicle::Other);
+    let fly = |spec: &FlightSpec| fly(spec, vehicle, &settings);
     let outcomes = fly_all(&specs, args.threads, fly, |done| {
         if done % 50 == 0 || done == total {
             eprint!("\rflown {done}/{total} flights");
@@ -57,7 +82,7 @@ pub fn run(args: &Args) -> Result<()> {
     })
     .context("cannot build the service's pipeline")?;
     eprintln!(" in {:.0} s", started.elapsed().as_secs_f64());
-    let report = report(&outcomes);
+    let report = report(&outcomes, range, settings.detection.promise.as_ref());
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -7,6 +7,7 @@ pub mod dashboard;
 pub mod demo;
 pub mod evaluate;
 pub mod gain;
+pub mod identify;
 pub mod place;
 pub mod plot;
 pub mod replay;
@@ -33,6 +34,17 @@ pub struct Shm {
     /// with `SITL_SHIM_PREFIX`.
     #[arg(long, value_name = "PREFIX")]
     pub iceoryx_prefix: Option<String>,
+}
+
+/// The simulated vehicle of a `--vehicle FILE` flag: the lab drone without one.
+pub fn vehicle(file: Option<&std::path::Path>) -> Result<Option<simulator::airframe::Airframe>> {
+    file.map(|path| {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the vehicle file {}", path.display()))?;
+        simulator::airframe::Airframe::from_toml_str(&text)
+            .with_context(|| format!("invalid vehicle file {}", path.display()))
+    })
+    .transpose()
 }
 
 /// The `--wait` flag's parser: one of the wait strategies, by name.

@@ -1,16 +1,29 @@
 //! What the detector learns from fault-free flight, in two passes over the same flights
 //! ([`Calibration`]): first each residual's mean and sigma, its departure's and its step's sigma
-//! (Welford's one-pass update, B. P. Welford, Technometrics 4(3), 1962); then, with those, the
-//! largest value each test's statistic reaches, times the margin, as its threshold. The residuals
-//! of a Luenberger observer are far from white (lag-1 autocorrelation 0.97 to 1.0 at 1200 Hz
-//! here), so a threshold from a white-noise formula would alarm all the time: it is measured.
-//! Flights that are too short, or that do not look like the others, are refused by name.
+//! (Welford's one-pass update, B. P. Welford, Technometrics 4(3), 1962); then, with those, each
+//! test's statistic's maximum over every block of [`BLOCK_S`] of flight. The residuals of a
+//! Luenberger observer are far from white (lag-1 autocorrelation 0.97 to 1.0 at 1200 Hz here),
+//! so a threshold from a white-noise formula would alarm all the time: the tail is measured.
+//!
+//! Each class's false-alarm rate (`[detection] false_alarms_per_hour`) is shared equally among
+//! the tests whose response alone names that class ([`class_alone`]), and each test's threshold
+//! is the level its block maxima's Gumbel fit ([`tail`](super::tail)) exceeds at its share. The
+//! rates the thresholds give, with their bootstrap interval, are the calibration's
+//! [`Promise`]; a calibration whose interval reaches beyond [`PROMISE_FACTOR`] times the target
+//! refuses, saying how many hours would do. With a rate of 0, thresholds are the largest
+//! statistic seen times the margin (no rate promised). Flights that are too short, or that do
+//! not look like the others, are refused by name.
 
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
-use super::detector::{Detector, Sample};
-use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
+use std::collections::BTreeMap;
+
+use wire::Alarm;
+
+use super::detector::{Detector, Sample, class_alone};
+use super::settings::{ChannelCalibration, DetectionError, DetectionSettings, Promise};
 use super::signal::{SIGNALS, Signal};
+use super::tail::{BLOCK_S, Bootstrap, Gumbel, REPLICATES, quantile};
 
 /// Running mean and standard deviation of one residual.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -78,6 +91,12 @@ pub const FLOORS: [f64; 4] = [4.0, 10.0, 2.0, 4.0];
 /// is taken to contain a fault (checked with three flights or more).
 pub const OUTLIER_RATIO: f64 = 4.0;
 
+/// Least blocks of [`BLOCK_S`] a tail model is fitted on (30 minutes of flight).
+pub const MIN_BLOCKS: usize = 60;
+/// A calibration promises a false-alarm rate when the high end of each class's 95 % interval is
+/// at most this many times the target.
+pub const PROMISE_FACTOR: f64 = 2.0;
+
 /// Why flights cannot be calibrated from.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
@@ -111,6 +130,22 @@ pub enum CalibrationError {
         /// Its unit.
         unit: &'static str,
     },
+    /// The flights are too few hours to promise the false-alarm rate asked for.
+    #[error(
+        "{hours:.2} h of fault-free flight cannot promise {target} false alarms per hour per class ({class}: up to {high:.3} per hour at 95 %); that needs about {needed:.1} h: fly more, or ask for a rate of 0 (thresholds from the largest statistics, no rate promised)"
+    )]
+    TooFewHours {
+        /// Hours of tested flight given.
+        hours: f64,
+        /// The rate asked for, per class.
+        target: f64,
+        /// The class whose interval is widest.
+        class: &'static str,
+        /// The high end of its interval.
+        high: f64,
+        /// The hours that would narrow it enough.
+        needed: f64,
+    },
     /// A flight's residual is far noisier than the others'.
     #[error(
         "flight {flight}: the {signal} residual moves {ratio:.1} times as much as in the other flights: it contains a fault or a disturbance"
@@ -126,12 +161,14 @@ pub enum CalibrationError {
 }
 
 /// The largest mean a fault-free residual may have, per sensor, in its unit: beyond it the
-/// model's vehicle is not the one flown.
+/// model's vehicle is not the one flown. The accelerometer's x and y are not held to one: a
+/// steady wind, which the model does not know, offsets them by the drag per unit mass times its
+/// speed (1.6 m/s^2 for a drag of 0.2 /s in 8 m/s).
 fn mean_limit(signal: Signal) -> (f64, &'static str) {
     match signal {
         Signal::Sensor(o) => match o.sensor() {
             Sensor::Gyro => (0.05, "rad/s"),
-            Sensor::Accel => (1.0, "m/s^2"),
+            Sensor::Accel if o == Output::AccelZ => (1.0, "m/s^2"),
             Sensor::Ahrs => (0.1, "rad"),
             _ => (f64::INFINITY, o.unit()),
         },
@@ -142,28 +179,37 @@ fn mean_limit(signal: Signal) -> (f64, &'static str) {
 /// One flight's statistics per residual, from the first pass.
 #[derive(Debug, Clone, Copy)]
 struct FlightStats {
+    /// The flight's number, from 0.
+    flight: usize,
     frames: u64,
     value: [ChannelStats; SIGNALS],
     departure: [ChannelStats; SIGNALS],
     block: [ChannelStats; SIGNALS],
     step: [ChannelStats; SIGNALS],
+    /// Sums of the lag fit: n, x, y, xx, xy (x the GPS down velocity, y the unlagged height
+    /// disagreement).
+    lag_fit: [f64; 5],
 }
 
 impl Default for FlightStats {
     fn default() -> Self {
         FlightStats {
+            flight: 0,
             frames: 0,
             value: [ChannelStats::default(); SIGNALS],
             departure: [ChannelStats::default(); SIGNALS],
             block: [ChannelStats::default(); SIGNALS],
             step: [ChannelStats::default(); SIGNALS],
+            lag_fit: [0.0; 5],
         }
     }
 }
 
 /// A calibration in progress: feed every flight's frames with [`Calibration::add`], closing each
 /// flight with [`Calibration::end_flight`], once in the first pass, then again after
-/// [`Calibration::second_pass`]; [`Calibration::finish`] gives the `[detection]` table.
+/// [`Calibration::second_pass`]; [`Calibration::finish`] gives the `[detection]` table. Flights
+/// may be fed to [`Calibration::worker`]s on threads of their own, [`Calibration::merge`]d
+/// after each pass: the result does not depend on which worker flew which flight.
 #[derive(Debug, Clone)]
 pub struct Calibration {
     shape: DetectionSettings,
@@ -174,9 +220,13 @@ pub struct Calibration {
     current: FlightStats,
     learnt: Option<DetectionSettings>,
     largest: [[f64; 4]; SIGNALS],
-    /// Sums of the lag fit: n, x, y, xx, xy (x the GPS down velocity, y the unlagged height
-    /// disagreement).
-    lag_fit: [f64; 5],
+    /// The second pass's whole blocks (a flight's own): each test's largest statistic in each
+    /// block with its flight, the block now filling, its
+    /// tested frames and the frames a block holds.
+    maxima: Vec<(usize, [[f64; 4]; SIGNALS])>,
+    block: [[f64; 4]; SIGNALS],
+    block_tested: u64,
+    block_frames: u64,
 }
 
 fn index(signal: Signal) -> usize {
@@ -222,7 +272,10 @@ impl Calibration {
             current: FlightStats::default(),
             learnt: None,
             largest: [[0.0; 4]; SIGNALS],
-            lag_fit: [0.0; 5],
+            maxima: Vec::new(),
+            block: [[0.0; 4]; SIGNALS],
+            block_tested: 0,
+            block_frames: (BLOCK_S * rate_hz).round().max(1.0) as u64,
         })
     }
 
@@ -234,7 +287,8 @@ impl Calibration {
             && p.baro_gps_unlagged.0.is_finite()
         {
             let (d, vd) = p.baro_gps_unlagged;
-            for (sum, v) in self.lag_fit.iter_mut().zip([1.0, vd, d, vd * vd, vd * d]) {
+            let sums = &mut self.current.lag_fit;
+            for (sum, v) in sums.iter_mut().zip([1.0, vd, d, vd * vd, vd * d]) {
                 *sum += v;
             }
         }
@@ -247,8 +301,7 @@ impl Calibration {
             self.seen[k] = s.count;
             tested |= matches!(signal, Signal::Sensor(_));
             if self.learnt.is_some() {
-                let largest = &mut self.largest[k];
-                for (m, v) in largest.iter_mut().zip([s.z, s.cusum, s.variance, s.step_z]) {
+                for (m, v) in self.block[k].iter_mut().zip(s.tested()) {
                     *m = m.max(v);
                 }
             } else {
@@ -259,12 +312,46 @@ impl Calibration {
             }
         }
         self.current.frames += u64::from(tested);
+        if self.learnt.is_some() && tested {
+            self.block_tested += 1;
+            if self.block_tested == self.block_frames {
+                self.close_block(self.current.flight, true);
+            }
+        }
     }
 
-    /// Closes a flight: the next frames are another flight's (its observer starts again).
+    /// Ends the block filling (of flight `flight`): its maxima join the largest statistics, and
+    /// the blocks the tails are fitted on if `fitted`.
+    fn close_block(&mut self, flight: usize, fitted: bool) {
+        for (largest, block) in self.largest.iter_mut().zip(&self.block) {
+            for (m, v) in largest.iter_mut().zip(block) {
+                *m = m.max(*v);
+            }
+        }
+        let block = std::mem::replace(&mut self.block, [[0.0; 4]; SIGNALS]);
+        if fitted {
+            self.maxima.push((flight, block));
+        }
+        self.block_tested = 0;
+    }
+
+    /// Starts flight `flight` (numbered from 0, each once per pass).
+    pub fn begin_flight(&mut self, flight: usize) {
+        self.current = FlightStats {
+            flight,
+            ..FlightStats::default()
+        };
+    }
+
+    /// Closes the flight begun: the next frames are another flight's (its observer starts
+    /// again).
     pub fn end_flight(&mut self) {
         if self.learnt.is_none() {
             self.flights.push(std::mem::take(&mut self.current));
+        } else {
+            // the flight's last block, short, counts for the largest statistics only: the tails
+            // are fitted on maxima of one length
+            self.close_block(self.current.flight, false);
         }
         // the next flight's first frame restarts the tests; the statistics' counts go on
         let nan = [f64::NAN; N_OUTPUTS];
@@ -278,14 +365,40 @@ impl Calibration {
         });
     }
 
+    /// A calibration that gathers what this one would, for flights fed to it instead.
+    pub fn worker(&self) -> Calibration {
+        Calibration {
+            flights: Vec::new(),
+            current: FlightStats::default(),
+            largest: [[0.0; 4]; SIGNALS],
+            maxima: Vec::new(),
+            block: [[0.0; 4]; SIGNALS],
+            block_tested: 0,
+            ..self.clone()
+        }
+    }
+
+    /// Takes what a [`Calibration::worker`] gathered in this pass.
+    pub fn merge(&mut self, worker: Calibration) {
+        self.flights.extend(worker.flights);
+        self.maxima.extend(worker.maxima);
+        for (mine, theirs) in self.largest.iter_mut().zip(worker.largest) {
+            for (m, t) in mine.iter_mut().zip(theirs) {
+                *m = m.max(t);
+            }
+        }
+    }
+
     /// Checks the flights of the first pass and starts the second, with the sigmas learnt.
     pub fn second_pass(&mut self) -> Result<(), CalibrationError> {
+        self.flights.sort_by_key(|f| f.flight);
         let rate = self.shape.rate_hz;
         let signals: Vec<Signal> = self.detector.signals().collect();
         if self.flights.is_empty() || signals.is_empty() {
             return Err(CalibrationError::Empty);
         }
-        for (i, f) in self.flights.iter().enumerate() {
+        for f in &self.flights {
+            let i = f.flight;
             let seconds = f.frames as f64 / rate;
             if seconds < MIN_FLIGHT_S {
                 return Err(CalibrationError::TooShort {
@@ -316,11 +429,11 @@ impl Calibration {
                     .collect();
                 sigmas.sort_by(f64::total_cmp);
                 let median = sigmas[sigmas.len() / 2];
-                for (i, f) in self.flights.iter().enumerate() {
+                for f in &self.flights {
                     let ratio = f.departure[k].sigma() / median;
                     if ratio > OUTLIER_RATIO {
                         return Err(CalibrationError::Faulty {
-                            flight: i + 1,
+                            flight: f.flight + 1,
                             signal,
                             ratio,
                         });
@@ -331,7 +444,10 @@ impl Calibration {
         let mut learnt = self.shape.clone();
         learnt.channel.clear();
         // the disagreement is -lag * vd: the least-squares slope, with its sign turned
-        let [n, x, y, xx, xy] = self.lag_fit;
+        let [n, x, y, xx, xy] = self.flights.iter().fold([0.0; 5], |mut sum, f| {
+            sum.iter_mut().zip(f.lag_fit).for_each(|(s, v)| *s += v);
+            sum
+        });
         let var = xx / n.max(1.0) - (x / n.max(1.0)).powi(2);
         if n > 10.0 && var > 1e-6 {
             let slope = (xy / n - x * y / (n * n)) / var;
@@ -372,20 +488,120 @@ impl Calibration {
         Ok(())
     }
 
-    /// The `[detection]` table: the second pass's largest statistics times the margin, at least
+    /// The `[detection]` table: thresholds from the tails of the second pass's statistics for
+    /// the rate asked for (or the largest statistics times the margin, at a rate of 0), at least
     /// [`FLOORS`].
-    pub fn finish(self) -> Result<DetectionSettings, CalibrationError> {
-        let mut learnt = self.learnt.ok_or(CalibrationError::Empty)?;
+    pub fn finish(mut self) -> Result<DetectionSettings, CalibrationError> {
+        let mut learnt = self.learnt.take().ok_or(CalibrationError::Empty)?;
+        // in the flights' order, each flight's blocks in theirs
+        self.maxima.sort_by_key(|(flight, _)| *flight);
         for (name, c) in learnt.channel.iter_mut() {
-            let signal = Signal::named(name).expect("learnt from the signals");
-            let [jump, cusum, variance, onset] = self.largest[index(signal)];
-            c.jump = (jump * learnt.margin).max(FLOORS[0]);
-            c.cusum = (cusum * learnt.margin).max(FLOORS[1]);
-            c.variance = (variance * learnt.margin).max(FLOORS[2]);
-            c.onset = (onset * learnt.margin).max(FLOORS[3]);
+            let k = index(Signal::named(name).expect("learnt from the signals"));
+            for (t, largest) in self.largest[k].iter().enumerate() {
+                *threshold(c, t) = (largest * learnt.margin).max(FLOORS[t]);
+            }
         }
+        learnt.promise = if learnt.false_alarms_per_hour > 0.0 {
+            Some(self.tail_thresholds(&mut learnt)?)
+        } else {
+            None
+        };
         learnt.validate()?;
         Ok(learnt)
+    }
+
+    /// Sets each test's threshold from its tail model for the rate `learnt` asks for, and
+    /// predicts each class's rate with its interval.
+    fn tail_thresholds(&self, learnt: &mut DetectionSettings) -> Result<Promise, CalibrationError> {
+        let target = learnt.false_alarms_per_hour;
+        let blocks = self.maxima.len();
+        let hours = blocks as f64 * BLOCK_S / 3600.0;
+        if blocks < MIN_BLOCKS {
+            return Err(CalibrationError::TooFewHours {
+                hours,
+                target,
+                class: "every class",
+                high: f64::INFINITY,
+                needed: MIN_BLOCKS as f64 * BLOCK_S / 3600.0,
+            });
+        }
+        // each test that alone names a class, and how many share each class's rate
+        let mut tests: Vec<(String, usize, Alarm)> = Vec::new();
+        for name in learnt.channel.keys() {
+            let signal = Signal::named(name).expect("learnt from the signals");
+            tests.extend((0..4).filter_map(|t| Some((name.clone(), t, class_alone(signal, t)?))));
+        }
+        let mut sharing: BTreeMap<&'static str, usize> = BTreeMap::new();
+        tests
+            .iter()
+            .for_each(|(_, _, c)| *sharing.entry(c.name()).or_default() += 1);
+        let bootstrap = Bootstrap::new(blocks);
+        let mut fit_rate: BTreeMap<&'static str, f64> = BTreeMap::new();
+        let mut replicates: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
+        for (name, t, class) in &tests {
+            let k = index(Signal::named(name).expect("learnt from the signals"));
+            let series: Vec<f64> = self.maxima.iter().map(|(_, b)| b[k][*t]).collect();
+            let mut sorted = series.clone();
+            sorted.sort_by(f64::total_cmp);
+            let fit = Gumbel::fit(&sorted).expect("at least MIN_BLOCKS blocks");
+            let c = learnt.channel.get_mut(name).expect("a learnt channel");
+            let share = target / sharing[class.name()] as f64;
+            // a statistic that never moved keeps the margin's threshold
+            if fit.scale > 0.0 {
+                *threshold(c, *t) = fit.level(share).max(FLOORS[*t]);
+            }
+            let level = *threshold(c, *t);
+            let rates: Vec<f64> = bootstrap
+                .fits(&series)
+                .iter()
+                .map(|f| f.map_or(0.0, |f| f.rate_per_hour(level)))
+                .collect();
+            for key in [class.name(), "all"] {
+                *fit_rate.entry(key).or_default() += fit.rate_per_hour(level);
+                let sums = replicates
+                    .entry(key)
+                    .or_insert_with(|| vec![0.0; REPLICATES]);
+                sums.iter_mut().zip(&rates).for_each(|(sum, r)| *sum += r);
+            }
+        }
+        let mut per_hour = BTreeMap::new();
+        let mut worst: Option<(&'static str, f64, f64)> = None;
+        for (key, mut sums) in replicates {
+            let (low, high) = (quantile(&mut sums, 0.025), quantile(&mut sums, 0.975));
+            let fit = fit_rate[key];
+            per_hour.insert(key.to_owned(), [low, fit, high]);
+            if key == "all" || high <= PROMISE_FACTOR * target {
+                continue;
+            }
+            // the interval's log-width goes as 1 / sqrt(hours): the hours at which its high end
+            // comes down to the factor
+            let span = (high / fit.max(f64::MIN_POSITIVE)).ln();
+            let room = (PROMISE_FACTOR * target / fit.max(f64::MIN_POSITIVE)).ln();
+            let needed = hours * (span / room).powi(2);
+            if worst.is_none_or(|(_, _, n)| needed > n) {
+                worst = Some((key, high, needed));
+            }
+        }
+        if let Some((class, high, needed)) = worst {
+            return Err(CalibrationError::TooFewHours {
+                hours,
+                target,
+                class,
+                high,
+                needed,
+            });
+        }
+        Ok(Promise { hours, per_hour })
+    }
+}
+
+/// Test `t`'s threshold ([`super::detector::TESTS`] order) in a channel's calibration.
+fn threshold(c: &mut ChannelCalibration, t: usize) -> &mut f64 {
+    match t {
+        0 => &mut c.jump,
+        1 => &mut c.cusum,
+        2 => &mut c.variance,
+        _ => &mut c.onset,
     }
 }
 

@@ -15,8 +15,9 @@
 //!   losing thrust) adds no spread to it.
 //!
 //! Isolation uses the structure of the residuals (structured residuals, Gertler 1998): which
-//! sensor's residuals respond in the first `decide_s` of an alarm, and by which test, gives the
-//! class by the table of [`Alarm`]. The class holds until every test has been quiet for
+//! sensor's residuals respond in the first `decide_s` of an alarm (three times that when only the
+//! accelerometer's do, so that a motor's torque can show in the rates), and by which test, gives
+//! the class by the table of [`Alarm`]. The class holds until every test has been quiet for
 //! `release_s`: what follows the first frames (the estimate pulled by a faulty sensor, which then
 //! disagrees with the others) is the same fault's consequence. One fault at a time is assumed.
 
@@ -313,6 +314,11 @@ const STEP_CLIP: f64 = 4.0;
 /// slowest pole (12 rad/s), after which 5 % of the transient is left.
 pub const GAP_SETTLE_S: f64 = 0.25;
 
+/// An accelerometer-only signature is decided after this many decision windows (the gyro's
+/// response to a motor that lost a tenth of its thrust comes 20 to 40 ms after the
+/// accelerometer's).
+const ACCEL_WAIT: u32 = 3;
+
 /// Nominal GPS fixes per second, for the windows of the structured residuals.
 const GPS_FIXES_PER_S: f64 = 5.0;
 
@@ -437,6 +443,32 @@ impl Signature {
         } else {
             Alarm::Attitude
         }
+    }
+}
+
+/// The tests of a residual, in the order of [`Statistics`]' tested values (`z`, `cusum`,
+/// `variance`, `step_z`).
+pub const TESTS: [&str; 4] = ["jump", "cusum", "variance", "onset"];
+
+/// The class an alarm names when test `test` ([`TESTS`]) of `signal` alone responds; none for a
+/// test that raises nothing (the variance of the AHRS attitude).
+pub fn class_alone(signal: Signal, test: usize) -> Option<Alarm> {
+    let noise_tested = !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs);
+    let evidence = Evidence {
+        jump: test == 0,
+        shift: test == 1,
+        noise: test == 2 && noise_tested,
+        onset: test == 3,
+    };
+    let mut signature = Signature::default();
+    signature.add(signal, evidence);
+    signature.any().then(|| signature.class())
+}
+
+impl Statistics {
+    /// The tested values, in [`TESTS`] order.
+    pub fn tested(&self) -> [f64; 4] {
+        [self.z, self.cusum, self.variance, self.step_z]
     }
 }
 
@@ -613,6 +645,11 @@ impl Detector {
     /// nothing; a window left with no evidence raises no alarm.
     fn decided(&self, frames: u32, signature: Signature, now: Signature) -> Phase {
         if frames < self.decide && !signature.gps_step.any() {
+            return Phase::Deciding { frames, signature };
+        }
+        // the accelerometer alone waits for the gyro: a motor's lost thrust moves the
+        // accelerometer at once and the rates a few tens of milliseconds later
+        if frames < ACCEL_WAIT * self.decide && signature.class() == Alarm::Accel {
             return Phase::Deciding { frames, signature };
         }
         let confirmed = signature.with_noise_of(&now);

@@ -2,7 +2,7 @@
 //! the change-detection tests each fault's shape calls for ([`change`]), the detector that
 //! normalises, tests and names the sensor at fault ([`detector`]), the autopilot-like gate it is
 //! measured against ([`gate`]), and what is learnt from fault-free flight ([`calibration`],
-//! [`settings`]).
+//! [`settings`], and the tails of the tests' statistics that set their thresholds: [`tail`]).
 //!
 //! An alarm names a fault class, a [`wire::Alarm`]: one bit of the residual's `alarms` each.
 //!
@@ -24,3 +24,4 @@ pub mod detector;
 pub mod gate;
 pub mod settings;
 pub mod signal;
+pub mod tail;

@@ -41,6 +41,21 @@ impl ChannelCalibration {
     }
 }
 
+/// The false alarms per hour and class that calibrations aim at unless told otherwise.
+pub const DEFAULT_FALSE_ALARMS_PER_HOUR: f64 = 0.04;
+
+/// What a calibration predicts of its thresholds: the false alarms per hour of each class, with
+/// the 95 % interval of the tail model's fit, and the flight behind them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Promise {
+    /// Hours of tested fault-free flight the tail models were fitted on.
+    pub hours: f64,
+    /// Per class (its name), and for all classes together (`all`): the predicted false alarms
+    /// per hour, `[low, fit, high]`.
+    pub per_hour: BTreeMap<String, [f64; 3]>,
+}
+
 /// The `[detection]` table.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -74,8 +89,16 @@ pub struct DetectionSettings {
     /// The GPS's lag behind the barometer, s (learnt: see `baro_gps` in
     /// [`signal`](super::signal)).
     pub gps_lag_s: f64,
-    /// Thresholds are the largest fault-free value of each statistic times this margin.
+    /// False alarms per hour of flight the thresholds are set for, per class: each test's
+    /// threshold is the level its fault-free statistic's tail model ([`tail`](super::tail))
+    /// exceeds at this rate shared among the class's tests. 0: the largest fault-free value of
+    /// each statistic times `margin` instead, with no rate promised.
+    pub false_alarms_per_hour: f64,
+    /// With `false_alarms_per_hour = 0`, thresholds are the largest fault-free value of each
+    /// statistic times this margin.
     pub margin: f64,
+    /// What the calibration predicts of these thresholds (written by `calibrate`).
+    pub promise: Option<Promise>,
     /// Per residual, by its name ([`Signal::name`]); a residual without one is not tested.
     pub channel: BTreeMap<String, ChannelCalibration>,
 }
@@ -94,7 +117,9 @@ impl Default for DetectionSettings {
             decide_s: 0.02,
             release_s: 1.0,
             gps_lag_s: 0.0,
+            false_alarms_per_hour: DEFAULT_FALSE_ALARMS_PER_HOUR,
             margin: 1.2,
+            promise: None,
             channel: BTreeMap::new(),
         }
     }
@@ -184,6 +209,7 @@ impl DetectionSettings {
         not_negative("decide_s", self.decide_s)?;
         positive("release_s", self.release_s)?;
         not_negative("gps_lag_s", self.gps_lag_s)?;
+        not_negative("false_alarms_per_hour", self.false_alarms_per_hour)?;
         if !(self.margin.is_finite() && self.margin >= 1.0) {
             return Err(DetectionError::Value {
                 key: "margin",
