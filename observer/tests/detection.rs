@@ -567,13 +567,13 @@ fn a_calibration_for_a_false_alarm_rate_promises_it_only_on_enough_hours() {
     };
     // 3 minutes cannot promise anything: the refusal says how much would do
     match learn(0.04, 3) {
-        Err(e @ CalibrationError::TooFewHours { .. }) => {
+        Err(e @ CalibrationError::TooFewBlocks { .. }) => {
             let text = e.to_string();
             assert!(
                 text.contains("cannot promise 0.04 false alarms per hour"),
                 "{text}"
             );
-            assert!(text.contains("that needs about 0.5 h"), "{text}");
+            assert!(text.contains("60 blocks of 30 s or more, 0.5 h"), "{text}");
             assert!(!text.contains('\n'), "{text}");
         }
         other => panic!("{other:?}"),
@@ -582,8 +582,17 @@ fn a_calibration_for_a_false_alarm_rate_promises_it_only_on_enough_hours() {
     // for a rate of 5 per hour per class
     assert!(matches!(
         learn(5.0, 40),
-        Err(CalibrationError::TooFewHours { .. })
+        Err(CalibrationError::TooFewBlocks { .. })
     ));
+    // but not for a rate far beyond what 40 minutes show: the interval is too wide, and the
+    // refusal names the hours that would narrow it
+    match learn(0.001, 80) {
+        Err(e @ CalibrationError::TooFewHours { hours, needed, .. }) => {
+            assert!(needed > hours, "{e}");
+            assert!(e.to_string().contains("that needs about"), "{e}");
+        }
+        other => panic!("{other:?}"),
+    }
     let learnt = learn(5.0, 80).unwrap();
     let promise = learnt.promise.as_ref().expect("a promise");
     assert_eq!(promise.hours, 80.0 * 30.0 / 3600.0);

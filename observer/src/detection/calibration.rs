@@ -130,6 +130,16 @@ pub enum CalibrationError {
         /// Its unit.
         unit: &'static str,
     },
+    /// The flights are too few blocks to fit the tails on.
+    #[error(
+        "{hours:.2} h of fault-free flight cannot promise {target} false alarms per hour per class: the tails are fitted on {MIN_BLOCKS} blocks of {BLOCK_S} s or more, 0.5 h: fly more, or ask for a rate of 0 (thresholds from the largest statistics, no rate promised)"
+    )]
+    TooFewBlocks {
+        /// Hours of tested flight given, in whole blocks.
+        hours: f64,
+        /// The rate asked for, per class.
+        target: f64,
+    },
     /// The flights are too few hours to promise the false-alarm rate asked for.
     #[error(
         "{hours:.2} h of fault-free flight cannot promise {target} false alarms per hour per class ({class}: up to {high:.3} per hour at 95 %); that needs about {needed:.1} h: fly more, or ask for a rate of 0 (thresholds from the largest statistics, no rate promised)"
@@ -517,13 +527,7 @@ impl Calibration {
         let blocks = self.maxima.len();
         let hours = blocks as f64 * BLOCK_S / 3600.0;
         if blocks < MIN_BLOCKS {
-            return Err(CalibrationError::TooFewHours {
-                hours,
-                target,
-                class: "every class",
-                high: f64::INFINITY,
-                needed: MIN_BLOCKS as f64 * BLOCK_S / 3600.0,
-            });
+            return Err(CalibrationError::TooFewBlocks { hours, target });
         }
         // each test that alone names a class, and how many share each class's rate
         let mut tests: Vec<(String, usize, Alarm)> = Vec::new();
