@@ -199,14 +199,8 @@ impl Flight {
                         pending.clear();
                     }
                 }
-                _ => {
-                    // a window interrupted is dropped, its frames' marks with it
-                    let start = flight.frames.len() - pending.len().saturating_sub(1);
-                    flight.frames[start..]
-                        .iter_mut()
-                        .for_each(|f| f.window = None);
-                    pending.clear();
-                }
+                // a window interrupted is dropped
+                _ => flight.drop_window(&mut pending),
             }
             last_sensors = sensors;
             flight.frames.push(FrameInputs {
@@ -217,11 +211,18 @@ impl Flight {
             });
         }
         // a window left unfilled is dropped
-        let start = flight.frames.len() - pending.len().saturating_sub(1);
-        flight.frames[start..]
+        flight.drop_window(&mut pending);
+        flight
+    }
+
+    /// Drops the window filling (`pending`: the frame before it, then its frames so far): its
+    /// frames, the last ones taken, lose their mark.
+    fn drop_window(&mut self, pending: &mut Vec<Sensors>) {
+        let start = self.frames.len() - pending.len().saturating_sub(1);
+        self.frames[start..]
             .iter_mut()
             .for_each(|f| f.window = None);
-        flight
+        pending.clear();
     }
 
     /// Airborne seconds its windows cover.

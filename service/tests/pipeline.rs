@@ -329,6 +329,7 @@ fn the_accelerometer_is_modelled_with_the_thrust_it_reads() {
         accel_z_steps(0),
         accel_z_steps(simulator::simulation::ACCEL_DELAY_FRAMES),
     );
+    eprintln!("largest accel_z step: {late:.3} m/s^2 read late, {now:.3} m/s^2 read now");
     assert!(
         late < 0.6 * now,
         "largest step {late} read late against {now}"
