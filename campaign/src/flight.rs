@@ -19,7 +19,8 @@ use simulator::simulation::{ACCEL_DELAY_FRAMES, SimSettings, Simulation};
 use wire::{Residual, Status};
 
 use crate::flights::{FAULT_S, FlightSpec};
-use crate::score::{DETECTION_WINDOW_S, FlightOutcome, Raised};
+use crate::score::{DETECTION_WINDOW_S, FlightOutcome};
+use crate::verdict::AlarmLog;
 
 /// The built-in simulator as a frame source: a mission flown until it lands or until `until_s`
 /// of simulated time.
@@ -227,20 +228,16 @@ pub fn fly(
     let mut outcome = FlightOutcome {
         spec: spec.clone(),
         fault_free_s: 0.0,
-        detector: Vec::new(),
-        gate: Vec::new(),
+        detector: AlarmLog::default(),
+        gate: AlarmLog::default(),
         flown_through: false,
     };
     let mut last_time = 0.0;
     fly_with(spec, vehicle, service, |answer| {
         let (t, processed) = (time_s(answer), answer.processed);
         last_time = t;
-        if let Some(class) = processed.decision.raised {
-            outcome.detector.push(Raised { time_s: t, class });
-        }
-        if let Some(class) = gate.update(processed.sample()).raised {
-            outcome.gate.push(Raised { time_s: t, class });
-        }
+        outcome.detector.add(t, processed.decision.alarms);
+        outcome.gate.add(t, gate.update(processed.sample()).alarms);
         if t < onset && processed.tested {
             outcome.fault_free_s += frame_s;
         }

@@ -9,20 +9,11 @@ use wire::Alarm;
 
 use observer::detection::settings::Promise;
 
-use crate::flights::{CASES, Case, FlightSpec, SeedRange, class_name};
+use crate::flights::{CASES, Case, FAULT_S, FlightSpec, SeedRange};
+use crate::verdict::AlarmLog;
 
 /// An alarm raised later than this after onset counts as a missed detection, s.
 pub const DETECTION_WINDOW_S: f64 = 5.0;
-
-/// An alarm raised in a flight.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Raised {
-    /// Flight time, s.
-    pub time_s: f64,
-    /// The class named.
-    #[serde(serialize_with = "class_name")]
-    pub class: Alarm,
-}
 
 /// What became of one flight.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,9 +23,9 @@ pub struct FlightOutcome {
     /// Seconds of flight without a fault during which the tests ran (airborne, warmed up).
     pub fault_free_s: f64,
     /// The detector's alarms.
-    pub detector: Vec<Raised>,
+    pub detector: AlarmLog,
     /// The autopilot-like gate's alarms.
-    pub gate: Vec<Raised>,
+    pub gate: AlarmLog,
     /// Whether the vehicle was still flying when the fault's detection window ended.
     pub flown_through: bool,
 }
@@ -67,6 +58,10 @@ pub struct CaseScore {
     pub named: BTreeMap<&'static str, usize>,
     /// Share of the detected flights whose first alarm named the right class.
     pub isolation_rate: f64,
+    /// Flights whose first alarm named the right class and stood until the fault ended.
+    pub stood: usize,
+    /// `stood / flights`.
+    pub stood_rate: f64,
 }
 
 /// False alarms in fault-free flight, of one class or all.
@@ -199,7 +194,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 /// `promise` predicted.
 pub fn score(
     outcomes: &[FlightOutcome],
-    alarms: impl Fn(&FlightOutcome) -> &[Raised],
+    alarms: impl Fn(&FlightOutcome) -> &AlarmLog,
     promise: Option<&Promise>,
 ) -> Scores {
     let hours: f64 = outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0;
@@ -225,6 +220,8 @@ pub fn score(
                 delay_s: None,
                 named,
                 isolation_rate: 0.0,
+                stood: 0,
+                stood_rate: 0.0,
             };
             (Vec::new(), score)
         })
@@ -235,26 +232,32 @@ pub fn score(
             .fault
             .as_ref()
             .map_or(f64::INFINITY, |(_, f)| f.start_s);
-        for a in alarms(o).iter().filter(|a| a.time_s < onset) {
+        for a in alarms(o).intervals().iter().filter(|a| a.raised_s < onset) {
             false_total += 1;
             *false_by_class.entry(a.class.name()).or_insert(0) += 1;
         }
-        let Some((case, _)) = o.spec.fault else {
+        let Some((case, fault)) = &o.spec.fault else {
             continue;
         };
+        let case = *case;
         if !o.flown_through {
             continue;
         }
         let (delays, s) = &mut cases[case];
         s.flights += 1;
         let first = alarms(o)
+            .intervals()
             .iter()
-            .find(|a| (onset..=onset + DETECTION_WINDOW_S).contains(&a.time_s));
+            .find(|a| (onset..=onset + DETECTION_WINDOW_S).contains(&a.raised_s));
         match first {
             Some(a) => {
                 s.detected += 1;
-                delays.push(a.time_s - onset);
+                delays.push(a.raised_s - onset);
                 *s.named.get_mut(a.class.name()).expect("every class") += 1;
+                let end = fault.end_s.unwrap_or(onset + FAULT_S);
+                if a.class == s.case.class && a.stood_until(end) {
+                    s.stood += 1;
+                }
             }
             None => *s.named.get_mut("missed").expect("listed") += 1,
         }
@@ -264,6 +267,7 @@ pub fn score(
         .map(|(mut delays, mut s)| {
             s.detection_rate = s.detected as f64 / s.flights.max(1) as f64;
             s.isolation_rate = s.named[s.case.class.name()] as f64 / s.detected.max(1) as f64;
+            s.stood_rate = s.stood as f64 / s.flights.max(1) as f64;
             delays.sort_by(f64::total_cmp);
             s.delay_s = (!delays.is_empty()).then(|| Delays {
                 median: quantile(&delays, 0.5),

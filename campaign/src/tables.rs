@@ -32,12 +32,12 @@ pub fn markdown(report: &Report, seed: u64, per_case: usize) -> String {
         report.not_flown_through
     ));
     line(String::new());
-    line("| fault | size | flights | detected within 5 s | delay median / p95 / max, s | named right | gate: detected | gate: delay median / p95 / max, s | gate: named right |".into());
-    line("| --- | --- | --- | --- | --- | --- | --- | --- | --- |".into());
+    line("| fault | size | flights | detected within 5 s | delay median / p95 / max, s | named right | stood while it acted | gate: detected | gate: delay median / p95 / max, s | gate: named right |".into());
+    line("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |".into());
     for (k, case) in CASES.iter().enumerate() {
         let (d, g) = (&report.detector.cases[k], &report.gate.cases[k]);
         line(format!(
-            "| {} | {} {} | {} | {:.1} % | {} | {:.1} % | {:.1} % | {} | {:.1} % |",
+            "| {} | {} {} | {} | {:.1} % | {} | {:.1} % | {:.1} % | {:.1} % | {} | {:.1} % |",
             case.kind.name(),
             case.size,
             case.unit,
@@ -45,6 +45,7 @@ pub fn markdown(report: &Report, seed: u64, per_case: usize) -> String {
             100.0 * d.detection_rate,
             delays(&report.detector, k),
             100.0 * d.isolation_rate,
+            100.0 * d.stood_rate,
             100.0 * g.detection_rate,
             delays(&report.gate, k),
             100.0 * g.isolation_rate,

@@ -57,6 +57,13 @@ impl AlarmLog {
     }
 }
 
+impl AlarmInterval {
+    /// Whether it stood until `end_s`.
+    pub fn stood_until(&self, end_s: f64) -> bool {
+        self.cleared_s.is_none_or(|c| c >= end_s)
+    }
+}
+
 /// The class a correct alarm names for a fault of `kind` (the campaign's table).
 pub fn expected_class(kind: FaultKind) -> Alarm {
     CASES

@@ -31,7 +31,12 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         .map(|(size, _)| CASES.iter().position(|c| c.size == *size).unwrap())
         .collect();
     let mut specs: Vec<FlightSpec> = (0..2).map(|i| FlightSpec::fault_free(70 + i)).collect();
-    for &case in &cases {
+    // a GPS glitch of 5 m, the least whose alarm must stand while it does
+    let glitch_5m = CASES
+        .iter()
+        .position(|c| c.kind == simulator::scenario::FaultKind::GpsGlitch && c.size == 5.0)
+        .unwrap();
+    for &case in cases.iter().chain([&glitch_5m]) {
         specs.extend((0..2).map(|i| FlightSpec::faulty(7_000 + 10 * case as u64 + i, case)));
     }
     let outcomes = fly_all(
@@ -43,7 +48,7 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
     .unwrap();
     for o in &outcomes[..2] {
         assert!(
-            o.detector.is_empty(),
+            o.detector.intervals().is_empty(),
             "fault-free seed {}: {:?}",
             o.spec.seed,
             o.detector
@@ -61,6 +66,18 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         assert!(
             delays.max <= goal,
             "{name}: {delays:?} over the goal {goal} s"
+        );
+    }
+    // a GPS glitch's alarm stands while the glitch does (the observer follows the jumped fixes
+    // within a second: without the hold, the alarm clears in between)
+    for case in [cases[0], glitch_5m] {
+        let s = &report.detector.cases[case];
+        assert_eq!(
+            (s.flights, s.stood),
+            (2, 2),
+            "{} m: {:?}",
+            s.case.size,
+            s.named
         );
     }
     // the gate names the motor's sensor, never the actuator

@@ -76,9 +76,10 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
     }
     let (report, log) = service.stop_with_log();
 
-    // the alarm stands in the residuals from the frame that decided it: at the glitch's onset,
-    // within a fix, and at its end (the observer follows a constant offset of the only
-    // horizontal position sensor, so the alarm clears in between)
+    // the alarm stands in the residuals from the frame that decided it, at the glitch's onset
+    // within a fix, and while the glitch stands (the observer follows the jumped fixes within a
+    // second, but they stay off the position their own velocity carries from the last fix
+    // trusted): it clears a release after the glitch ends
     let gps = Alarm::Gps.bit();
     assert!(
         answers.iter().all(|a| a.alarms == 0 || a.alarms == gps),
@@ -90,18 +91,13 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
     let at = |k: usize| answers[k].time_us as f64 * 1e-6;
     assert_eq!(
         changes.len(),
-        4,
+        2,
         "{:?}",
         changes.iter().map(|&k| at(k)).collect::<Vec<_>>()
     );
-    let [rise, fall, rise_again, fall_again] = [changes[0], changes[1], changes[2], changes[3]];
+    let [rise, fall] = [changes[0], changes[1]];
     assert_eq!(answers[rise].alarms, gps);
-    for (k, window) in [
-        (rise, 12.0..12.25),
-        (fall, 13.0..15.0),
-        (rise_again, 15.0..15.25),
-        (fall_again, 16.0..18.0),
-    ] {
+    for (k, window) in [(rise, 12.0..12.25), (fall, 16.0..17.0)] {
         assert!(
             window.contains(&at(k)),
             "{} at {} s",
@@ -143,7 +139,7 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
         assert!(log.contains(&line), "{line} not in {log}");
     }
     assert!(
-        report.contains("alarms: raised 2 (gps 2), cleared 2 (gps 2)"),
+        report.contains("alarms: raised 1 (gps 1), cleared 1 (gps 1)"),
         "{report}"
     );
 

@@ -20,10 +20,14 @@
 //! the class by the table of [`Alarm`]. The class holds until every test has been quiet for
 //! `release_s`: what follows the first frames (the estimate pulled by a faulty sensor, which then
 //! disagrees with the others) is the same fault's consequence. One fault at a time is assumed.
+//! A GPS alarm also holds while the fixes stay off the position their own velocity carries from
+//! the last fix trusted ([`GlitchHold`]): the observer follows a glitch, the carried position
+//! does not.
 
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
 use super::change::{Cusum, Jump, Variance, settled};
+use super::hold::GlitchHold;
 use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
 use super::signal::{Parity, ParityValues, Signal};
 use wire::Alarm;
@@ -498,6 +502,8 @@ pub struct Detector {
     /// Frames the tests still wait out after lost frames, and how many they wait.
     settling: u32,
     settle: u32,
+    /// The position a GPS alarm is held against while a glitch stands.
+    hold: GlitchHold,
 }
 
 impl Detector {
@@ -522,6 +528,19 @@ impl Detector {
             Vec::new()
         };
         let warmup = settings.frames(settings.warmup_s);
+        // the hold needs the GPS steps' sigmas on all three axes
+        let step_sigma = |axis: usize| {
+            monitors
+                .iter()
+                .find(|m| m.signal == Signal::GpsStep(axis))
+                .map(|m| m.calibration.sigma_departure)
+        };
+        let hold = GlitchHold::new(
+            (0..3)
+                .map(step_sigma)
+                .collect::<Option<Vec<f64>>>()
+                .map(|s| [s[0], s[1], s[2]]),
+        );
         Ok(Detector {
             monitors,
             parity: Parity::new(settings.gps_lag_s),
@@ -532,6 +551,7 @@ impl Detector {
             release: settings.frames(settings.release_s),
             settling: 0,
             settle: settings.frames(GAP_SETTLE_S),
+            hold,
         })
     }
 
@@ -580,6 +600,7 @@ impl Detector {
             self.settling = self.settle;
             self.monitors.iter_mut().for_each(Monitor::resume);
             self.parity.reset();
+            self.hold.reset();
         }
         if self.settling > 0 {
             self.settling -= 1;
@@ -616,13 +637,16 @@ impl Detector {
                 signature.add(m.signal, m.update(v, measured, adapt));
             }
         }
+        self.hold.take(parity.fix, parity.gps_step);
+        // a GPS alarm stands while the fixes stay off the position their velocity carries
+        let held = |class: Alarm| class == Alarm::Gps && self.hold.holds(time_us);
         self.phase = match self.phase {
             Phase::Quiet if signature.any() => self.decided(1, signature, signature),
             Phase::Deciding {
                 frames,
                 signature: gathered,
             } => self.decided(frames + 1, gathered.or(signature), signature),
-            Phase::Alarm { class, quiet } if !signature.any() => {
+            Phase::Alarm { class, quiet } if !signature.any() && !held(class) => {
                 if quiet + 1 >= self.release {
                     Phase::Quiet
                 } else {
@@ -635,6 +659,9 @@ impl Detector {
             Phase::Alarm { class, .. } => Phase::Alarm { class, quiet: 0 },
             other => other,
         };
+        if self.phase == Phase::Quiet {
+            self.hold.trust(parity.fix, time_us);
+        }
         self.decision(standing)
     }
 
@@ -666,6 +693,7 @@ impl Detector {
     fn restart(&mut self) {
         self.monitors.iter_mut().for_each(Monitor::reset);
         self.parity.reset();
+        self.hold.reset();
         self.settling = 0;
         self.phase = Phase::WarmingUp(self.warmup);
     }

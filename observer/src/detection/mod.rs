@@ -1,7 +1,8 @@
 //! Fault detection and isolation on the sensor residuals: the signals tested ([`signal`]),
 //! the change-detection tests each fault's shape calls for ([`change`]), the detector that
 //! normalises, tests and names the sensor at fault ([`detector`]), the autopilot-like gate it is
-//! measured against ([`gate`]), and what is learnt from fault-free flight ([`calibration`],
+//! measured against ([`gate`]), the hold of a GPS alarm while a glitch stands ([`hold`]), and
+//! what is learnt from fault-free flight ([`calibration`],
 //! [`settings`], and the tails of the tests' statistics that set their thresholds: [`tail`]).
 //!
 //! An alarm names a fault class, a [`wire::Alarm`]: one bit of the residual's `alarms` each.
@@ -22,6 +23,7 @@ pub mod calibration;
 pub mod change;
 pub mod detector;
 pub mod gate;
+pub mod hold;
 pub mod settings;
 pub mod signal;
 pub mod tail;

@@ -95,7 +95,9 @@ struct Fix {
 /// The structured residuals of one frame (NaN where the frame does not give them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ParityValues {
-    /// The GPS step per axis, at a new fix.
+    /// Whether the frame brought a new GPS fix.
+    pub fix: bool,
+    /// The GPS step per axis, at a new fix (NaN at the first fix, or one after a gap).
     pub gps_step: [f64; 3],
     /// The height disagreement, at a new fix.
     pub baro_gps: f64,
@@ -162,6 +164,7 @@ impl Parity {
     pub fn update(&mut self, time_us: u64, y: &[f64; N_OUTPUTS]) -> ParityValues {
         let baro = y[Output::BaroAlt.index()];
         let mut values = ParityValues {
+            fix: false,
             gps_step: [f64::NAN; 3],
             baro_gps: f64::NAN,
             baro_gps_unlagged: (f64::NAN, f64::NAN),
@@ -180,6 +183,7 @@ impl Parity {
             self.baro_count += 1;
             return values;
         }
+        values.fix = true;
         if let Some(last) = self.last {
             let seen = time_us.saturating_sub(last.time_us) as f64 * 1e-6;
             let dt = self.fix_interval(seen);

@@ -1,0 +1,178 @@
+//! Holding a GPS alarm while a glitch stands. The observer follows a GPS that has jumped (it is
+//! the only horizontal position sensor), so its residuals are back within their noise a second
+//! after the jump, and the alarm would clear while the glitch still stands. The hold compares
+//! each fix with a position that does not take the jumped fixes: the last fix trusted before the
+//! alarm, carried forward by the fixes' own velocity (the sum of the GPS steps of
+//! [`super::signal`] since then). This is how EKF3 rides out a glitch: it rejects the position
+//! and keeps fusing the velocity, which a receiver measures from the carriers' Doppler shift, not
+//! from its positions, and which SITL's glitch leaves alone.
+//!
+//! The sum's error is the noise of two fixes (the trusted one and the last), a GPS step's sigma,
+//! plus the velocity's noise integrated, a random walk of centimetres per minute in the
+//! simulator. A real receiver's position wanders against its velocity by about a metre over
+//! minutes, so the hold lasts at most [`MAX_HOLD_S`].
+
+/// How far, in GPS steps' sigmas (the norm over the three axes), a fix must stay from the
+/// carried position for the alarm to stand.
+pub const HOLD_SIGMAS: f64 = 4.0;
+
+/// Longest a GPS alarm is held against the carried position, s.
+pub const MAX_HOLD_S: f64 = 60.0;
+
+/// The position carried from the last trusted fix by the fixes' velocity, as an offset of the
+/// fixes from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GlitchHold {
+    /// 1 / the GPS step's sigma per axis (none: the hold is off, the steps are not tested).
+    inverse_sigma: Option<[f64; 3]>,
+    /// The last fixes' summed steps since the last trusted fix, m.
+    offset: [f64; 3],
+    /// Whether every fix since the trusted one gave its step (none was missed).
+    unbroken: bool,
+    /// The time of the last trusted fix, us.
+    trusted_us: u64,
+}
+
+impl GlitchHold {
+    /// A hold for GPS steps of sigmas `sigma` per axis (none: no hold).
+    pub fn new(sigma: Option<[f64; 3]>) -> GlitchHold {
+        GlitchHold {
+            inverse_sigma: sigma.map(|s| s.map(f64::recip)),
+            offset: [0.0; 3],
+            unbroken: false,
+            trusted_us: 0,
+        }
+    }
+
+    /// Takes a frame's GPS steps (`fix`: whether the frame brought a new fix; NaN steps at a
+    /// fix: the step could not be taken, the carried position is lost).
+    pub fn take(&mut self, fix: bool, step: [f64; 3]) {
+        if !fix {
+            return;
+        }
+        if step.iter().all(|s| s.is_finite()) {
+            (0..3).for_each(|i| self.offset[i] += step[i]);
+        } else {
+            self.unbroken = false;
+        }
+    }
+
+    /// Trusts the frame's fix (no alarm stands after it): the carried position starts from it.
+    pub fn trust(&mut self, fix: bool, time_us: u64) {
+        if fix {
+            self.offset = [0.0; 3];
+            self.unbroken = true;
+            self.trusted_us = time_us;
+        }
+    }
+
+    /// Forgets the carried position (the tests start again, or frames were lost).
+    pub fn reset(&mut self) {
+        self.offset = [0.0; 3];
+        self.unbroken = false;
+    }
+
+    /// Whether the fixes at `time_us` stand off the carried position: a glitch still stands.
+    pub fn holds(&self, time_us: u64) -> bool {
+        let Some(inverse) = self.inverse_sigma else {
+            return false;
+        };
+        let fresh = time_us.saturating_sub(self.trusted_us) as f64 * 1e-6 <= MAX_HOLD_S;
+        let z2: f64 = (0..3).map(|i| (self.offset[i] * inverse[i]).powi(2)).sum();
+        self.unbroken && fresh && z2 > HOLD_SIGMAS * HOLD_SIGMAS
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detection::signal::Parity;
+    use crate::output::N_OUTPUTS;
+
+    /// Fixes at 5 Hz of a vehicle circling at 6 m/s (noise +-0.3 m and +-0.05 m/s, as the
+    /// simulator's GPS), glitched by `glitch` m north from `from` s to `to` s, from the seed.
+    fn fixes(seconds: f64, glitch: f64, (from, to): (f64, f64)) -> Vec<(u64, [f64; N_OUTPUTS])> {
+        let mut state = 0x2545_f491_4f6c_dd1d_u64;
+        let mut uniform = move |half: f64| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            half * (2.0 * (state >> 11) as f64 / (1u64 << 53) as f64 - 1.0)
+        };
+        let (radius, omega) = (30.0, 0.2);
+        (0..(seconds * 5.0) as u64)
+            .map(|k| {
+                let t = k as f64 * 0.2;
+                let (s, c) = (omega * t).sin_cos();
+                let mut y = [f64::NAN; N_OUTPUTS];
+                let offset = if (from..to).contains(&t) { glitch } else { 0.0 };
+                y[0] = radius * c + offset + uniform(0.3);
+                y[1] = radius * s + uniform(0.3);
+                y[2] = -10.0 + uniform(0.3);
+                y[3] = -radius * omega * s + uniform(0.05);
+                y[4] = radius * omega * c + uniform(0.05);
+                y[5] = uniform(0.05);
+                (k * 200_000, y)
+            })
+            .collect()
+    }
+
+    /// The times a hold for the simulator's GPS steps (sigma 0.245 m) held, trusting every fix
+    /// before `alarm_s`.
+    fn held(fixes: &[(u64, [f64; N_OUTPUTS])], alarm_s: f64) -> Vec<f64> {
+        let (mut parity, mut hold) = (Parity::default(), GlitchHold::new(Some([0.245; 3])));
+        let mut held = Vec::new();
+        for &(time_us, ref y) in fixes {
+            let values = parity.update(time_us, y);
+            hold.take(values.fix, values.gps_step);
+            let t = time_us as f64 * 1e-6;
+            if t < alarm_s {
+                hold.trust(values.fix, time_us);
+            } else if hold.holds(time_us) {
+                held.push(t);
+            }
+        }
+        held
+    }
+
+    #[test]
+    fn a_glitch_is_held_while_it_stands_and_no_longer() {
+        let track = fixes(120.0, 5.0, (30.0, 40.0));
+        let times = held(&track, 30.0);
+        // every fix of the glitch holds, none after it
+        assert_eq!(times.len(), 50, "{times:?}");
+        assert!(times.iter().all(|t| (30.0..40.0).contains(t)), "{times:?}");
+        // a glitch of the fixes' noise's size is not held
+        assert!(held(&fixes(60.0, 0.3, (30.0, 40.0)), 30.0).is_empty());
+    }
+
+    #[test]
+    fn the_carried_position_stays_within_the_noise_for_its_longest_hold() {
+        // no glitch, nothing trusted after 10 s: the carried position must not drift to a hold
+        // for MAX_HOLD_S
+        let track = fixes(10.0 + MAX_HOLD_S, 0.0, (0.0, 0.0));
+        assert!(held(&track, 10.0).is_empty());
+        // and a glitch that outlasts it is held for MAX_HOLD_S
+        let track = fixes(100.0, 20.0, (10.0, 100.0));
+        let times = held(&track, 10.0);
+        let last = times.last().copied().unwrap_or(0.0);
+        assert!((last - (10.0 + MAX_HOLD_S)).abs() < 0.3, "{last}");
+    }
+
+    #[test]
+    fn a_missed_fix_ends_the_hold() {
+        let mut track = fixes(60.0, 5.0, (30.0, 50.0));
+        // 2 s without a fix at 35 s: the step across is not taken
+        track.retain(|&(t, _)| !(35_000_000..37_000_000).contains(&t));
+        let times = held(&track, 30.0);
+        assert!(
+            !times.is_empty() && times.iter().all(|&t| t < 35.0),
+            "{times:?}"
+        );
+        // a hold without the steps' sigmas holds nothing
+        let mut off = GlitchHold::new(None);
+        off.trust(true, 0);
+        off.take(true, [50.0, 0.0, 0.0]);
+        assert!(!off.holds(200_000));
+    }
+}
