@@ -231,12 +231,14 @@ pub fn fly(
         detector: AlarmLog::default(),
         gate: AlarmLog::default(),
         flown_through: false,
+        misfit: None,
     };
     let mut last_time = 0.0;
     fly_with(spec, vehicle, service, |answer| {
         let (t, processed) = (time_s(answer), answer.processed);
         last_time = t;
         outcome.detector.add(t, processed.decision.alarms);
+        outcome.misfit = outcome.misfit.or(processed.misfit);
         outcome.gate.add(t, gate.update(processed.sample()).alarms);
         if t < onset && processed.tested {
             outcome.fault_free_s += frame_s;

@@ -8,6 +8,7 @@ use serde::Serialize;
 use wire::Alarm;
 
 use observer::detection::settings::Promise;
+use observer::model_fit::Misfit;
 
 use crate::flights::{CASES, Case, FAULT_S, FlightSpec, SeedRange};
 use crate::verdict::AlarmLog;
@@ -28,6 +29,8 @@ pub struct FlightOutcome {
     pub gate: AlarmLog,
     /// Whether the vehicle was still flying when the fault's detection window ended.
     pub flown_through: bool,
+    /// What the model-fit check said the model gets wrong, if it did.
+    pub misfit: Option<Misfit>,
 }
 
 /// Delays of the detected flights, s.
@@ -128,6 +131,8 @@ pub struct Report {
     pub fault_free_hours: f64,
     /// Faulty flights that landed before their detection window ended (not scored).
     pub not_flown_through: usize,
+    /// Flights in which the model-fit check said the model does not fit the vehicle.
+    pub misfits: usize,
     /// The detector.
     pub detector: Scores,
     /// The autopilot-like gate (5 sigma, 1 s).
@@ -302,6 +307,7 @@ pub fn report(outcomes: &[FlightOutcome], range: SeedRange, promise: Option<&Pro
             .iter()
             .filter(|o| o.spec.fault.is_some() && !o.flown_through)
             .count(),
+        misfits: outcomes.iter().filter(|o| o.misfit.is_some()).count(),
         detector: score(outcomes, |o| &o.detector, promise),
         gate: score(outcomes, |o| &o.gate, None),
     }

@@ -22,14 +22,15 @@ pub fn markdown(report: &Report, seed: u64, per_case: usize) -> String {
         out.push('\n');
     };
     line(format!(
-        "{} flights (seed {}, {}): {} fault-free, {} per fault and size; {:.1} h of fault-free flight tested; {} faulty flight(s) landed before their window ended",
+        "{} flights (seed {}, {}): {} fault-free, {} per fault and size; {:.1} h of fault-free flight tested; {} faulty flight(s) landed before their window ended; the model said not to fit in {}",
         report.flights,
         seed,
         report.range.describe(),
         report.fault_free_flights,
         per_case,
         report.fault_free_hours,
-        report.not_flown_through
+        report.not_flown_through,
+        report.misfits
     ));
     line(String::new());
     line("| fault | size | flights | detected within 5 s | delay median / p95 / max, s | named right | stood while it acted | gate: detected | gate: delay median / p95 / max, s | gate: named right |".into());

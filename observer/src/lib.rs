@@ -14,6 +14,7 @@
 //! - [`detection`]: fault detection and isolation on the residuals: the signals tested, the
 //!   change tests, the detector that names the sensor at fault, the autopilot-like gate, and
 //!   calibration from fault-free flight;
+//! - [`model_fit`]: whether the model fits the vehicle flown, judged from fault-free flight;
 //! - [`config`]: the vehicle and observer configuration, loadable from TOML.
 //!
 //! The fault classes an alarm names are the wire's (`wire::Alarm`), so that the detector, the
@@ -27,6 +28,7 @@ pub mod expm;
 pub mod luenberger;
 pub mod mixer;
 pub mod model;
+pub mod model_fit;
 pub mod observability;
 pub mod output;
 pub mod params;

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use observer::detection::calibration::{Calibration, CalibrationError};
 use observer::detection::settings::DetectionSettings;
+use observer::model_fit::Misfit;
 
 use crate::pipeline::Processed;
 use crate::settings::Settings;
@@ -21,12 +22,24 @@ pub enum CalibrateError<E> {
     /// The flights cannot be learnt from.
     #[error(transparent)]
     Calibration(#[from] CalibrationError),
+    /// The model does not fit the vehicle flown: its residuals would teach thresholds for a
+    /// model error, not for the sensors' noise.
+    #[error(
+        "flight {flight}: the model does not fit the vehicle flown: {misfit}. Learn its [vehicle] from these flights with `sitl-observer identify`, fly them again with it, and calibrate on those"
+    )]
+    Misfit {
+        /// The flight, by number.
+        flight: usize,
+        /// What the model gets wrong.
+        misfit: Misfit,
+    },
 }
 
 /// Learns the `[detection]` table of `settings` (its shapes kept) from `flights` flights at
 /// `rate_hz`, on `threads` threads (0: every core). `fly(i, settings, each)` runs flight `i`
 /// through a pipeline of `settings` (its detection off) and calls `each` with every frame's
-/// outcome; a failed flight fails the calibration (the first by number).
+/// outcome; a failed flight fails the calibration (the first by number), and so does one whose
+/// model the pipeline's check finds not to fit the vehicle.
 pub fn calibrate<E: Send>(
     settings: &Settings,
     rate_hz: f64,
@@ -49,11 +62,13 @@ pub fn calibrate<E: Send>(
         }
         let next = AtomicUsize::new(0);
         let failed: Mutex<Option<(usize, E)>> = Mutex::new(None);
+        let misfit: Mutex<Option<(usize, Misfit)>> = Mutex::new(None);
         let workers: Vec<Calibration> = std::thread::scope(|scope| {
             let handles: Vec<_> = (0..threads)
                 .map(|_| {
                     let mut worker = calibration.worker();
-                    let (next, failed, quiet, fly) = (&next, &failed, &quiet, &fly);
+                    let (next, failed, misfit, quiet, fly) =
+                        (&next, &failed, &misfit, &quiet, &fly);
                     scope.spawn(move || {
                         loop {
                             let i = next.fetch_add(1, Ordering::Relaxed);
@@ -61,13 +76,17 @@ pub fn calibrate<E: Send>(
                                 break;
                             }
                             worker.begin_flight(i);
-                            let flown = fly(i, quiet, &mut |p: &Processed| worker.add(p.sample()));
+                            let mut said = None;
+                            let flown = fly(i, quiet, &mut |p: &Processed| {
+                                said = said.or(p.misfit);
+                                worker.add(p.sample());
+                            });
                             worker.end_flight();
+                            if let Some(m) = said {
+                                first_by_number(misfit, i, m);
+                            }
                             if let Err(e) = flown {
-                                let mut first = failed.lock().expect("no thread panics holding it");
-                                if first.as_ref().is_none_or(|(j, _)| i < *j) {
-                                    *first = Some((i, e));
-                                }
+                                first_by_number(failed, i, e);
                             }
                         }
                         worker
@@ -82,7 +101,18 @@ pub fn calibrate<E: Send>(
         if let Some((_, e)) = failed.into_inner().expect("no thread panics holding it") {
             return Err(CalibrateError::Flight(e));
         }
+        if let Some((flight, misfit)) = misfit.into_inner().expect("no thread panics holding it") {
+            return Err(CalibrateError::Misfit { flight, misfit });
+        }
         workers.into_iter().for_each(|w| calibration.merge(w));
     }
     Ok(calibration.finish()?)
+}
+
+/// Keeps in `first` the outcome of the lowest-numbered flight, `flight`'s if it is lower.
+fn first_by_number<T>(first: &Mutex<Option<(usize, T)>>, flight: usize, outcome: T) {
+    let mut first = first.lock().expect("no thread panics holding it");
+    if first.as_ref().is_none_or(|(j, _)| flight < *j) {
+        *first = Some((flight, outcome));
+    }
 }

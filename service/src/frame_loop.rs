@@ -171,6 +171,14 @@ impl FrameLoop {
         if processed.residual.reason() == Some(RejectReason::SensorMissing) {
             self.warn_of_true_state_only(answer.frame);
         }
+        if let Some(misfit) = processed.misfit {
+            tracing::warn!(
+                "the model does not fit the vehicle flown: {misfit}. From now on an `unexplained` \
+                 alarm stands, instead of alarms that would name sensors that are fine. Record a \
+                 fault-free flight (`serve --record DIR`), learn its [vehicle] with `sitl-observer \
+                 identify --recording DIR --out vehicle.toml`, and serve with it (`--config`)"
+            );
+        }
     }
 
     /// Says once, when frames that carry the true state alone are refused for their missing

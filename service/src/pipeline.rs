@@ -8,7 +8,8 @@ use observer::detection::detector::{Decision, Detector, Sample};
 use observer::detection::settings::DetectionError;
 use observer::luenberger::StepError;
 use observer::mixer::{Mixer, RotorLag};
-use observer::model::StateVector;
+use observer::model::{InputVector, StateVector};
+use observer::model_fit::{FitFrame, Misfit, ModelFit};
 use observer::output::{N_OUTPUTS, Output, OutputVector};
 use observer::schedule::{Relinearisation, YawScheduled};
 use wire::{Alarm, AlarmEvent, Frame, RejectReason, Residual, Status};
@@ -36,6 +37,9 @@ pub struct Processed {
     pub restarted: bool,
     /// Whether the observer stepped across lost frames to this one.
     pub resumed: bool,
+    /// What the model gets wrong, at the frame the check found it (once per run): the detector
+    /// names no sensor from then on, an `unexplained` alarm stands.
+    pub misfit: Option<Misfit>,
 }
 
 impl Processed {
@@ -92,6 +96,7 @@ pub struct Pipeline {
     validator: Validator,
     observer: YawScheduled,
     detector: Detector,
+    fit: ModelFit,
     /// Height above home above which it is taken to be airborne, m.
     airborne_height: f64,
     /// Whether the last frame taken had the vehicle airborne.
@@ -117,6 +122,7 @@ impl Pipeline {
             validator: Validator::new(&config.vehicle, &settings.frames, measured),
             observer,
             detector,
+            fit: ModelFit::new(&config.vehicle),
             airborne_height: settings.detection.airborne_height,
             airborne: false,
             mask,
@@ -157,15 +163,15 @@ impl Pipeline {
                 interval_us,
             } => (Status::Ok, gap(missed), interval_us),
         };
-        let (status, reason) = if status == Status::Rejected {
-            (status, reason)
+        let (status, reason, u) = if status == Status::Rejected {
+            (status, reason, None)
         } else {
             match self.step(frame, &y, interval_us, &mut residual) {
-                Ok(()) => {
+                Ok(u) => {
                     self.validator.taken(frame);
-                    (status, reason)
+                    (status, reason, Some(u))
                 }
-                Err(refused) => (Status::Rejected, refused),
+                Err(refused) => (Status::Rejected, refused, None),
             }
         };
         if status == Status::Rejected {
@@ -196,6 +202,15 @@ impl Pipeline {
             r: &residual.r,
         });
         residual.alarms = decision.alarms;
+        let misfit = match u {
+            Some(u) if tested && !restarted && !resumed && self.detector.quiet() => {
+                self.judge_fit(&residual, &u, interval_us)
+            }
+            _ => {
+                self.fit.skip();
+                None
+            }
+        };
         Processed {
             residual,
             lost: continuity.lost,
@@ -205,7 +220,31 @@ impl Pipeline {
             tested,
             restarted,
             resumed,
+            misfit,
         }
+    }
+
+    /// Takes a fault-free airborne frame into the model-fit check; the misfit when it is found
+    /// (the detector then stands an `unexplained` alarm instead of naming sensors).
+    fn judge_fit(
+        &mut self,
+        residual: &Residual,
+        u: &InputVector,
+        interval_us: u64,
+    ) -> Option<Misfit> {
+        let (y, r) = (&residual.y, &residual.r);
+        let z = Output::AccelZ.index();
+        let gyro = Output::GyroX.index();
+        let misfit = self.fit.take(FitFrame {
+            dt: interval_us as f64 * 1e-6,
+            u,
+            gyro: [y[gyro], y[gyro + 1], y[gyro + 2]],
+            accel_z: (y[z], y[z] + r[z]),
+        });
+        if misfit.is_some() {
+            self.detector.model_misfit();
+        }
+        misfit
     }
 
     /// Whether the last frame asked for a re-linearisation.
@@ -226,7 +265,7 @@ impl Pipeline {
         y: &OutputVector,
         interval_us: u64,
         residual: &mut Residual,
-    ) -> Result<(), RejectReason> {
+    ) -> Result<InputVector, RejectReason> {
         // the validator has checked the motors, so only a wholly unexpected input fails here
         let commanded = self
             .mixer
@@ -256,7 +295,7 @@ impl Pipeline {
         self.last_state = estimate.state;
         residual.xhat = estimate.state.into();
         residual.r = estimate.residual.into();
-        Ok(())
+        Ok(u)
     }
 }
 
@@ -331,6 +370,7 @@ mod tests {
             tested: true,
             restarted: false,
             resumed: false,
+            misfit: None,
         };
         let moved = processed(Decision::between(Some(Alarm::Gps), Some(Alarm::Baro)));
         let e: Vec<AlarmEvent> = moved.events().collect();

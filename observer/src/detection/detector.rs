@@ -504,6 +504,8 @@ pub struct Detector {
     settle: u32,
     /// The position a GPS alarm is held against while a glitch stands.
     hold: GlitchHold,
+    /// Whether the model was found not to fit the vehicle: an `unexplained` alarm stands.
+    misfit: bool,
 }
 
 impl Detector {
@@ -552,6 +554,7 @@ impl Detector {
             settling: 0,
             settle: settings.frames(GAP_SETTLE_S),
             hold,
+            misfit: false,
         })
     }
 
@@ -568,6 +571,12 @@ impl Detector {
     /// The structured residuals of the last frame the tests took.
     pub fn parity(&self) -> Option<ParityValues> {
         self.parity_values
+    }
+
+    /// Whether the tests run with no alarm standing nor being decided (nor warming up); a
+    /// detector that tests nothing is always quiet.
+    pub fn quiet(&self) -> bool {
+        self.monitors.is_empty() || self.phase == Phase::Quiet
     }
 
     /// The alarm standing, if any.
@@ -589,6 +598,14 @@ impl Detector {
             r,
         } = sample;
         let standing = self.alarm();
+        if self.misfit {
+            // the model does not fit the vehicle: what the residuals show names no sensor
+            self.phase = Phase::Alarm {
+                class: Alarm::Unexplained,
+                quiet: 0,
+            };
+            return self.decision(standing);
+        }
         if restarted {
             self.restart();
         }
@@ -688,6 +705,13 @@ impl Detector {
         } else {
             Phase::Quiet
         }
+    }
+
+    /// Stands an `unexplained` alarm from the next frame on, for as long as the detector lives,
+    /// and tests nothing more: the model does not fit the vehicle ([`crate::model_fit`]), so no
+    /// alarm would name the right sensor.
+    pub fn model_misfit(&mut self) {
+        self.misfit = true;
     }
 
     fn restart(&mut self) {
