@@ -37,6 +37,9 @@ fn main() {
     divan::main();
 }
 
+/// The motors' PWM the frames move about, us.
+const PWM: [u16; 4] = [1540, 1545, 1538, 1542];
+
 /// A frame near hover at 1200 Hz, the true state and the sensors on the observer's model;
 /// `next` advances it by one frame.
 struct Frames(Frame);
@@ -46,14 +49,20 @@ impl Frames {
         let x = StateVector::from([
             1.0, -2.0, -100.0, 0.1, 0.05, -0.02, 0.01, -0.02, 0.005, 0.02, -0.01, 0.1,
         ]);
-        let pwm = [1540, 1545, 1538, 1542];
-        Frames(model_frame(&Params::default(), &x, pwm, 1, 1_000_000))
+        Frames(model_frame(&Params::default(), &x, PWM, 1, 1_000_000))
     }
 
+    /// The next frame: the four motors' PWM moved together (a sawtooth of 20 us over 20 frames),
+    /// so that the thrust changes and the torque does not, as the static sensors say (a torque
+    /// they did not answer would be a model that does not fit, and the detector would stop
+    /// testing once the model-fit check said so).
     fn next(&mut self) -> &Frame {
         self.0.frame_count += 1;
         self.0.time_us += 833;
-        self.0.pwm[0] = 1530 + (self.0.frame_count % 20) as u16;
+        let step = (self.0.frame_count % 20) as u16;
+        for (pwm, base) in self.0.pwm.iter_mut().zip(PWM) {
+            *pwm = base - 10 + step;
+        }
         &self.0
     }
 }
@@ -85,11 +94,15 @@ fn pipeline(frames: &mut Frames, measured: &str) -> Pipeline {
 fn frame_pipeline(bencher: Bencher, measured: &str) {
     let mut frames = Frames::new();
     let mut p = pipeline(&mut frames, measured);
+    let mut misfit = None;
     bencher.bench_local(|| {
         let out = p.process(black_box(frames.next()));
         debug_assert_eq!(out.residual.status(), Some(wire::Status::Ok));
+        misfit = misfit.or(out.misfit);
         black_box(out)
     });
+    // the detector tested every frame: the model-fit check never stopped it
+    assert_eq!(misfit, None, "the frames do not fit the model");
 }
 
 /// A source that gives nothing: the benchmark hands the loop each frame itself.

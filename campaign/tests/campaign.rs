@@ -69,7 +69,8 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         );
     }
     // a GPS glitch's alarm stands while the glitch does (the observer follows the jumped fixes
-    // within a second: without the hold, the alarm clears in between)
+    // within a second; the hold keeps the alarm, which in a hover would clear in between:
+    // tests/tests/detection.rs)
     for case in [cases[0], glitch_5m] {
         let s = &report.detector.cases[case];
         assert_eq!(

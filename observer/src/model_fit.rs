@@ -14,7 +14,7 @@
 //!   model's (twice it) shows in the slope too: the first-order lag term cannot take it.
 //!
 //! From [`FIRST_S`] of blocks, and every [`EVERY_S`] after, each ratio is judged (a torque's
-//! only when the flight moved that axis: [`EXCITATION`]): off by more than [`RATIO_LIMIT`] and
+//! only when the flight moved that axis: [`EXCITATION`], [`MIN_SPREAD`]): off by more than [`RATIO_LIMIT`] and
 //! by more than [`SIGMAS`] standard errors, the model does not fit, once. On the lab drone observed with its own model the ratios are within 2 % of 1 from the
 //! first judgement; a mass 10 % off, which the observer rides out without an alarm, is not said,
 //! 20 % off is (a thrust ratio of 1.17).
@@ -37,6 +37,9 @@ pub const RATIO_LIMIT: f64 = 0.12;
 /// How much the model's angular acceleration about an axis must spread over the blocks, in
 /// the standard deviations of what it leaves unexplained, for that axis to be judged.
 pub const EXCITATION: f64 = 0.5;
+/// And at the least, rad/s^2 (a flight's manoeuvres spread it by tenths; a constant torque
+/// leaves the fit singular, its unexplained part nothing).
+pub const MIN_SPREAD: f64 = 0.02;
 
 /// What the model gets wrong.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -285,7 +288,7 @@ impl ModelFit {
             // acceleration must stand out of what it leaves unexplained
             let (n, [squares, _, sum]) = (normal.n, normal.xx[0]);
             let spread = (squares / n - (sum / n).powi(2)).max(0.0).sqrt();
-            if spread >= EXCITATION * noise {
+            if spread >= MIN_SPREAD && spread >= EXCITATION * noise {
                 weigh(ratio, sigma, Misfit::Torque { axis, ratio });
             }
         }
@@ -345,6 +348,19 @@ mod tests {
             judged(1.3, 0.8, 60.0),
             Some((_, Misfit::Torque { .. }))
         ));
+        // a torque that hardly changes (a yaw torque a millionth of a newton metre about its
+        // mean, the rates still) tells no ratio, though the rates answer none of it
+        let mut fit = ModelFit::new(&Params::default());
+        let still = (0..(60.0 * 1200.0) as usize).find_map(|k| {
+            let u = InputVector::new(12.0, 0.01, 0.0, 1e-6 * (k % 20) as f64);
+            fit.take(FitFrame {
+                dt: 1.0 / 1200.0,
+                u: &u,
+                gyro: [0.01, -0.02, 0.005],
+                accel_z: (-u[0] / 1.22, -u[0] / 1.22),
+            })
+        });
+        assert_eq!(still, None);
     }
 
     #[test]
