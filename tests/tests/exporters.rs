@@ -271,7 +271,10 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     std::thread::sleep(Duration::from_millis(500));
     let report = dashboard.stop();
     assert!(
-        report.contains(&format!("PlotJuggler datagrams: {frames} sent, 0 refused")),
+        report.contains(&format!(
+            "PlotJuggler datagrams: {} sent, 0 refused",
+            3 * frames
+        )),
         "{report}"
     );
 
@@ -345,18 +348,25 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     );
     assert_eq!(messages["/sitl/0/alarms"].len(), 2);
 
-    // PlotJuggler: one JSON object per datagram, under 2 KB, a numeric timestamp, the values
+    // PlotJuggler: three JSON objects per frame (status and estimate, measurement, residual),
+    // one per datagram, each within one Ethernet frame (1 472 bytes of payload), each with a
+    // numeric timestamp; the values
     let datagrams: Vec<Vec<u8>> = datagrams.try_iter().collect();
-    assert_eq!(datagrams.len(), frames as usize);
+    assert_eq!(datagrams.len(), 3 * frames as usize);
+    let mut residuals = 0u32;
     for d in &datagrams {
-        assert!(d.len() < 2048, "{} bytes", d.len());
+        assert!(d.len() <= 1472, "{} bytes", d.len());
         let m: Value = serde_json::from_slice(d).expect("one JSON object");
         let frame = m["frame"].as_u64().unwrap() as u32;
         assert_eq!(
             m["timestamp"].as_f64(),
             Some((u64::from(frame) * 1_000_000 / 1200) as f64 * 1e-6)
         );
-        assert_eq!(m["r"]["gps_n"].as_f64(), Some(gps_n(frame)));
+        if let Some(r) = m.get("r") {
+            assert_eq!(r["gps_n"].as_f64(), Some(gps_n(frame)));
+            residuals += 1;
+        }
     }
+    assert_eq!(residuals, frames);
     drop(listener);
 }
