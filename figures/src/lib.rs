@@ -104,7 +104,7 @@ pub fn figures(
                 })
                 .collect();
             (!traces.is_empty()).then(|| Figure {
-                title: format!("{} of {}", q.name(), recording.name),
+                title: format!("{}: {}, {}", q.name(), recording.name, what_acted(faults)),
                 name: q.name().to_owned(),
                 time_s: recording.time_s.clone(),
                 traces,
@@ -113,6 +113,18 @@ pub fn figures(
             })
         })
         .collect()
+}
+
+/// The faults of a run as a title says them: `gps-glitch 60.0-90.0 s`, or `no fault`.
+fn what_acted(faults: &[Interval]) -> String {
+    if faults.is_empty() {
+        return "no fault".to_owned();
+    }
+    let each: Vec<String> = faults
+        .iter()
+        .map(|f| format!("{} {:.1}-{:.1} s", f.label, f.start, f.end))
+        .collect();
+    each.join(", ")
 }
 
 /// Writes the figures of the run in `run` into `out` (created if need be), each channel's alarm
@@ -134,4 +146,28 @@ pub fn write_run(
         .iter()
         .map(|f| render(f, out, format))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_title_says_the_faults_that_acted() {
+        assert_eq!(what_acted(&[]), "no fault");
+        let glitch = Interval {
+            label: "gps-glitch".into(),
+            start: 60.0,
+            end: 90.0,
+        };
+        let drift = Interval {
+            label: "baro-drift".into(),
+            start: 10.0,
+            end: 140.25,
+        };
+        assert_eq!(
+            what_acted(&[glitch, drift]),
+            "gps-glitch 60.0-90.0 s, baro-drift 10.0-140.2 s"
+        );
+    }
 }

@@ -4,6 +4,7 @@ use std::path::Path;
 use std::sync::Once;
 
 use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -95,6 +96,9 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
     let cells = body.split_evenly((figure.traces.len(), 2));
     let t0 = figure.time_s.first().copied().unwrap_or(0.0);
     let t1 = figure.time_s.last().copied().unwrap_or(1.0).max(t0 + 1e-3);
+    // the plots run on past the data's end by a quarter and more, where the legend sits over no
+    // data
+    let x_end = t1 + LEGEND_ROOM * (t1 - t0);
     for (k, trace) in figure.traces.iter().enumerate() {
         let c = trace.channel;
         // the measurement wide beneath, the estimate thin above it: both stay visible
@@ -110,7 +114,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
         let mut chart = new_chart(
             &cells[2 * k],
             &format!("{c} ({}): measurement and estimate", c.unit()),
-            t0..t1,
+            t0..x_end,
             lo..hi,
         )
         .map_err(e)?;
@@ -127,7 +131,7 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
         let mut chart = new_chart(
             &cells[2 * k + 1],
             &format!("{c} residual ({})", c.unit()),
-            t0..t1,
+            t0..x_end,
             lo..hi,
         )
         .map_err(e)?;
@@ -150,6 +154,7 @@ fn new_chart<'a, DB: DrawingBackend>(
     x: std::ops::Range<f64>,
     y: std::ops::Range<f64>,
 ) -> Result<Chart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let span = y.end - y.start;
     let mut chart = ChartBuilder::on(area)
         .caption(caption, (SANS, 17))
         .margin(10)
@@ -159,6 +164,8 @@ fn new_chart<'a, DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("physics time, s")
+        .y_label_formatter(&|v| tick(*v, span))
+        .x_label_formatter(&|v| tick(*v, 70.0))
         .label_style((SANS, 13))
         .axis_desc_style((SANS, 13))
         .x_labels(14)
@@ -226,7 +233,7 @@ fn residual<DB: DrawingBackend>(
             if k == 0 {
                 series
                     .label("alarm band")
-                    .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BAND));
+                    .legend(|(x, y)| DashedPathElement::new([(x, y), (x + 20, y)], 6, 4, BAND));
             }
         }
     }
@@ -250,6 +257,21 @@ fn legend<'a, DB: DrawingBackend + 'a>(
         .background_style(WHITE.mix(0.8))
         .border_style(RGBColor(200, 200, 200))
         .draw()
+}
+
+/// How far past the data's end the plots run, as a share of its length: room for the legend.
+const LEGEND_ROOM: f64 = 0.28;
+
+/// A tick's label for an axis spanning `span` (seven labels): as many decimals as the step
+/// between labels needs (six at most), and never `-0`.
+fn tick(v: f64, span: f64) -> String {
+    let step = span.abs().max(1e-12) / 7.0;
+    let decimals = (-step.log10().floor()).clamp(0.0, 6.0) as usize;
+    let text = format!("{v:.decimals$}");
+    match text.strip_prefix('-') {
+        Some(unsigned) if unsigned.chars().all(|c| c == '0' || c == '.') => unsigned.to_owned(),
+        _ => text,
+    }
 }
 
 /// The y range of `values` (and of `band`), with a margin.
@@ -307,4 +329,19 @@ pub fn envelope(time_s: &[f64], values: &[f64], t0: f64, t1: f64) -> Vec<(f64, f
     flush(&mut out, extremes);
     out.dedup();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_carry_the_decimals_their_step_needs_and_no_negative_zero() {
+        assert_eq!(tick(60.0, 90.0), "60");
+        assert_eq!(tick(-0.2, 4.0), "-0.2");
+        assert_eq!(tick(-0.0001, 4.0), "0.0");
+        assert_eq!(tick(-0.0, 90.0), "0");
+        assert_eq!(tick(0.0035, 0.02), "0.004");
+        assert_eq!(tick(1e-9, 1e-9), "0.000000");
+    }
 }

@@ -103,8 +103,20 @@ fn the_residual_band_and_windows_are_drawn_where_the_data_says() {
     let half = image.width / 2;
     let trace = image.find(half..image.width, rgb(RESIDUAL), 0);
     assert!(trace.len() > 200, "the residual is drawn");
-    let x0 = trace.iter().map(|p| p.0).min().unwrap() as f64;
-    let x1 = trace.iter().map(|p| p.0).max().unwrap() as f64;
+    // its columns from the first on, as far as they run without a gap: the legend's sample of
+    // it stands apart, past the data's end
+    let mut columns: Vec<usize> = trace.iter().map(|p| p.0).collect();
+    columns.sort_unstable();
+    columns.dedup();
+    let run_end = columns
+        .windows(2)
+        .position(|w| w[1] - w[0] > 2)
+        .map_or(columns.len() - 1, |k| k);
+    assert!(
+        run_end + 1 < columns.len(),
+        "the legend's sample stands past the data"
+    );
+    let (x0, x1) = (columns[0] as f64, columns[run_end] as f64);
     let column = |t: f64| (x0 + (x1 - x0) * t / 9.99) as usize;
     let rows_at = |t0: f64, t1: f64| {
         trace

@@ -249,7 +249,7 @@ pub fn run(args: &Args) -> Result<()> {
     let record = args
         .record
         .clone()
-        .or_else(|| args.plots.as_ref().map(|_| work.join("record")));
+        .or_else(|| args.plots.as_ref().map(|_| work.join("demo")));
     let service = start_service(&exe, &prefix, &config, record.as_ref())?;
     let watch = Peer::start(
         Command::new(&exe)
