@@ -537,12 +537,8 @@ impl Detector {
                 .find(|m| m.signal == Signal::GpsStep(axis))
                 .map(|m| m.calibration.sigma_departure)
         };
-        let hold = GlitchHold::new(
-            (0..3)
-                .map(step_sigma)
-                .collect::<Option<Vec<f64>>>()
-                .map(|s| [s[0], s[1], s[2]]),
-        );
+        let sigmas = || Some([step_sigma(0)?, step_sigma(1)?, step_sigma(2)?]);
+        let hold = GlitchHold::new(sigmas());
         Ok(Detector {
             monitors,
             parity: Parity::new(settings.gps_lag_s),
