@@ -10,11 +10,19 @@
 //! The sum's error is the noise of two fixes (the trusted one and the last), a GPS step's sigma,
 //! plus the velocity's noise integrated, a random walk of centimetres per minute in the
 //! simulator. A real receiver's position wanders against its velocity by about a metre over
-//! minutes, so the hold lasts at most [`MAX_HOLD_S`].
+//! minutes, so the hold lasts at most [`MAX_HOLD_S`]. The steps' sigma alone does not tell a
+//! glitch's end from that wander: ArduPilot SITL's GPS steps have a sigma of 4-8 mm, and after a
+//! glitch of 11 m the carried position stood 4-5 sigmas off now and then for as long as it was
+//! carried. So a glitch also stands only while the fixes stay at least [`HOLD_SHARE`] of its
+//! largest offset away: between the glitch's offset and none, the nearer one is taken.
 
 /// How far, in GPS steps' sigmas (the norm over the three axes), a fix must stay from the
 /// carried position for the alarm to stand.
 pub const HOLD_SIGMAS: f64 = 4.0;
+
+/// Share of the largest offset since the trusted fix that the fixes must stay off the carried
+/// position for the alarm to stand.
+pub const HOLD_SHARE: f64 = 0.5;
 
 /// Longest a GPS alarm is held against the carried position, s.
 pub const MAX_HOLD_S: f64 = 60.0;
@@ -31,6 +39,8 @@ pub struct GlitchHold {
     unbroken: bool,
     /// The time of the last trusted fix, us.
     trusted_us: u64,
+    /// The largest squared offset since the trusted fix, in sigmas.
+    peak_z2: f64,
 }
 
 impl GlitchHold {
@@ -41,6 +51,7 @@ impl GlitchHold {
             offset: [0.0; 3],
             unbroken: false,
             trusted_us: 0,
+            peak_z2: 0.0,
         }
     }
 
@@ -52,6 +63,7 @@ impl GlitchHold {
         }
         if step.iter().all(|s| s.is_finite()) {
             (0..3).for_each(|i| self.offset[i] += step[i]);
+            self.peak_z2 = self.peak_z2.max(self.z2());
         } else {
             self.unbroken = false;
         }
@@ -63,6 +75,7 @@ impl GlitchHold {
             self.offset = [0.0; 3];
             self.unbroken = true;
             self.trusted_us = time_us;
+            self.peak_z2 = 0.0;
         }
     }
 
@@ -70,16 +83,24 @@ impl GlitchHold {
     pub fn reset(&mut self) {
         self.offset = [0.0; 3];
         self.unbroken = false;
+        self.peak_z2 = 0.0;
+    }
+
+    /// The carried position's squared offset from the fixes, in sigmas (0 without sigmas).
+    fn z2(&self) -> f64 {
+        self.inverse_sigma.map_or(0.0, |inverse| {
+            (0..3).map(|i| (self.offset[i] * inverse[i]).powi(2)).sum()
+        })
     }
 
     /// Whether the fixes at `time_us` stand off the carried position: a glitch still stands.
     pub fn holds(&self, time_us: u64) -> bool {
-        let Some(inverse) = self.inverse_sigma else {
+        if self.inverse_sigma.is_none() {
             return false;
-        };
+        }
         let fresh = time_us.saturating_sub(self.trusted_us) as f64 * 1e-6 <= MAX_HOLD_S;
-        let z2: f64 = (0..3).map(|i| (self.offset[i] * inverse[i]).powi(2)).sum();
-        self.unbroken && fresh && z2 > HOLD_SIGMAS * HOLD_SIGMAS
+        let least = HOLD_SIGMAS.max(HOLD_SHARE * self.peak_z2.sqrt());
+        self.unbroken && fresh && self.z2() > least * least
     }
 }
 
@@ -89,9 +110,41 @@ mod tests {
     use crate::detection::signal::Parity;
     use crate::output::N_OUTPUTS;
 
-    /// Fixes at 5 Hz of a vehicle circling at 6 m/s (noise +-0.3 m and +-0.05 m/s, as the
-    /// simulator's GPS), glitched by `glitch` m north from `from` s to `to` s, from the seed.
-    fn fixes(seconds: f64, glitch: f64, (from, to): (f64, f64)) -> Vec<(u64, [f64; N_OUTPUTS])> {
+    /// A receiver's errors: uniform noise of +-`position` m and +-`velocity` m/s, and a wander of
+    /// its position that its velocity does not see, `wander` m of amplitude over 20 s.
+    struct Receiver {
+        position: f64,
+        velocity: f64,
+        wander: f64,
+        /// The sigma of its GPS steps, m.
+        sigma: f64,
+    }
+
+    /// The built-in simulator's GPS.
+    const SIMULATOR: Receiver = Receiver {
+        position: 0.3,
+        velocity: 0.05,
+        wander: 0.0,
+        sigma: 0.245,
+    };
+
+    /// A GPS as ArduPilot SITL's: millimetres of noise, and a position that wanders by
+    /// centimetres against the velocity, 4 sigmas of a step.
+    const SITL: Receiver = Receiver {
+        position: 0.01,
+        velocity: 0.005,
+        wander: 0.03,
+        sigma: 0.007,
+    };
+
+    /// Fixes at 5 Hz of a vehicle circling at 6 m/s, from `receiver`, glitched by `glitch` m
+    /// north from `from` s to `to` s, from the seed.
+    fn fixes_of(
+        receiver: &Receiver,
+        seconds: f64,
+        glitch: f64,
+        (from, to): (f64, f64),
+    ) -> Vec<(u64, [f64; N_OUTPUTS])> {
         let mut state = 0x2545_f491_4f6c_dd1d_u64;
         let mut uniform = move |half: f64| {
             state ^= state << 13;
@@ -106,21 +159,38 @@ mod tests {
                 let (s, c) = (omega * t).sin_cos();
                 let mut y = [f64::NAN; N_OUTPUTS];
                 let offset = if (from..to).contains(&t) { glitch } else { 0.0 };
-                y[0] = radius * c + offset + uniform(0.3);
-                y[1] = radius * s + uniform(0.3);
-                y[2] = -10.0 + uniform(0.3);
-                y[3] = -radius * omega * s + uniform(0.05);
-                y[4] = radius * omega * c + uniform(0.05);
-                y[5] = uniform(0.05);
+                let wander = receiver.wander * (0.3 * t).sin();
+                let (p, v) = (receiver.position, receiver.velocity);
+                y[0] = radius * c + offset + wander + uniform(p);
+                y[1] = radius * s + uniform(p);
+                y[2] = -10.0 + uniform(p);
+                y[3] = -radius * omega * s + uniform(v);
+                y[4] = radius * omega * c + uniform(v);
+                y[5] = uniform(v);
                 (k * 200_000, y)
             })
             .collect()
     }
 
-    /// The times a hold for the simulator's GPS steps (sigma 0.245 m) held, trusting every fix
-    /// before `alarm_s`.
+    /// The simulator's fixes.
+    fn fixes(seconds: f64, glitch: f64, window: (f64, f64)) -> Vec<(u64, [f64; N_OUTPUTS])> {
+        fixes_of(&SIMULATOR, seconds, glitch, window)
+    }
+
+    /// The times a hold for the simulator's GPS steps held, trusting every fix before
+    /// `alarm_s`.
     fn held(fixes: &[(u64, [f64; N_OUTPUTS])], alarm_s: f64) -> Vec<f64> {
-        let (mut parity, mut hold) = (Parity::default(), GlitchHold::new(Some([0.245; 3])));
+        held_for(&SIMULATOR, fixes, alarm_s)
+    }
+
+    /// The times a hold for `receiver`'s GPS steps held, trusting every fix before `alarm_s`.
+    fn held_for(
+        receiver: &Receiver,
+        fixes: &[(u64, [f64; N_OUTPUTS])],
+        alarm_s: f64,
+    ) -> Vec<f64> {
+        let sigma = Some([receiver.sigma; 3]);
+        let (mut parity, mut hold) = (Parity::default(), GlitchHold::new(sigma));
         let mut held = Vec::new();
         for &(time_us, ref y) in fixes {
             let values = parity.update(time_us, y);
@@ -144,6 +214,16 @@ mod tests {
         assert!(times.iter().all(|t| (30.0..40.0).contains(t)), "{times:?}");
         // a glitch of the fixes' noise's size is not held
         assert!(held(&fixes(60.0, 0.3, (30.0, 40.0)), 30.0).is_empty());
+    }
+
+    #[test]
+    fn a_glitch_far_larger_than_the_steps_noise_ends_when_the_fixes_come_back() {
+        // a receiver whose position wanders by 4 sigmas of its steps: the glitch of 11 m is
+        // held while it stands, and not after it, however the wander goes
+        let track = fixes_of(&SITL, 120.0, 11.0, (30.0, 40.0));
+        let times = held_for(&SITL, &track, 30.0);
+        assert_eq!(times.len(), 50, "{times:?}");
+        assert!(times.iter().all(|t| (30.0..40.0).contains(t)), "{times:?}");
     }
 
     #[test]
