@@ -1,8 +1,11 @@
 //! Foxglove: the residuals, measurements, estimates, status and alarm events of each frame as
-//! JSON messages on five channels, with JSON schemas naming every field so that the Plot panel
-//! finds them, logged with the frame's physics time. The channels go live to any number of
-//! Foxglove app clients through the Foxglove WebSocket protocol (`foxglove.sdk.v1`), and into an
-//! MCAP file (LZ4-compressed chunks) that Foxglove and PlotJuggler open. A message is encoded only when a client
+//! JSON messages on five channels, with JSON schemas naming every field with its unit (and every
+//! code with its name) so that the Plot panel finds them, and the same four frame channels
+//! thinned under `thin/` for slow links. The channels go live to any number of Foxglove app
+//! clients through the Foxglove WebSocket protocol (`foxglove.sdk.v1`, and `foxglove.websocket.v1`
+//! through [`crate::subprotocol`]), with the server's time broadcast, and into an MCAP file
+//! (LZ4-compressed chunks) that Foxglove and PlotJuggler open. Messages are stamped by the
+//! physics clock or the wall clock ([`Clock`]). A message is encoded only when a client
 //! subscribes or a file records.
 
 use std::fs::File;
@@ -10,49 +13,228 @@ use std::io::BufWriter;
 use std::net::SocketAddr;
 use std::path::Path;
 use std::sync::Arc;
+use std::time::SystemTime;
 
+use foxglove::websocket::Capability;
 use foxglove::{
     Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata, RawChannel,
     Schema, WebSocketServerHandle,
 };
 use observer::output::Output;
 use observer::state::State;
-use serde_json::json;
+use serde_json::{Map, Value, json};
 use std::fmt::Write as _;
-use wire::{AlarmEvent, Residual};
+use wire::{Alarm, AlarmEvent, RejectReason, Residual, Status};
 
 use crate::DashboardError;
 use crate::json::fields;
 use crate::layout::Layout;
 
-/// The five channels of one instance, and where they go.
-pub struct Foxglove {
-    _context: Arc<Context>,
+/// Physics time between two broadcasts of the server's time, us.
+const TIME_EVERY_US: u64 = 20_000;
+
+/// Which clock stamps the messages (their log time, and the server's time).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Clock {
+    /// The frame's physics time, from SITL's start (a recording replays the same each time; a
+    /// live timeline sits near 1970).
+    #[default]
+    Physics,
+    /// The wall clock when the dashboard received the message (a live timeline at today's date).
+    Wall,
+}
+
+impl std::str::FromStr for Clock {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Clock, String> {
+        match s {
+            "physics" => Ok(Clock::Physics),
+            "wall" => Ok(Clock::Wall),
+            other => Err(format!("{other:?} is not a clock: physics or wall")),
+        }
+    }
+}
+
+/// How the channels are served and recorded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Serving {
+    /// The clock that stamps the messages.
+    pub clock: Clock,
+    /// Messages a second on the thinned channels (each the latest frame when one is due).
+    pub thin_hz: f64,
+}
+
+/// The four channels of a frame, at one rate.
+struct FrameChannels {
     residual: Arc<RawChannel>,
     measurement: Arc<RawChannel>,
     estimate: Arc<RawChannel>,
     status: Arc<RawChannel>,
+}
+
+/// The channels of one instance, and where they go.
+pub struct Foxglove {
+    _context: Arc<Context>,
+    full: FrameChannels,
+    thin: FrameChannels,
     alarms: Arc<RawChannel>,
     server: Option<WebSocketServerHandle>,
+    door: Option<(SocketAddr, tokio::task::JoinHandle<()>)>,
     mcap: Option<McapWriterHandle<BufWriter<File>>>,
+    serving: Serving,
+    /// Physics time of the next thinned message and of the next time broadcast, us.
+    next_thin_us: u64,
+    next_time_us: u64,
     text: String,
 }
 
-/// A JSON schema of an object with `numbers` and `integers` as its fields.
-fn schema(title: &str, numbers: &[&str], integers: &[&str]) -> Schema {
-    let mut properties = serde_json::Map::new();
-    for n in numbers {
-        properties.insert((*n).to_owned(), json!({"type": "number"}));
-    }
-    for n in integers {
-        properties.insert((*n).to_owned(), json!({"type": "integer"}));
-    }
+/// A JSON schema of an object with `properties`.
+fn schema(title: &str, properties: Map<String, Value>) -> Schema {
     let schema = json!({"title": title, "type": "object", "properties": properties});
     Schema::new(
         title,
         "jsonschema",
         serde_json::to_vec(&schema).expect("a schema"),
     )
+}
+
+/// A schema's property: a JSON type and what it holds.
+fn property(kind: &str, description: String) -> Value {
+    json!({"type": kind, "description": description})
+}
+
+/// An integer code's property: its values and, in the description, their names.
+fn code(what: &str, names: impl Iterator<Item = (u32, &'static str)>) -> Value {
+    let (values, named): (Vec<u32>, Vec<String>) =
+        names.map(|(v, name)| (v, format!("{v} {name}"))).unzip();
+    json!({"type": "integer", "enum": values, "description": format!("{what}: {}", named.join(", "))})
+}
+
+/// The properties every frame message starts with.
+fn frame_head() -> Map<String, Value> {
+    let mut p = Map::new();
+    p.insert(
+        "time_s".into(),
+        property("number", "the frame's physics time, s".into()),
+    );
+    p.insert(
+        "instance".into(),
+        property("integer", "the SITL instance".into()),
+    );
+    p.insert(
+        "frame".into(),
+        property("integer", "SITL's frame count".into()),
+    );
+    p
+}
+
+/// `head` and one number per channel, each described by `describe(name, unit)`.
+fn with_channels<'a>(
+    mut head: Map<String, Value>,
+    channels: impl Iterator<Item = (&'a str, &'a str)>,
+    describe: impl Fn(&str, &str) -> String,
+) -> Map<String, Value> {
+    for (name, unit) in channels {
+        head.insert(name.to_owned(), property("number", describe(name, unit)));
+    }
+    head
+}
+
+/// The status message's properties.
+fn status_properties() -> Map<String, Value> {
+    let mut p = frame_head();
+    p.insert(
+        "status".into(),
+        code(
+            "what the service did with the frame",
+            Status::ALL.iter().map(|s| (*s as u32, s.name())),
+        ),
+    );
+    p.insert(
+        "reason".into(),
+        code(
+            "why a frame was refused or was unusual",
+            RejectReason::ALL.iter().map(|r| (*r as u32, r.name())),
+        ),
+    );
+    p.insert(
+        "alarms".into(),
+        property(
+            "integer",
+            format!("the standing alarms, one bit each: {}", alarm_bits()),
+        ),
+    );
+    p.insert(
+        "compute_us".into(),
+        property("number", "the service's compute time, us".into()),
+    );
+    for class in Alarm::ALL {
+        p.insert(
+            class.name().into(),
+            code(
+                &format!("whether the {class} alarm stands"),
+                [(0, "clear"), (1, "raised")].into_iter(),
+            ),
+        );
+    }
+    p
+}
+
+/// The alarm event's properties.
+fn event_properties() -> Map<String, Value> {
+    let mut p = Map::new();
+    p.insert(
+        "time_s".into(),
+        property("number", "the event's physics time, s".into()),
+    );
+    p.insert(
+        "instance".into(),
+        property("integer", "the SITL instance".into()),
+    );
+    p.insert(
+        "frame".into(),
+        property("integer", "SITL's frame count at the event".into()),
+    );
+    p.insert(
+        "raised".into(),
+        code(
+            "what the event does",
+            [(0, "cleared"), (1, "raised")].into_iter(),
+        ),
+    );
+    p.insert(
+        "alarm".into(),
+        property("integer", format!("the class's bit: {}", alarm_bits())),
+    );
+    p.insert(
+        "class".into(),
+        property("string", "the class's name".into()),
+    );
+    p.insert(
+        "alarms".into(),
+        property(
+            "integer",
+            "the alarms standing after it, one bit each".into(),
+        ),
+    );
+    p.insert(
+        "standing".into(),
+        property(
+            "string",
+            "the alarms standing after it, by name (gps+baro; - for none)".into(),
+        ),
+    );
+    p
+}
+
+/// Each alarm class with its bit: `1 gps, 2 baro, ...`.
+fn alarm_bits() -> String {
+    Alarm::ALL
+        .iter()
+        .map(|a| format!("{} {}", a.bit(), a.name()))
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 impl Foxglove {
@@ -62,12 +244,10 @@ impl Foxglove {
         layout: &Layout,
         server: Option<(SocketAddr, &tokio::runtime::Handle)>,
         mcap: Option<&Path>,
+        serving: Serving,
     ) -> Result<Foxglove, DashboardError> {
         let context = Context::new();
         let base = format!("/sitl/{}", layout.instance);
-        let measured: Vec<&str> = layout.channels.iter().map(|c| c.name).collect();
-        let states = State::ALL.map(State::name);
-        let ids = ["instance", "frame"];
         let channel = |topic: &str, schema: Schema| {
             context
                 .channel_builder(format!("{base}/{topic}"))
@@ -76,51 +256,80 @@ impl Foxglove {
                 .build_raw()
                 .map_err(|e| DashboardError::Foxglove(e.to_string()))
         };
-        let status_fields = ["time_s", "compute_us"];
-        let classes: Vec<&str> = wire::Alarm::ALL.iter().map(|c| c.name()).collect();
-        let integer_fields: Vec<&str> = ["instance", "frame", "status", "reason", "alarms"]
-            .into_iter()
-            .chain(classes.iter().copied())
-            .collect();
-        let residual = channel(
-            "residual",
-            schema("sitl_observer.Residual", &with_time(&measured), &ids),
-        )?;
-        let measurement = channel(
-            "measurement",
-            schema("sitl_observer.Measurement", &with_time(&measured), &ids),
-        )?;
-        let estimate = channel(
-            "estimate",
-            schema("sitl_observer.Estimate", &with_time(&states), &ids),
-        )?;
-        let status = channel(
-            "status",
-            schema("sitl_observer.Status", &status_fields, &integer_fields),
-        )?;
+        let measured = || layout.channels.iter().map(|c| (c.name, c.unit));
+        let states = || State::ALL.iter().map(|s| (s.name(), s.unit()));
+        let frame_channels = |prefix: &str| -> Result<FrameChannels, DashboardError> {
+            Ok(FrameChannels {
+                residual: channel(
+                    &format!("{prefix}residual"),
+                    schema(
+                        "sitl_observer.Residual",
+                        with_channels(frame_head(), measured(), |name, unit| {
+                            format!(
+                                "what the model expected {name} to read, minus what it read, {unit}"
+                            )
+                        }),
+                    ),
+                )?,
+                measurement: channel(
+                    &format!("{prefix}measurement"),
+                    schema(
+                        "sitl_observer.Measurement",
+                        with_channels(frame_head(), measured(), |name, unit| {
+                            format!("{name} as the autopilot read it, {unit}")
+                        }),
+                    ),
+                )?,
+                estimate: channel(
+                    &format!("{prefix}estimate"),
+                    schema(
+                        "sitl_observer.Estimate",
+                        with_channels(frame_head(), states(), |name, unit| {
+                            format!("the observer's estimate of {name}, {unit}")
+                        }),
+                    ),
+                )?,
+                status: channel(
+                    &format!("{prefix}status"),
+                    schema("sitl_observer.Status", status_properties()),
+                )?,
+            })
+        };
+        let full = frame_channels("")?;
+        let thin = frame_channels("thin/")?;
         let alarms = channel(
             "alarms",
-            schema(
-                "sitl_observer.AlarmEvent",
-                &["time_s"],
-                &["instance", "frame", "raised", "alarm", "alarms"],
-            ),
+            schema("sitl_observer.AlarmEvent", event_properties()),
         )?;
-        let server = match server {
-            Some((addr, runtime)) => Some(
-                context
+        let (server, door) = match server {
+            Some((addr, runtime)) => {
+                let bind = |e: std::io::Error| DashboardError::Bind {
+                    what: "Foxglove WebSocket server",
+                    addr,
+                    reason: e.to_string(),
+                };
+                let listener = runtime
+                    .block_on(tokio::net::TcpListener::bind(addr))
+                    .map_err(bind)?;
+                let public = listener.local_addr().map_err(bind)?;
+                // the crate's server on a loopback port of its own, behind the door
+                let inner = context
                     .websocket_server()
                     .name(format!("sitl-observer instance {}", layout.instance))
-                    .bind(addr.ip().to_string(), addr.port())
+                    .capabilities([Capability::Time])
+                    .bind("127.0.0.1", 0)
                     .tokio_runtime(runtime)
                     .start_blocking()
                     .map_err(|e| DashboardError::Bind {
                         what: "Foxglove WebSocket server",
                         addr,
                         reason: e.to_string(),
-                    })?,
-            ),
-            None => None,
+                    })?;
+                let to = SocketAddr::from(([127, 0, 0, 1], inner.port()));
+                let door = runtime.spawn(crate::subprotocol::serve(listener, to));
+                (Some(inner), Some((public, door)))
+            }
+            None => (None, None),
         };
         let mcap = match mcap {
             Some(path) => Some(
@@ -128,6 +337,8 @@ impl Foxglove {
                     .mcap_writer_with_options(
                         McapWriteOptions::new().compression(Some(McapCompression::Lz4)),
                     )
+                    // a recording keeps every frame: the thinned twins are for live links
+                    .channel_filter_fn(|channel| !channel.topic().contains("/thin/"))
                     .create_new_buffered_file(path)
                     .map_err(|e| DashboardError::Mcap {
                         path: path.to_owned(),
@@ -138,60 +349,91 @@ impl Foxglove {
         };
         Ok(Foxglove {
             _context: context,
-            residual,
-            measurement,
-            estimate,
-            status,
+            full,
+            thin,
             alarms,
             server,
+            door,
             mcap,
+            serving,
+            next_thin_us: 0,
+            next_time_us: 0,
             text: String::with_capacity(4096),
         })
     }
 
-    /// The port the Foxglove server listens on, if it runs.
-    pub fn port(&self) -> Option<u16> {
-        self.server.as_ref().map(WebSocketServerHandle::port)
+    /// The address the Foxglove server listens on, if it runs.
+    pub fn address(&self) -> Option<SocketAddr> {
+        self.door.as_ref().map(|(addr, _)| *addr)
     }
 
-    /// Logs one residual on the residual, measurement, estimate and status channels.
+    /// The log time of a message of physics time `time_us`, ns.
+    fn stamp(&self, time_us: u64) -> u64 {
+        match self.serving.clock {
+            Clock::Physics => time_us * 1000,
+            Clock::Wall => SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX)),
+        }
+    }
+
+    /// Logs one residual on the residual, measurement, estimate and status channels, on their
+    /// thinned twins when one is due, and broadcasts the server's time when that is due.
     pub fn residual(&mut self, r: &Residual) {
-        let meta = PartialMetadata::with_log_time(r.time_us * 1000);
+        let stamp = self.stamp(r.time_us);
+        let meta = PartialMetadata::with_log_time(stamp);
+        let thin = r.time_us >= self.next_thin_us || r.time_us + 1_000_000 < self.next_thin_us;
+        if thin {
+            self.next_thin_us = r.time_us + (1e6 / self.serving.thin_hz) as u64;
+        }
         let outputs = Output::ALL.map(Output::name);
-        for (channel, values) in [(&self.residual, &r.r), (&self.measurement, &r.y)] {
-            if channel.has_sinks() {
-                head(&mut self.text, r);
-                fields(
-                    &mut self.text,
-                    outputs.iter().copied().zip(values.iter().copied()),
-                );
-                self.text.push('}');
-                channel.log_with_meta(self.text.as_bytes(), meta);
+        let states = State::ALL.map(State::name);
+        let text = &mut self.text;
+        let (full, slim) = (&self.full, &self.thin);
+        let mut log = |pick: fn(&FrameChannels) -> &Arc<RawChannel>,
+                       write: &dyn Fn(&mut String)| {
+            let (a, b) = (pick(full), pick(slim));
+            let (to_full, to_thin) = (a.has_sinks(), thin && b.has_sinks());
+            if to_full || to_thin {
+                head(text, r);
+                write(text);
+                text.push('}');
+                if to_full {
+                    a.log_with_meta(text.as_bytes(), meta);
+                }
+                if to_thin {
+                    b.log_with_meta(text.as_bytes(), meta);
+                }
             }
-        }
-        if self.estimate.has_sinks() {
-            head(&mut self.text, r);
-            let states = State::ALL.map(State::name);
-            fields(&mut self.text, states.iter().copied().zip(r.xhat));
-            self.text.push('}');
-            self.estimate.log_with_meta(self.text.as_bytes(), meta);
-        }
-        if self.status.has_sinks() {
-            head(&mut self.text, r);
+        };
+        log(|c| &c.residual, &|t| {
+            fields(t, outputs.iter().copied().zip(r.r.iter().copied()))
+        });
+        log(|c| &c.measurement, &|t| {
+            fields(t, outputs.iter().copied().zip(r.y.iter().copied()))
+        });
+        log(|c| &c.estimate, &|t| {
+            fields(t, states.iter().copied().zip(r.xhat))
+        });
+        log(|c| &c.status, &|t| {
             let _ = write!(
-                self.text,
+                t,
                 ",\"status\":{},\"reason\":{},\"alarms\":{},\"compute_us\":{}",
                 r.status,
                 r.reason,
                 r.alarms,
                 r.compute_ns as f64 * 1e-3
             );
-            for class in wire::Alarm::ALL {
+            for class in Alarm::ALL {
                 let on = u8::from(r.alarms & class.bit() != 0);
-                let _ = write!(self.text, ",\"{class}\":{on}");
+                let _ = write!(t, ",\"{class}\":{on}");
             }
-            self.text.push('}');
-            self.status.log_with_meta(self.text.as_bytes(), meta);
+        });
+        if let Some(server) = &self.server
+            && (r.time_us >= self.next_time_us || r.time_us + 1_000_000 < self.next_time_us)
+        {
+            self.next_time_us = r.time_us + TIME_EVERY_US;
+            server.broadcast_time(stamp);
         }
     }
 
@@ -199,23 +441,28 @@ impl Foxglove {
     pub fn event(&mut self, e: &AlarmEvent) {
         if self.alarms.has_sinks() {
             self.text.clear();
+            let class = Alarm::in_bits(e.alarm).next().map_or("", Alarm::name);
             let _ = write!(
                 self.text,
-                "{{\"time_s\":{},\"instance\":{},\"frame\":{},\"raised\":{},\"alarm\":{},\"alarms\":{}}}",
+                "{{\"time_s\":{},\"instance\":{},\"frame\":{},\"raised\":{},\"alarm\":{},\"class\":\"{class}\",\"alarms\":{},\"standing\":\"{}\"}}",
                 e.time_us as f64 * 1e-6,
                 e.instance,
                 e.frame_count,
                 e.raised,
                 e.alarm,
-                e.alarms
+                e.alarms,
+                Alarm::names(e.alarms),
             );
-            let meta = PartialMetadata::with_log_time(e.time_us * 1000);
+            let meta = PartialMetadata::with_log_time(self.stamp(e.time_us));
             self.alarms.log_with_meta(self.text.as_bytes(), meta);
         }
     }
 
     /// Stops the server and closes the MCAP file, so that it is complete.
     pub fn finish(self) -> Result<(), DashboardError> {
+        if let Some((_, door)) = self.door {
+            door.abort();
+        }
         if let Some(server) = self.server {
             server.stop().wait_blocking();
         }
@@ -227,13 +474,6 @@ impl Foxglove {
         }
         Ok(())
     }
-}
-
-/// `time_s`, then `names`.
-fn with_time<'a>(names: &[&'a str]) -> Vec<&'a str> {
-    std::iter::once("time_s")
-        .chain(names.iter().copied())
-        .collect()
 }
 
 /// Starts a message with the residual's time and identity: `{"time_s":..,"instance":..,"frame":..`.

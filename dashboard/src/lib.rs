@@ -8,6 +8,7 @@
 //!   recordings;
 //! - [`web`]: the live page and its WebSocket, for many viewers at once;
 //! - [`foxglove`]: the Foxglove WebSocket protocol and MCAP recording, every frame;
+//! - [`subprotocol`]: the Foxglove server's door for clients of the protocol's first name;
 //! - [`plotjuggler`]: JSON datagrams for PlotJuggler's UDP server;
 //! - [`terminal`]: the feed as terminal lines (`sitl-observer watch`);
 //! - [`layout`]: the channels shown, their panels and alarm bands.
@@ -18,6 +19,7 @@ pub mod foxglove;
 mod json;
 pub mod layout;
 pub mod plotjuggler;
+pub mod subprotocol;
 pub mod terminal;
 pub mod web;
 
@@ -81,6 +83,8 @@ pub struct Options {
     pub foxglove: Option<SocketAddr>,
     /// An MCAP file to record into (it must not exist).
     pub mcap: Option<PathBuf>,
+    /// How Foxglove's channels are stamped and thinned.
+    pub foxglove_serving: foxglove::Serving,
     /// A PlotJuggler UDP server to send to, if any, and at most how many datagrams a second
     /// (0: every residual).
     pub plotjuggler: Option<(SocketAddr, f64)>,
@@ -172,12 +176,10 @@ pub fn run(
             &options.layout,
             addr.map(|a| (a, runtime.handle())),
             mcap.as_deref(),
+            options.foxglove_serving,
         )?),
     };
-    let foxglove_addr = options
-        .foxglove
-        .zip(foxglove.as_ref().and_then(foxglove::Foxglove::port))
-        .map(|(a, port)| SocketAddr::new(a.ip(), port));
+    let foxglove_addr = foxglove.as_ref().and_then(foxglove::Foxglove::address);
     let plotjuggler = match options.plotjuggler {
         Some((addr, rate)) => {
             Some(

@@ -34,7 +34,7 @@ pub const STALL: Duration = Duration::from_secs(2);
 /// The largest request head read, bytes.
 const MAX_HEAD: usize = 8192;
 /// How long a client may take to send its request head.
-const HEAD_TIMEOUT: Duration = Duration::from_secs(5);
+pub(crate) const HEAD_TIMEOUT: Duration = Duration::from_secs(5);
 /// Alarms the log keeps.
 const MAX_ALARMS: usize = 1000;
 
@@ -373,7 +373,7 @@ async fn connection(mut stream: TcpStream, hub: Arc<Hub>) {
 }
 
 /// Reads up to the end of the request head.
-async fn read_head(stream: &mut TcpStream) -> std::io::Result<Vec<u8>> {
+pub(crate) async fn read_head(stream: &mut TcpStream) -> std::io::Result<Vec<u8>> {
     let mut head = Vec::with_capacity(1024);
     let mut chunk = [0u8; 1024];
     while !head.windows(4).any(|w| w == b"\r\n\r\n") {

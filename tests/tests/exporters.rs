@@ -1,5 +1,5 @@
-//! The dashboard's exporters from outside: a Foxglove WebSocket client speaking the protocol
-//! (`foxglove.sdk.v1`), the MCAP recording parsed record by record from the format's
+//! The dashboard's exporters from outside: Foxglove WebSocket clients speaking the protocol
+//! under both its names (`foxglove.sdk.v1`, `foxglove.websocket.v1`), the MCAP recording parsed record by record from the format's
 //! specification, and a UDP listener in PlotJuggler's place, each checked against the residuals
 //! and alarm events the test published.
 
@@ -143,6 +143,67 @@ fn read_mcap(bytes: &[u8]) -> Mcap {
     (topics, messages)
 }
 
+/// A Foxglove client offering `subprotocol` alone, once the server has said who it is and
+/// advertised its channels: the socket, the server's info, and the channels by topic.
+fn foxglove_client(
+    address: &str,
+    subprotocol: &str,
+) -> (
+    tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<std::net::TcpStream>>,
+    Value,
+    BTreeMap<String, Value>,
+) {
+    let mut request = address.into_client_request().unwrap();
+    request
+        .headers_mut()
+        .insert("Sec-WebSocket-Protocol", subprotocol.parse().unwrap());
+    let (mut client, response) = tungstenite::connect(request).expect("a Foxglove connection");
+    assert_eq!(
+        response.headers()["sec-websocket-protocol"],
+        subprotocol,
+        "the protocol the client asked for"
+    );
+    let (mut info, mut advertised) = (Value::Null, BTreeMap::new());
+    while info.is_null() || advertised.len() < 9 {
+        let Message::Text(text) = client.read().unwrap() else {
+            continue;
+        };
+        let m: Value = serde_json::from_str(&text).unwrap();
+        match m["op"].as_str() {
+            Some("serverInfo") => info = m,
+            Some("advertise") => {
+                for c in m["channels"].as_array().unwrap() {
+                    advertised.insert(c["topic"].as_str().unwrap().to_owned(), c.clone());
+                }
+            }
+            _ => {}
+        }
+    }
+    (client, info, advertised)
+}
+
+/// Subscribes `client` to `topics`, numbered from 1: subscription id -> topic.
+fn subscribe<'a>(
+    client: &mut tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<std::net::TcpStream>>,
+    advertised: &BTreeMap<String, Value>,
+    topics: &[&'a str],
+) -> BTreeMap<u64, &'a str> {
+    topics
+        .iter()
+        .zip(1..)
+        .map(|(topic, sub)| {
+            let channel = advertised[*topic]["id"].as_u64().unwrap();
+            client
+                .send(Message::text(
+                    json!({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channel}]})
+                        .to_string(),
+                ))
+                .unwrap();
+            (sub, *topic)
+        })
+        .collect()
+}
+
 #[test]
 fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time() {
     let setup = Setup::new("dashexp");
@@ -191,27 +252,14 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
         .to_owned();
 
     // a Foxglove client: the subprotocol, the server's advertisement, a subscription
-    let mut request = foxglove.as_str().into_client_request().unwrap();
-    request
-        .headers_mut()
-        .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
-    let (mut client, response) = tungstenite::connect(request).expect("a Foxglove connection");
-    assert_eq!(
-        response.headers()["sec-websocket-protocol"],
-        "foxglove.sdk.v1"
+    let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.sdk.v1");
+    assert!(
+        info["capabilities"]
+            .as_array()
+            .unwrap()
+            .contains(&json!("time")),
+        "{info}"
     );
-    let mut advertised = BTreeMap::new();
-    while advertised.len() < 5 {
-        let Message::Text(text) = client.read().unwrap() else {
-            continue;
-        };
-        let m: Value = serde_json::from_str(&text).unwrap();
-        if m["op"] == "advertise" {
-            for c in m["channels"].as_array().unwrap() {
-                advertised.insert(c["topic"].as_str().unwrap().to_owned(), c.clone());
-            }
-        }
-    }
     let residual = &advertised["/sitl/0/residual"];
     assert_eq!(
         (
@@ -221,27 +269,37 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
         (Some("json"), Some("jsonschema"))
     );
     let schema: Value = serde_json::from_str(residual["schema"].as_str().unwrap()).unwrap();
-    assert_eq!(
-        schema["properties"]["gps_n"]["type"], "number",
-        "the Plot panel finds gps_n"
+    let property = &schema["properties"]["gps_n"];
+    assert_eq!(property["type"], "number", "the Plot panel finds gps_n");
+    assert!(
+        property["description"].as_str().unwrap().ends_with(", m"),
+        "the unit: {property}"
     );
-    let ids: BTreeMap<u64, &str> = [("/sitl/0/residual", 1), ("/sitl/0/alarms", 2)]
-        .into_iter()
-        .map(|(topic, sub)| {
-            let channel = advertised[topic]["id"].as_u64().unwrap();
-            client
-                .send(Message::text(
-                    json!({"op": "subscribe", "subscriptions": [{"id": sub, "channelId": channel}]})
-                        .to_string(),
-                ))
-                .unwrap();
-            (sub, topic)
-        })
-        .collect();
+    let status: Value =
+        serde_json::from_str(advertised["/sitl/0/status"]["schema"].as_str().unwrap()).unwrap();
+    let code = &status["properties"]["status"];
+    assert_eq!(code["enum"], json!([0, 1, 2, 3]));
+    assert!(
+        code["description"]
+            .as_str()
+            .unwrap()
+            .contains("1 ok, 2 rejected"),
+        "the codes' names: {code}"
+    );
+    let ids = subscribe(
+        &mut client,
+        &advertised,
+        &["/sitl/0/residual", "/sitl/0/alarms"],
+    );
     let (tx, received) = mpsc::channel();
+    let (time_tx, times) = mpsc::channel();
     let reader = std::thread::spawn(move || {
         while let Ok(m) = client.read() {
             if let Message::Binary(b) = m {
+                if b[0] == 0x02 {
+                    let _ = time_tx.send(u64::from_le_bytes(b[1..9].try_into().unwrap()));
+                    continue;
+                }
                 assert_eq!(b[0], 0x01, "message data");
                 let sub = u32::from_le_bytes(b[1..5].try_into().unwrap());
                 let time = u64::from_le_bytes(b[5..13].try_into().unwrap());
@@ -296,12 +354,35 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
         assert_eq!(m["baro_alt"].as_f64(), Some(-0.5));
         assert!(m.get("n").is_none(), "an unmeasured channel is left out");
     }
+    // the server's time, every 20 ms of physics time, by the frames' clock
+    let times: Vec<u64> = times.try_iter().collect();
+    assert!(
+        (95..=101).contains(&times.len()) && times.windows(2).all(|w| w[1] - w[0] == 20_000_000),
+        "{times:?}"
+    );
     let events: Vec<_> = live
         .iter()
         .filter(|(s, ..)| ids[s] == "/sitl/0/alarms")
-        .map(|(_, _, m)| m["raised"].as_u64())
+        .map(|(_, _, m)| {
+            (
+                m["raised"].as_u64(),
+                m["class"].as_str().map(str::to_owned),
+                m["standing"].as_str().map(str::to_owned),
+            )
+        })
         .collect();
-    assert_eq!(events, [Some(1), Some(0)]);
+    let named = |raised, class: &str, standing: &str| {
+        (
+            Some(raised),
+            Some(class.to_owned()),
+            Some(standing.to_owned()),
+        )
+    };
+    assert_eq!(
+        events,
+        [named(1, "baro", "baro"), named(0, "baro", "-")],
+        "both events, by name"
+    );
     drop(reader);
 
     // the recording: LZ4 chunks; five channels with JSON schemas, every frame on each, in order
@@ -369,4 +450,102 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     }
     assert_eq!(residuals, frames);
     drop(listener);
+}
+
+#[test]
+fn a_client_of_the_protocols_first_name_gets_the_wall_clock_the_servers_time_and_thin_channels() {
+    let setup = Setup::new("dashfox");
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &[
+            "--bind",
+            "127.0.0.1:0",
+            "--foxglove",
+            "127.0.0.1:0",
+            "--clock",
+            "wall",
+            "--foxglove-thin",
+            "20",
+        ],
+        "dashboard of SITL instance 0 at http://",
+        |_| {},
+    );
+    let foxglove = dashboard
+        .ready
+        .split("Foxglove at ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .unwrap_or_else(|| panic!("no Foxglove address in {:?}", dashboard.ready))
+        .to_owned();
+    // the public specification's name, as @foxglove/ws-protocol and Lichtblick offer it
+    let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.websocket.v1");
+    assert!(
+        info["capabilities"]
+            .as_array()
+            .unwrap()
+            .contains(&json!("time")),
+        "{info}"
+    );
+    let ids = subscribe(
+        &mut client,
+        &advertised,
+        &["/sitl/0/thin/residual", "/sitl/0/residual"],
+    );
+    let (tx, received) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        while let Ok(m) = client.read() {
+            if let Message::Binary(b) = m
+                && tx.send(b.to_vec()).is_err()
+            {
+                break;
+            }
+        }
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    let wall_ns = || {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64
+    };
+    let before = wall_ns();
+    let mut service = FakeService::new(&setup);
+    service.fly(2.0, 0, fill);
+    let frames = service.frame;
+    std::thread::sleep(Duration::from_millis(500));
+    let after = wall_ns();
+    dashboard.stop();
+    drop(reader);
+
+    let (mut thin, mut full, mut times) = (Vec::new(), 0, Vec::new());
+    for b in received.try_iter() {
+        match b[0] {
+            0x01 => {
+                let sub = u64::from(u32::from_le_bytes(b[1..5].try_into().unwrap()));
+                let stamp = u64::from_le_bytes(b[5..13].try_into().unwrap());
+                assert!(
+                    (before..=after).contains(&stamp),
+                    "stamped by the wall clock: {stamp} not in {before}..{after}"
+                );
+                let m: Value = serde_json::from_slice(&b[13..]).unwrap();
+                match ids[&sub] {
+                    "/sitl/0/thin/residual" => thin.push(m["frame"].as_u64().unwrap()),
+                    _ => full += 1,
+                }
+            }
+            0x02 => times.push(u64::from_le_bytes(b[1..9].try_into().unwrap())),
+            op => panic!("a binary message of opcode {op}"),
+        }
+    }
+    assert_eq!(full, frames as usize, "every frame on the full channel");
+    // 2 s of frames at 20 Hz, each the frame due 50 ms after the last
+    assert!((39..=41).contains(&thin.len()), "{} thinned", thin.len());
+    assert!(
+        thin.windows(2).all(|w| w[1] - w[0] == 60),
+        "one frame in 60: {thin:?}"
+    );
+    // the server's time, every 20 ms of the frames, by the same clock
+    assert!((95..=101).contains(&times.len()), "{} times", times.len());
+    assert!(times.iter().all(|t| (before..=after).contains(t)));
 }

@@ -31,6 +31,13 @@ pub struct Args {
     /// Also record every frame as MCAP into this new file (Foxglove and PlotJuggler open it).
     #[arg(long, value_name = "FILE.mcap")]
     mcap: Option<PathBuf>,
+    /// The clock that stamps Foxglove's messages and the MCAP recording's: the frame's physics
+    /// time (from SITL's start, near 1970 on a timeline), or the wall clock when received.
+    #[arg(long, value_name = "physics|wall", default_value = "physics")]
+    clock: dashboard::foxglove::Clock,
+    /// Messages a second on Foxglove's thinned channels (`/sitl/N/thin/...`), for slow links.
+    #[arg(long, value_name = "HZ", default_value_t = 30.0)]
+    foxglove_thin: f64,
     /// Also send residuals to PlotJuggler's UDP server (JSON, one object per datagram).
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1, default_missing_value = "127.0.0.1:9870")]
     plotjuggler: Option<SocketAddr>,
@@ -52,7 +59,11 @@ pub struct Args {
 
 /// Runs `dashboard`.
 pub fn run(args: &Args) -> Result<()> {
-    for (name, v) in [("--history", args.history), ("--rate", args.rate)] {
+    for (name, v) in [
+        ("--history", args.history),
+        ("--rate", args.rate),
+        ("--foxglove-thin", args.foxglove_thin),
+    ] {
         if !(v.is_finite() && v > 0.0) {
             bail!("{name} {v} must be a positive number");
         }
@@ -82,6 +93,10 @@ pub fn run(args: &Args) -> Result<()> {
         web: args.bind,
         foxglove: args.foxglove,
         mcap: args.mcap.clone(),
+        foxglove_serving: dashboard::foxglove::Serving {
+            clock: args.clock,
+            thin_hz: args.foxglove_thin,
+        },
         plotjuggler: args.plotjuggler.map(|a| (a, args.plotjuggler_rate)),
         history_s: args.history,
         tick: Duration::from_secs_f64(1.0 / args.rate),

@@ -184,11 +184,7 @@ mod tests {
     }
 
     /// The times a hold for `receiver`'s GPS steps held, trusting every fix before `alarm_s`.
-    fn held_for(
-        receiver: &Receiver,
-        fixes: &[(u64, [f64; N_OUTPUTS])],
-        alarm_s: f64,
-    ) -> Vec<f64> {
+    fn held_for(receiver: &Receiver, fixes: &[(u64, [f64; N_OUTPUTS])], alarm_s: f64) -> Vec<f64> {
         let sigma = Some([receiver.sigma; 3]);
         let (mut parity, mut hold) = (Parity::default(), GlitchHold::new(sigma));
         let mut held = Vec::new();
