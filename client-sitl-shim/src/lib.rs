@@ -25,6 +25,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{LogLevel, ipc, set_log_level};
+use wire::departure::LastOut;
 use wire::rendezvous::{Rendezvous, Sleeper};
 use wire::services::ServiceNames;
 use wire::{
@@ -171,6 +172,9 @@ pub struct SitlShim {
     timeout: Duration,
     spin: Duration,
     stats: SitlShimStats,
+    /// Declared last, so dropped after every port: the last process of the setup to close
+    /// leaves no file behind.
+    _last_out: LastOut,
 }
 
 /// The ports that read residuals and alarm events back.
@@ -277,6 +281,8 @@ impl SitlShim {
             )
         };
         let timeout = Duration::from_micros(options.timeout_us);
+        // made first, so that a failed open drops it after the ports too
+        let last_out = LastOut::new(prefix.as_deref()).map_err(transport_error)?;
         let transport = Transport::with_creation_timeout(prefix.as_deref(), timeout)
             .map_err(transport_error)?;
         transport.clean_up_dead_peers();
@@ -315,6 +321,7 @@ impl SitlShim {
             timeout,
             spin: Duration::from_micros(options.spin_us),
             stats: SitlShimStats::default(),
+            _last_out: last_out,
         })
     }
 

@@ -192,6 +192,8 @@ pub fn run(
         }
         None => None,
     };
+    // dropped after every port: the last process of the setup leaves no file behind
+    let _last_out = wire::departure::LastOut::new(options.prefix.as_deref())?;
     let transport = Transport::new(options.prefix.as_deref())?;
     transport.clean_up_dead_peers();
     ready(&Endpoints {

@@ -10,6 +10,7 @@ use service::sched::precise_timers;
 use service::timing::Timing;
 use service::wait::{WaitStrategy, Waiter, published_at};
 use sitl_shim::link::{LOCKSTEP_SPIN_US, ShimLink};
+use wire::departure::LastOut;
 use wire::services::ServiceNames;
 use wire::{Frame, Frames, Residual, Residuals, Status, Transport};
 
@@ -119,6 +120,7 @@ fn publisher(prefix: &str, load: &Load) -> Result<String, BenchError> {
 }
 
 fn pong(prefix: &str, wait: WaitStrategy, ready: Ready, stop: Stop) -> Result<String, BenchError> {
+    let _last_out = LastOut::new(Some(prefix))?;
     let transport = Transport::new(Some(prefix))?;
     let names = ServiceNames::for_instance(0);
     let frames = transport.subscriber(Frames, 0)?;
@@ -153,6 +155,7 @@ fn pong(prefix: &str, wait: WaitStrategy, ready: Ready, stop: Stop) -> Result<St
 }
 
 fn floor_pong(prefix: &str, ready: Ready, stop: Stop) -> Result<String, BenchError> {
+    let _last_out = LastOut::new(Some(prefix))?;
     let transport = Transport::new(Some(prefix))?;
     let frames = transport.subscriber(Frames, 0)?;
     let residuals = transport.publisher(Residuals, 0)?;
@@ -174,6 +177,7 @@ fn floor_pong(prefix: &str, ready: Ready, stop: Stop) -> Result<String, BenchErr
 }
 
 fn floor_ping(prefix: &str, load: &Load) -> Result<String, BenchError> {
+    let _last_out = LastOut::new(Some(prefix))?;
     let transport = Transport::new(Some(prefix))?;
     let frames = transport.publisher(Frames, 0)?;
     let residuals = transport.subscriber(Residuals, 0)?;

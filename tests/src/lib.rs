@@ -312,12 +312,18 @@ impl Service {
     }
 
     /// Stops it with SIGTERM and returns its final report and all it logged.
-    pub fn stop_with_log(mut self) -> (String, String) {
-        self.signal(libc::SIGTERM);
+    pub fn stop_with_log(self) -> (String, String) {
+        self.stop_by(libc::SIGTERM)
+    }
+
+    /// Stops it with `signal` (SIGTERM or SIGINT), and returns its final report and all it
+    /// logged.
+    pub fn stop_by(mut self, signal: i32) -> (String, String) {
+        self.signal(signal);
         let status = self.child.0.wait().unwrap();
         assert!(
             status.success(),
-            "{} exits cleanly on SIGTERM: {status}",
+            "{} exits cleanly on signal {signal}: {status}",
             self.command
         );
         let mut report = String::new();

@@ -9,6 +9,7 @@
 //!   sides open them;
 //! - [`rendezvous`]: who sleeps on an event, so that a publisher notifies only a sleeper;
 //! - [`claim`]: one observer service per instance;
+//! - [`departure`]: the last process of a setup removes what the setup kept;
 //! - [`error`]: why the transport refused;
 //! - [`sys`]: the clock both sides stamp with, and the other few C library calls, made safe.
 //!
@@ -17,6 +18,7 @@
 //! are pinned by tests here and by static assertions on the C side.
 
 pub mod claim;
+pub mod departure;
 pub mod error;
 pub mod frame;
 pub mod rendezvous;

@@ -19,6 +19,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 
 use crate::claim::{ClaimError, InstanceClaim};
+use crate::departure::SetupLock;
 use crate::error::TransportError;
 use crate::rendezvous::Rendezvous;
 use crate::{AlarmEvent, Frame, FrameStamp, Residual};
@@ -148,15 +149,9 @@ impl Transport {
         prefix: Option<&str>,
         timeout: std::time::Duration,
     ) -> Result<Self, TransportError> {
-        let mut config = Config::global_config().clone();
-        config.global.creation_timeout = timeout;
-        if let Some(prefix) = prefix {
-            config.global.prefix =
-                FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Name {
-                    name: prefix.to_owned(),
-                    reason: format!("{e:?}"),
-                })?;
-        }
+        let config = setup_config(prefix, timeout)?;
+        // a node appears while no last process of the setup is removing its files
+        let _lock = SetupLock::take(&config);
         let node = NodeBuilder::new()
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
@@ -170,6 +165,7 @@ impl Transport {
     /// it (see [`crate::claim`]).
     pub fn claim_instance(&self, instance: u32) -> Result<InstanceClaim, ClaimError> {
         let global = &self.node.config().global;
+        let _lock = SetupLock::take(self.node.config());
         InstanceClaim::take(
             &global.root_path().to_string(),
             &global.prefix.to_string(),
@@ -179,6 +175,7 @@ impl Transport {
 
     /// The [`Rendezvous`] of `instance` in this node's setup.
     pub fn rendezvous(&self, instance: u32) -> Result<Rendezvous, TransportError> {
+        let _lock = SetupLock::take(self.node.config());
         Rendezvous::open(&self.node.config().global.prefix.to_string(), instance)
     }
 
@@ -297,6 +294,24 @@ impl Transport {
     }
 }
 
+/// The configuration of the setup under `prefix` (iceoryx2's default without one), waiting at
+/// most `timeout` for a service another process is creating.
+pub(crate) fn setup_config(
+    prefix: Option<&str>,
+    timeout: std::time::Duration,
+) -> Result<Config, TransportError> {
+    let mut config = Config::global_config().clone();
+    config.global.creation_timeout = timeout;
+    if let Some(prefix) = prefix {
+        config.global.prefix =
+            FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Name {
+                name: prefix.to_owned(),
+                reason: format!("{e:?}"),
+            })?;
+    }
+    Ok(config)
+}
+
 /// Closes the setup's global management files that this user owns to other users (mode 0600, as
 /// iceoryx2 makes its other files). iceoryx2 0.10 creates them world-writable (`*.global_mgmt` in
 /// /dev/shm, 16 bytes: the counter that node ids are drawn from), so any local user could
@@ -365,6 +380,44 @@ pub fn remove_setup_files(prefix: &str) {
             std::fs::remove_file(&path)
         };
     }
+}
+
+/// Removes the files a setup under `prefix` keeps once its nodes are gone: its global
+/// management segments, its instances' rendezvous segments (in /dev/shm) and claims (in `root`),
+/// named exactly so (a setup whose prefix merely starts with `prefix` keeps its own); how many.
+pub(crate) fn remove_setup_files_named(prefix: &str, root: &str) -> usize {
+    let instance_file = |rest: &str, suffix: &str| {
+        rest.strip_prefix("sitl_")
+            .and_then(|r| r.strip_suffix(suffix))
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    let management = |rest: &str| {
+        rest.len() > 40
+            && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+            && rest[40..].starts_with("_node.")
+            && rest.ends_with(".global_mgmt")
+    };
+    let shm = |rest: &str| management(rest) || instance_file(rest, ".rendezvous1");
+    remove_named("/dev/shm", prefix, shm)
+        + remove_named(root, prefix, |rest| instance_file(rest, "_observer.claim"))
+}
+
+/// Removes the files of `dir` named `prefix` then a rest that `named` accepts; how many.
+fn remove_named(dir: &str, prefix: &str, named: impl Fn(&str) -> bool) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .filter(|entry| {
+            entry
+                .file_name()
+                .to_str()
+                .and_then(|n| n.strip_prefix(prefix))
+                .is_some_and(&named)
+        })
+        .filter(|entry| std::fs::remove_file(entry.path()).is_ok())
+        .count()
 }
 
 fn service_name(name: &str) -> Result<ServiceName, TransportError> {

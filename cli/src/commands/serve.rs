@@ -15,6 +15,7 @@ use service::sinks::recorder::Recorder;
 use service::sources::sitl::SitlSource;
 use service::wait::WaitStrategy;
 use wire::Transport;
+use wire::departure::LastOut;
 
 use super::Shm;
 
@@ -81,6 +82,8 @@ pub fn run(args: &Args) -> Result<()> {
     let settings = args.settings()?;
     let instance = settings.service.instance;
     let pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
+    // dropped after every port: the last process of the setup leaves no file behind
+    let _last_out = LastOut::new(args.shm.iceoryx_prefix.as_deref())?;
     let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
     let _claim = transport.claim_instance(instance)?;
     let cleaned = transport.clean_up_dead_peers();

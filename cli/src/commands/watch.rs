@@ -54,6 +54,8 @@ pub fn run(args: &Args) -> Result<()> {
             args.every
         ));
     }
+    // dropped after every port: the last process of the setup leaves no file behind
+    let _last_out = wire::departure::LastOut::new(args.shm.iceoryx_prefix.as_deref())?;
     let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
     let prefix = args
         .shm
