@@ -17,7 +17,8 @@ use crate::layout::Layout;
 
 /// How long without a residual before the service's frames are said to have stopped.
 pub const SILENCE: Duration = Duration::from_secs(2);
-/// How often the feed looks for residuals (the service's queue holds 64: 53 ms at 1200 Hz).
+/// How often the feed looks for residuals (the service's queue holds
+/// [`wire::services::RESIDUAL_BUFFER`] for it: 1.3 s at 1200 Hz).
 const POLL: Duration = Duration::from_millis(4);
 /// How often it asks whether a service still publishes, while residuals are missing.
 const PRESENCE: Duration = Duration::from_millis(500);
@@ -49,6 +50,23 @@ pub struct Counts {
     pub rejected: u64,
     /// Residuals of frames that re-initialised the observer.
     pub reinitialised: u64,
+}
+
+/// Frames whose residuals this subscriber never saw, between two it saw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Gap {
+    /// The SITL instance.
+    pub instance: u32,
+    /// The frame seen before the gap.
+    pub after_frame: u32,
+    /// The frame seen after it.
+    pub before_frame: u32,
+    /// Frames missed.
+    pub frames: u64,
+    /// Physics times of those two frames, us.
+    pub from_us: u64,
+    /// See `from_us`.
+    pub to_us: u64,
 }
 
 /// One alarm in the log.
@@ -92,6 +110,8 @@ pub struct Tick {
 pub trait Outputs {
     /// Each residual, in order.
     fn residual(&mut self, residual: &Residual);
+    /// Each gap, before the residual that follows it.
+    fn gap(&mut self, gap: &Gap);
     /// Each alarm event, in order.
     fn event(&mut self, event: &AlarmEvent);
     /// Each tick.
@@ -142,6 +162,7 @@ impl Feed {
 
     /// Takes one residual.
     pub fn residual(&mut self, r: &Residual) -> Option<Tick> {
+        let gap = self.gap_before(r);
         let c = &mut self.counts;
         c.frames += 1;
         match r.status() {
@@ -149,10 +170,8 @@ impl Feed {
             Some(Status::Reinitialised) => c.reinitialised += 1,
             _ => {}
         }
-        if let Some(last) = self.last_frame
-            && r.frame_count > last
-        {
-            c.lost += u64::from(r.frame_count - last - 1);
+        if let Some(gap) = gap {
+            c.lost += gap.frames;
         }
         self.last_frame = Some(r.frame_count);
         if self.compute.len() == COMPUTE_WINDOW {
@@ -173,6 +192,20 @@ impl Feed {
         self.buckets.push(r.time_us, &r.r);
         self.alarms |= r.alarms;
         before
+    }
+
+    /// The frames missed between the last residual and `r`, if any (a run that starts again
+    /// misses none).
+    pub fn gap_before(&self, r: &Residual) -> Option<Gap> {
+        let (last, latest) = (self.last_frame?, self.latest?);
+        (r.frame_count > last.saturating_add(1)).then(|| Gap {
+            instance: r.instance,
+            after_frame: last,
+            before_frame: r.frame_count,
+            frames: u64::from(r.frame_count - last - 1),
+            from_us: latest.time_us,
+            to_us: r.time_us,
+        })
     }
 
     /// Takes one alarm event.
@@ -251,6 +284,9 @@ pub fn run<O: Outputs>(
             .receive()
             .map_err(|e| DashboardError::Receive(format!("{e:?}")))?
         {
+            if let Some(gap) = feed.gap_before(&sample) {
+                outputs.gap(&gap);
+            }
             if let Some(before) = feed.residual(&sample) {
                 outputs.tick(&before);
             }
@@ -309,7 +345,14 @@ mod tests {
         let start = Instant::now();
         assert_eq!(feed.tick(start).liveness, Liveness::Waiting);
         for f in [1, 2, 3, 7, 8] {
-            assert!(feed.residual(&residual(f, u64::from(f) * 833)).is_none());
+            let r = residual(f, u64::from(f) * 833);
+            let gap = feed.gap_before(&r);
+            assert_eq!(gap.is_some(), f == 7);
+            if let Some(gap) = gap {
+                assert_eq!((gap.after_frame, gap.before_frame, gap.frames), (3, 7, 3));
+                assert_eq!((gap.from_us, gap.to_us), (3 * 833, 7 * 833));
+            }
+            assert!(feed.residual(&r).is_none());
         }
         let mut rejected = residual(9, 9 * 833);
         rejected.status = Status::Rejected as u32;

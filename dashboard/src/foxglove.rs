@@ -1,7 +1,8 @@
 //! Foxglove: the residuals, measurements, estimates, status and alarm events of each frame as
-//! JSON messages on five channels, with JSON schemas naming every field with its unit (and every
-//! code with its name) so that the Plot panel finds them, and the same four frame channels
-//! thinned under `thin/` for slow links. The channels go live to any number of Foxglove app
+//! JSON messages on five channels, and the gaps (frames this dashboard never received, so that
+//! a recording says where it has holes) on a sixth, with JSON schemas naming every field with its
+//! unit (and every code with its name) so that the Plot panel finds them, and the same four frame
+//! channels thinned under `thin/` for slow links. The channels go live to any number of Foxglove app
 //! clients through the Foxglove WebSocket protocol (`foxglove.sdk.v1`, and `foxglove.websocket.v1`
 //! through [`crate::subprotocol`]), with the server's time broadcast, and into an MCAP file
 //! (LZ4-compressed chunks) that Foxglove and PlotJuggler open. Messages are stamped by the
@@ -27,6 +28,7 @@ use std::fmt::Write as _;
 use wire::{Alarm, AlarmEvent, RejectReason, Residual, Status};
 
 use crate::DashboardError;
+use crate::feed::Gap;
 use crate::json::fields;
 use crate::layout::Layout;
 
@@ -79,6 +81,7 @@ pub struct Foxglove {
     full: FrameChannels,
     thin: FrameChannels,
     alarms: Arc<RawChannel>,
+    gaps: Arc<RawChannel>,
     server: Option<WebSocketServerHandle>,
     door: Option<(SocketAddr, tokio::task::JoinHandle<()>)>,
     mcap: Option<McapWriterHandle<BufWriter<File>>>,
@@ -228,6 +231,34 @@ fn event_properties() -> Map<String, Value> {
     p
 }
 
+/// The gap message's properties.
+fn gap_properties() -> Map<String, Value> {
+    let mut p = Map::new();
+    for (name, kind, what) in [
+        ("instance", "integer", "the SITL instance"),
+        (
+            "after_frame",
+            "integer",
+            "the last frame seen before the gap",
+        ),
+        ("before_frame", "integer", "the first frame seen after it"),
+        (
+            "frames",
+            "integer",
+            "frames whose residuals this recording lacks",
+        ),
+        (
+            "from_s",
+            "number",
+            "physics time of the frame before the gap, s",
+        ),
+        ("to_s", "number", "physics time of the frame after it, s"),
+    ] {
+        p.insert(name.into(), property(kind, what.into()));
+    }
+    p
+}
+
 /// Each alarm class with its bit: `1 gps, 2 baro, ...`.
 fn alarm_bits() -> String {
     Alarm::ALL
@@ -301,6 +332,7 @@ impl Foxglove {
             "alarms",
             schema("sitl_observer.AlarmEvent", event_properties()),
         )?;
+        let gaps = channel("gaps", schema("sitl_observer.Gap", gap_properties()))?;
         let (server, door) = match server {
             Some((addr, runtime)) => {
                 let bind = |e: std::io::Error| DashboardError::Bind {
@@ -352,6 +384,7 @@ impl Foxglove {
             full,
             thin,
             alarms,
+            gaps,
             server,
             door,
             mcap,
@@ -455,6 +488,26 @@ impl Foxglove {
             );
             let meta = PartialMetadata::with_log_time(self.stamp(e.time_us));
             self.alarms.log_with_meta(self.text.as_bytes(), meta);
+        }
+    }
+
+    /// Logs a gap: frames whose residuals this dashboard never received (stamped at the frame
+    /// before it, so that the file stays in time order).
+    pub fn gap(&mut self, g: &Gap) {
+        if self.gaps.has_sinks() {
+            self.text.clear();
+            let _ = write!(
+                self.text,
+                "{{\"instance\":{},\"after_frame\":{},\"before_frame\":{},\"frames\":{},\"from_s\":{},\"to_s\":{}}}",
+                g.instance,
+                g.after_frame,
+                g.before_frame,
+                g.frames,
+                g.from_us as f64 * 1e-6,
+                g.to_us as f64 * 1e-6,
+            );
+            let meta = PartialMetadata::with_log_time(self.stamp(g.from_us));
+            self.gaps.log_with_meta(self.text.as_bytes(), meta);
         }
     }
 

@@ -31,7 +31,7 @@ use std::time::Duration;
 
 use wire::{AlarmEvent, Residual, Transport};
 
-use crate::feed::{Counts, Feed, Outputs, Tick};
+use crate::feed::{Counts, Feed, Gap, Outputs, Tick};
 use crate::layout::Layout;
 use crate::web::Hub;
 
@@ -130,6 +130,12 @@ impl Outputs for Sinks {
         }
         if let Some(p) = &mut self.plotjuggler {
             p.offer(residual);
+        }
+    }
+
+    fn gap(&mut self, gap: &Gap) {
+        if let Some(f) = &mut self.foxglove {
+            f.gap(gap);
         }
     }
 

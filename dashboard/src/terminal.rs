@@ -13,7 +13,7 @@ use observer::output::Output;
 use wire::{Alarm, AlarmEvent, Residual, Transport};
 
 use crate::DashboardError;
-use crate::feed::{self, Counts, Feed, Liveness, Outputs, SILENCE, Tick};
+use crate::feed::{self, Counts, Feed, Gap, Liveness, Outputs, SILENCE, Tick};
 use crate::layout::Layout;
 
 /// What to watch, and how.
@@ -57,6 +57,9 @@ impl<W: Write> Terminal<'_, W> {
 
 impl<W: Write> Outputs for Terminal<'_, W> {
     fn residual(&mut self, _residual: &Residual) {}
+
+    /// The next line counts the residuals a gap missed.
+    fn gap(&mut self, _gap: &Gap) {}
 
     fn event(&mut self, event: &AlarmEvent) {
         let line = alarm_line(event);

@@ -164,7 +164,7 @@ fn foxglove_client(
         "the protocol the client asked for"
     );
     let (mut info, mut advertised) = (Value::Null, BTreeMap::new());
-    while info.is_null() || advertised.len() < 9 {
+    while info.is_null() || advertised.len() < 10 {
         let Message::Text(text) = client.read().unwrap() else {
             continue;
         };
@@ -548,4 +548,71 @@ fn a_client_of_the_protocols_first_name_gets_the_wall_clock_the_servers_time_and
     // the server's time, every 20 ms of the frames, by the same clock
     assert!((95..=101).contains(&times.len()), "{} times", times.len());
     assert!(times.iter().all(|t| (before..=after).contains(t)));
+}
+
+#[test]
+fn a_dashboard_starved_for_a_second_loses_nothing_and_its_recording_marks_a_longer_stalls_hole() {
+    let setup = Setup::new("dashstall");
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("run.mcap");
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &["--bind", "127.0.0.1:0", "--mcap", mcap.to_str().unwrap()],
+        "dashboard of SITL instance 0 at http://",
+        |_| {},
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    let mut service = FakeService::new(&setup);
+    service.fly(0.5, 0, fill);
+    // a second of 1200 Hz with the dashboard stopped (a machine that starves it)
+    dashboard.signal(libc::SIGSTOP);
+    service.fly(1.0, 0, fill);
+    dashboard.signal(libc::SIGCONT);
+    service.fly(0.5, 0, fill);
+    let long_stall = service.frame;
+    // then 2.5 s: more than its queue holds
+    dashboard.signal(libc::SIGSTOP);
+    service.fly(2.5, 0, fill);
+    dashboard.signal(libc::SIGCONT);
+    service.fly(0.5, 0, fill);
+    let frames = service.frame;
+    std::thread::sleep(Duration::from_millis(300));
+    let report = dashboard.stop();
+    let lost: u64 = report
+        .split(" lost")
+        .next()
+        .and_then(|s| s.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no lost count in {report}"));
+
+    let (_, messages) = read_mcap(&std::fs::read(&mcap).unwrap());
+    let recorded: Vec<u64> = messages["/sitl/0/residual"]
+        .iter()
+        .map(|(_, m)| m["frame"].as_u64().unwrap())
+        .collect();
+    let gaps: Vec<(u64, u64, u64)> = messages
+        .get("/sitl/0/gaps")
+        .map(|g| {
+            g.iter()
+                .map(|(_, m)| {
+                    let n = |k: &str| m[k].as_u64().unwrap();
+                    (n("after_frame"), n("before_frame"), n("frames"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(lost > 0, "2.5 s outlasts the queue: {report}");
+    // the first second's stall lost nothing; the hole is in the second, and the file says so
+    assert!(
+        gaps.iter()
+            .all(|&(after, ..)| after >= u64::from(long_stall)),
+        "{gaps:?} before frame {long_stall}"
+    );
+    assert_eq!(gaps.iter().map(|g| g.2).sum::<u64>(), lost, "{gaps:?}");
+    for &(after, before, missed) in &gaps {
+        assert_eq!(before - after - 1, missed);
+        assert!(!recorded.iter().any(|&f| f > after && f < before));
+    }
+    assert_eq!(recorded.len() as u64 + lost, u64::from(frames), "{report}");
 }

@@ -31,8 +31,12 @@ pub const RESIDUAL_SUBSCRIBERS: usize = 32;
 /// Publishers a service admits: one live peer, and room for a restarted one while its dead
 /// predecessor is being cleaned up.
 pub const PUBLISHERS: usize = 4;
-/// Residuals and alarm events a subscriber can hold before the oldest is overwritten.
+/// Alarm events a subscriber can hold before the oldest is overwritten.
 pub const SUBSCRIBER_BUFFER: usize = 64;
+/// Residuals a subscriber can hold before the oldest is overwritten: about 1.3 s at SITL's
+/// 1200 Hz, so that a dashboard or a recorder that the machine starves for a second loses none.
+/// (Shared memory is taken as it is used: a subscriber that keeps up touches a few samples.)
+pub const RESIDUAL_BUFFER: usize = 1536;
 /// Frames the service can hold before the oldest is overwritten: about 0.85 s at SITL's 1200 Hz,
 /// so that a service the machine stalls (or SITL far faster than real time) catches up rather
 /// than loses frames.
@@ -113,7 +117,7 @@ impl Topic for Residuals {
     type Payload = Residual;
     type Header = ();
     const SUBSCRIBERS: usize = RESIDUAL_SUBSCRIBERS;
-    const BUFFER: usize = SUBSCRIBER_BUFFER;
+    const BUFFER: usize = RESIDUAL_BUFFER;
     fn name(&self, instance: u32) -> String {
         ServiceNames::for_instance(instance).residuals
     }
