@@ -23,8 +23,12 @@ enum Command {
     Gain(commands::gain::Args),
     /// Answer every frame of a SITL instance with its residual, until SIGINT or SIGTERM.
     Serve(commands::serve::Args),
-    /// Run the service's pipeline offline over a recorded frames.csv.
+    /// Run the service's pipeline offline over a recording's frames (run.mcap or frames.csv).
     Replay(commands::replay::Args),
+    /// Write a recording's run.mcap as frames.csv, residuals.csv and the report's three logs.
+    Export(commands::export::Args),
+    /// Make a recording whose recorder was killed whole again (indexed, every whole frame).
+    Recover(commands::recover::Args),
     /// Print a SITL instance's residuals at a readable rate.
     Watch(commands::watch::Args),
     /// Serve a SITL instance's live web page; optionally Foxglove, MCAP and PlotJuggler too.
@@ -66,6 +70,8 @@ fn main() -> ExitCode {
         Command::Gain(args) => commands::gain::run(&args),
         Command::Serve(args) => commands::serve::run(&args),
         Command::Replay(args) => commands::replay::run(&args),
+        Command::Export(args) => commands::export::run(&args),
+        Command::Recover(args) => commands::recover::run(&args),
         Command::Watch(args) => commands::watch::run(&args),
         Command::Dashboard(args) => commands::dashboard::run(&args),
         Command::Plot(args) => commands::plot::run(&args),

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use observer::output::N_OUTPUTS;
 use serde::Serialize;
-use wire::{AlarmEvent, RejectReason, Residual, Residuals, Status, Transport};
+use wire::{AlarmEvent, Gap, RejectReason, Residual, Residuals, Status, Transport};
 
 use crate::DashboardError;
 use crate::buckets::{Bucket, Buckets};
@@ -50,23 +50,6 @@ pub struct Counts {
     pub rejected: u64,
     /// Residuals of frames that re-initialised the observer.
     pub reinitialised: u64,
-}
-
-/// Frames whose residuals this subscriber never saw, between two it saw.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct Gap {
-    /// The SITL instance.
-    pub instance: u32,
-    /// The frame seen before the gap.
-    pub after_frame: u32,
-    /// The frame seen after it.
-    pub before_frame: u32,
-    /// Frames missed.
-    pub frames: u64,
-    /// Physics times of those two frames, us.
-    pub from_us: u64,
-    /// See `from_us`.
-    pub to_us: u64,
 }
 
 /// One alarm in the log.

@@ -25,10 +25,9 @@ use observer::output::Output;
 use observer::state::State;
 use serde_json::{Map, Value, json};
 use std::fmt::Write as _;
-use wire::{Alarm, AlarmEvent, RejectReason, Residual, Status};
+use wire::{Alarm, AlarmEvent, Gap, RejectReason, Residual, Status};
 
 use crate::DashboardError;
-use crate::feed::Gap;
 use crate::json::fields;
 use crate::layout::Layout;
 

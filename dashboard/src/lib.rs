@@ -31,9 +31,10 @@ use std::time::Duration;
 
 use wire::{AlarmEvent, Residual, Transport};
 
-use crate::feed::{Counts, Feed, Gap, Outputs, Tick};
+use crate::feed::{Counts, Feed, Outputs, Tick};
 use crate::layout::Layout;
 use crate::web::Hub;
+use wire::Gap;
 
 /// Why a dashboard could not run.
 #[derive(Debug, thiserror::Error)]

@@ -13,8 +13,9 @@ use observer::output::Output;
 use wire::{Alarm, AlarmEvent, Residual, Transport};
 
 use crate::DashboardError;
-use crate::feed::{self, Counts, Feed, Gap, Liveness, Outputs, SILENCE, Tick};
+use crate::feed::{self, Counts, Feed, Liveness, Outputs, SILENCE, Tick};
 use crate::layout::Layout;
+use wire::Gap;
 
 /// What to watch, and how.
 #[derive(Debug, Clone)]

@@ -26,6 +26,14 @@ pub enum RecordingError {
         /// What is wrong, and where.
         source: FramesCsvError,
     },
+    /// An MCAP recording cannot be read.
+    #[error("cannot read {}: {source}", path.display())]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        source: crate::run_mcap::McapError,
+    },
     /// A line of `residuals.csv` is malformed.
     #[error("{}:{line}: {reason}", path.display())]
     Residuals {

@@ -13,7 +13,9 @@
 //! values the service used. [`files::RunFiles`] writes the five per-frame files together, in whole
 //! rows, so that a recording cut short by a full disk is still whole.
 
+mod cdr;
 mod error;
+pub mod export;
 pub mod files;
 pub mod frames_csv;
 mod interval;
@@ -21,6 +23,7 @@ mod report_logs;
 pub mod residuals_csv;
 mod row_file;
 mod run_dir;
+pub mod run_mcap;
 
 pub use error::RecordingError;
 pub use interval::Interval;

@@ -120,24 +120,12 @@ pub fn read(path: &Path) -> Result<Recording, RecordingError> {
         .iter()
         .filter_map(|&c| Some((c, column(&format!("y_{c}"))?, column(&format!("r_{c}"))?)))
         .collect();
-    let mut recording = Recording {
-        name: path
-            .parent()
-            .and_then(Path::file_name)
-            .map_or_else(|| "a run".to_owned(), |n| n.to_string_lossy().into_owned()),
-        time_s: Vec::new(),
-        channels: wanted
-            .iter()
-            .map(|&(channel, ..)| Channel {
-                channel,
-                y: Vec::new(),
-                r: Vec::new(),
-            })
-            .collect(),
-        alarms: Vec::new(),
-    };
-    let mut open: Vec<(String, f64)> = Vec::new();
-    let mut last_t = f64::NAN;
+    let name = path
+        .parent()
+        .and_then(Path::file_name)
+        .map_or_else(|| "a run".to_owned(), |n| n.to_string_lossy().into_owned());
+    let mut traces = Traces::new(name, wanted.iter().map(|w| w.0).collect());
+    let (mut y_row, mut r_row) = (Vec::new(), Vec::new());
     for (k, line) in lines.enumerate() {
         let number = k + 2;
         let line = line.map_err(|e| bad(number, e.to_string()))?;
@@ -161,48 +149,104 @@ pub fn read(path: &Path) -> Result<Recording, RecordingError> {
             })
         };
         let t = number_at(time)? * 1e-6;
+        let alarms = cells[alarms]
+            .split('+')
+            .filter_map(Alarm::named)
+            .fold(0, |bits, a| bits | a.bit());
+        let taken = cells[status].starts_with("ok");
+        y_row.clear();
+        r_row.clear();
+        if taken {
+            for &(_, y, r) in &wanted {
+                y_row.push(number_at(y)?);
+                r_row.push(number_at(r)?);
+            }
+        }
+        traces.push(t, alarms, taken, &y_row, &r_row);
+    }
+    traces.finish().ok_or_else(|| RecordingError::Empty {
+        path: path.to_owned(),
+    })
+}
+
+/// A [`Recording`] gathered frame by frame, from whichever file holds the residuals.
+pub(crate) struct Traces {
+    recording: Recording,
+    /// The alarms standing, each since when.
+    open: Vec<(Alarm, f64)>,
+    last_t: f64,
+}
+
+impl Traces {
+    /// Traces of `channels`, under `name`.
+    pub(crate) fn new(name: String, channels: Vec<Output>) -> Traces {
+        Traces {
+            recording: Recording {
+                name,
+                time_s: Vec::new(),
+                channels: channels
+                    .into_iter()
+                    .map(|channel| Channel {
+                        channel,
+                        y: Vec::new(),
+                        r: Vec::new(),
+                    })
+                    .collect(),
+                alarms: Vec::new(),
+            },
+            open: Vec::new(),
+            last_t: f64::NAN,
+        }
+    }
+
+    /// One frame at `t` s with `alarms` standing; `taken` by the observer, its channels'
+    /// measurements `y` and residuals `r` (in the channels' order) are kept.
+    pub(crate) fn push(&mut self, t: f64, alarms: u64, taken: bool, y: &[f64], r: &[f64]) {
         // alarms stand per class: an interval opens where a class appears and closes where it goes
-        let standing: Vec<&str> = cells[alarms].split('+').filter(|c| *c != "-").collect();
-        open.retain(|(class, start)| {
-            let stays = standing.contains(&class.as_str());
+        let closed = &mut self.recording.alarms;
+        self.open.retain(|&(class, start)| {
+            let stays = alarms & class.bit() != 0;
             if !stays {
-                recording.alarms.push(Interval {
+                closed.push(Interval {
                     label: format!("alarm {class}"),
-                    start: *start,
+                    start,
                     end: t,
                 });
             }
             stays
         });
-        for class in standing {
-            if !open.iter().any(|(c, _)| c == class) {
-                open.push((class.to_owned(), t));
+        for class in Alarm::in_bits(alarms) {
+            if !self.open.iter().any(|(c, _)| *c == class) {
+                self.open.push((class, t));
             }
         }
-        last_t = t;
-        if !cells[status].starts_with("ok") {
-            continue;
+        self.last_t = t;
+        if !taken {
+            return;
         }
-        recording.time_s.push(t);
-        for (c, &(_, y, r)) in recording.channels.iter_mut().zip(&wanted) {
-            c.y.push(number_at(y)?);
-            c.r.push(number_at(r)?);
+        self.recording.time_s.push(t);
+        for ((c, &y), &r) in self.recording.channels.iter_mut().zip(y).zip(r) {
+            c.y.push(y);
+            c.r.push(r);
         }
     }
-    for (class, start) in open {
-        recording.alarms.push(Interval {
-            label: format!("alarm {class}"),
-            start,
-            end: last_t,
-        });
+
+    /// The recording: the alarms still standing end at the last frame, the channels never
+    /// measured are left out; none if no frame was taken.
+    pub(crate) fn finish(mut self) -> Option<Recording> {
+        for (class, start) in self.open {
+            self.recording.alarms.push(Interval {
+                label: format!("alarm {class}"),
+                start,
+                end: self.last_t,
+            });
+        }
+        if self.recording.time_s.is_empty() {
+            return None;
+        }
+        self.recording
+            .channels
+            .retain(|c| c.r.iter().any(|v| v.is_finite()));
+        Some(self.recording)
     }
-    if recording.time_s.is_empty() {
-        return Err(RecordingError::Empty {
-            path: path.to_owned(),
-        });
-    }
-    recording
-        .channels
-        .retain(|c| c.r.iter().any(|v| v.is_finite()));
-    Ok(recording)
 }

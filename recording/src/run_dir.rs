@@ -5,13 +5,15 @@ use std::fs::File;
 use std::io::{self, BufReader};
 use std::path::{Path, PathBuf};
 
+use observer::output::Output;
 use simulator::scenario::Scenario;
-use wire::Frame;
+use wire::{Frame, Status};
 
 use crate::error::RecordingError;
 use crate::frames_csv::FramesReader;
 use crate::interval::Interval;
-use crate::residuals_csv::{self, Recording};
+use crate::residuals_csv::{self, Recording, Traces};
+use crate::run_mcap::{McapReader, Recorded};
 
 /// A run's directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -20,7 +22,9 @@ pub struct RunDir {
 }
 
 impl RunDir {
-    /// The frames: the replay input.
+    /// The whole run in one file: what `serve --record` writes.
+    pub const MCAP: &str = "run.mcap";
+    /// The frames: the replay input (of a recording of an earlier version, or `export`ed).
     pub const FRAMES: &str = "frames.csv";
     /// The residuals.
     pub const RESIDUALS: &str = "residuals.csv";
@@ -50,6 +54,11 @@ impl RunDir {
         &self.path
     }
 
+    /// `run.mcap`'s path.
+    pub fn mcap_path(&self) -> PathBuf {
+        self.path.join(Self::MCAP)
+    }
+
     /// `frames.csv`'s path.
     pub fn frames_path(&self) -> PathBuf {
         self.path.join(Self::FRAMES)
@@ -65,9 +74,14 @@ impl RunDir {
         self.path.join(Self::SETTINGS)
     }
 
-    /// The frames, read as they are needed.
+    /// The frames, read as they are needed: from `run.mcap`, or `frames.csv` without one.
     pub fn frames(&self) -> Result<FramesFile, RecordingError> {
-        FramesFile::open(&self.frames_path())
+        let mcap = self.mcap_path();
+        FramesFile::open(&if mcap.exists() {
+            mcap
+        } else {
+            self.frames_path()
+        })
     }
 
     /// The frame rate, Hz: one over the median period of the first 2000 frames; `None` with
@@ -85,9 +99,30 @@ impl RunDir {
             .map(|&dt| (1e6 / dt as f64).round()))
     }
 
-    /// The residuals' traces (the frames the observer took).
+    /// The residuals' traces (the frames the observer took): from `run.mcap`, or
+    /// `residuals.csv` without one.
     pub fn residuals(&self) -> Result<Recording, RecordingError> {
-        residuals_csv::read(&self.residuals_path())
+        let path = self.mcap_path();
+        if !path.exists() {
+            return residuals_csv::read(&self.residuals_path());
+        }
+        let failed = |source| RecordingError::Mcap {
+            path: path.clone(),
+            source,
+        };
+        let name = self
+            .path
+            .file_name()
+            .map_or_else(|| "a run".to_owned(), |n| n.to_string_lossy().into_owned());
+        let mut traces = Traces::new(name, Output::ALL.to_vec());
+        for item in McapReader::open(&path).map_err(failed)? {
+            if let Recorded::Frame(pair) = item.map_err(failed)? {
+                let r = &pair.1;
+                let taken = r.status() == Some(Status::Ok);
+                traces.push(r.time_us as f64 * 1e-6, r.alarms, taken, &r.y, &r.r);
+            }
+        }
+        traces.finish().ok_or(RecordingError::Empty { path })
     }
 
     /// Writes `settings.toml`.
@@ -157,29 +192,57 @@ impl RunDir {
     }
 }
 
-/// A `frames.csv` read frame by frame, its errors naming the file.
+/// A recording's frames read one by one (`run.mcap`, or a `frames.csv`), its errors naming the
+/// file.
 pub struct FramesFile {
     path: PathBuf,
-    frames: FramesReader<BufReader<File>>,
+    source: Source,
+}
+
+/// Where the frames come from.
+enum Source {
+    Csv(Box<FramesReader<BufReader<File>>>),
+    Mcap(Box<McapReader>),
 }
 
 impl FramesFile {
-    /// Opens `path` and reads its header.
+    /// Opens `path` (an MCAP file if it ends in `.mcap`, a `frames.csv` otherwise) and reads its
+    /// header.
     pub fn open(path: &Path) -> Result<FramesFile, RecordingError> {
-        let input = File::open(path).map_err(|source| RecordingError::Io {
-            what: "open",
-            path: path.to_owned(),
-            source,
-        })?;
-        let frames =
-            FramesReader::new(BufReader::new(input)).map_err(|source| RecordingError::Frames {
+        let mcap = path.extension().is_some_and(|e| e == "mcap");
+        let source = if mcap {
+            Source::Mcap(Box::new(McapReader::open(path).map_err(|source| {
+                RecordingError::Mcap {
+                    path: path.to_owned(),
+                    source,
+                }
+            })?))
+        } else {
+            let input = File::open(path).map_err(|source| RecordingError::Io {
+                what: "open",
                 path: path.to_owned(),
                 source,
             })?;
+            Source::Csv(Box::new(FramesReader::new(BufReader::new(input)).map_err(
+                |source| RecordingError::Frames {
+                    path: path.to_owned(),
+                    source,
+                },
+            )?))
+        };
         Ok(FramesFile {
             path: path.to_owned(),
-            frames,
+            source,
         })
+    }
+
+    /// Where an MCAP recording ended before its index (its recorder was killed, or its disk
+    /// filled), once the frames have been read to there: every whole frame before it was read.
+    pub fn cut_short(&self) -> Option<&str> {
+        match &self.source {
+            Source::Mcap(reader) => reader.cut_short(),
+            Source::Csv(_) => None,
+        }
     }
 }
 
@@ -187,13 +250,23 @@ impl Iterator for FramesFile {
     type Item = Result<Frame, RecordingError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        Some(
-            self.frames
-                .next()?
-                .map_err(|source| RecordingError::Frames {
-                    path: self.path.clone(),
-                    source,
-                }),
-        )
+        match &mut self.source {
+            Source::Csv(frames) => Some(frames.next()?.map_err(|source| RecordingError::Frames {
+                path: self.path.clone(),
+                source,
+            })),
+            Source::Mcap(reader) => loop {
+                match reader.next()? {
+                    Ok(Recorded::Frame(pair)) => return Some(Ok(pair.0)),
+                    Ok(_) => {}
+                    Err(source) => {
+                        return Some(Err(RecordingError::Mcap {
+                            path: self.path.clone(),
+                            source,
+                        }));
+                    }
+                }
+            },
+        }
     }
 }

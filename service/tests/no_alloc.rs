@@ -15,14 +15,14 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::RefCell;
 use std::time::Duration;
 
-use recording::RunDir;
+use recording::run_mcap::RunInfo;
 use service::frame_loop::FrameLoop;
 use service::pipeline::Pipeline;
 use service::settings::Settings;
 use service::sinks::Sink;
 use service::sinks::alarm_log::AlarmLog;
 use service::sinks::publisher::AnswerPublisher;
-use service::sinks::recorder::Recorder;
+use service::sinks::recorder::{Recorder, WhenFull};
 use service::sources::sitl::SitlSource;
 use service::wait::WaitStrategy;
 use simulator::model_flight::turning_hover;
@@ -129,7 +129,14 @@ fn the_live_loop_does_not_allocate() {
     let mut source = SitlSource::open(&transport, 0, WaitStrategy::Spin).unwrap();
     let mut publisher = AnswerPublisher::open(&transport, 0).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let mut recorder = Recorder::create(&RunDir::new(dir.path())).unwrap();
+    let info = RunInfo {
+        instance: 0,
+        measured: settings.observer.measured.clone(),
+        settings: settings.to_toml(),
+        scenario: None,
+    };
+    let mut recorder =
+        Recorder::create(&dir.path().join("run.mcap"), &info, WhenFull::Drop).unwrap();
     let mut frame_loop = FrameLoop::new(Pipeline::new(&settings).unwrap(), &settings.service);
 
     // the size of what iceoryx2 allocates for a sample it loans, from a loan of this test's own

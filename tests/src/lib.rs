@@ -16,6 +16,7 @@ use wire::{Frame, Residual};
 
 pub mod ardupilot;
 pub mod browser;
+pub mod python_mcap;
 
 /// The directory cargo builds into for this profile (`target/debug`), from this test's own path.
 pub fn build_dir() -> PathBuf {
@@ -143,25 +144,34 @@ pub fn assert_refused(out: &Output, needle: &str) {
     );
 }
 
-/// Replays a `serve --record` directory with the settings it ran under, and checks that the
-/// residuals come out byte for byte as recorded.
-pub fn assert_replay_reproduces(record: &Path) {
+/// Exports a `serve --record` directory's `run.mcap` (into `exported/` beside it), replays the
+/// MCAP with the settings the run used, and checks that the residuals come out byte for byte as
+/// recorded; returns the exported directory.
+pub fn assert_replay_reproduces(record: &Path) -> PathBuf {
+    let exported = record.join("exported");
+    let (mcap, settings) = (record.join("run.mcap"), record.join("settings.toml"));
+    run_ok(&[
+        OsStr::new("export"),
+        record.as_os_str(),
+        OsStr::new("--out"),
+        exported.as_os_str(),
+    ]);
     let replayed = record.join("replayed.csv");
-    let (frames, settings) = (record.join("frames.csv"), record.join("settings.toml"));
     run_ok(&[
         OsStr::new("replay"),
         OsStr::new("--frames"),
-        frames.as_os_str(),
+        mcap.as_os_str(),
         OsStr::new("--config"),
         settings.as_os_str(),
         OsStr::new("--out"),
         replayed.as_os_str(),
     ]);
-    let original = std::fs::read(record.join("residuals.csv")).unwrap();
+    let original = std::fs::read(exported.join("residuals.csv")).unwrap();
     assert!(
         original == std::fs::read(&replayed).unwrap(),
         "the replay differs from the run"
     );
+    exported
 }
 
 /// Cases of a fuzz test: `default` (what CI runs), or `SITL_FUZZ_CASES` for a long local run.

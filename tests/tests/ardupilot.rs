@@ -117,8 +117,8 @@ fn flight(with_shim: bool, config: &Path, plan: Value, record: Option<&Path>) ->
     }
 }
 
-/// What a flight's `residuals.csv` says: its alarms, as intervals of physics time, the time of
-/// its last frame, and the frames the service refused (time and status).
+/// What a flight's recording says: its alarms, as intervals of physics time, the time of its
+/// last frame, and the frames the service refused (time and status).
 struct Residuals {
     alarms: AlarmLog,
     end_s: f64,
@@ -126,28 +126,22 @@ struct Residuals {
 }
 
 fn residuals(record: &Path) -> Residuals {
-    let text = std::fs::read_to_string(record.join("residuals.csv")).expect("residuals.csv");
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("a header").split(',').collect();
-    let column = |name: &str| header.iter().position(|c| *c == name).expect(name);
-    let (time, status, classes) = (column("time_us"), column("status"), column("alarms"));
     let mut out = Residuals {
         alarms: AlarmLog::default(),
         end_s: 0.0,
         refused: Vec::new(),
     };
-    for line in lines {
-        let cells: Vec<&str> = line.split(',').collect();
-        let t = cells[time].parse::<f64>().expect("a time") * 1e-6;
-        let bits = cells[classes]
-            .split('+')
-            .filter_map(wire::Alarm::named)
-            .fold(0, |bits, c| bits | c.bit());
-        out.alarms.add(t, bits);
-        if cells[status].starts_with("rejected") {
-            out.refused.push((t, cells[status].to_owned()));
+    let path = recording::RunDir::new(record).mcap_path();
+    for item in recording::run_mcap::McapReader::open(&path).expect("run.mcap") {
+        if let recording::run_mcap::Recorded::Frame(pair) = item.expect("a whole record") {
+            let r = &pair.1;
+            let t = r.time_us as f64 * 1e-6;
+            out.alarms.add(t, r.alarms);
+            if r.status() == Some(wire::Status::Rejected) {
+                out.refused.push((t, r.status_text()));
+            }
+            out.end_s = t;
         }
-        out.end_s = t;
     }
     out
 }
@@ -218,7 +212,7 @@ fn every_frame_taken(flown: &Flown, record: &Path) -> Residuals {
     // moves the point its `position` is measured from to the vehicle once a second)
     let mut last: Option<wire::Frame> = None;
     let mut worst = (0.0, 0.0);
-    for frame in recording::RunDir::new(record).frames().expect("frames.csv") {
+    for frame in recording::RunDir::new(record).frames().expect("run.mcap") {
         let frame = frame.expect("a frame");
         if let Some(l) = last {
             let dt = (frame.time_us - l.time_us) as f64 * 1e-6;

@@ -110,8 +110,8 @@ fn the_demo_flies_the_mission_shows_the_glitch_and_its_recording_replays_exactly
 
     // replaying the recording with the settings it ran under reproduces every residual, alarms
     // included
-    system_tests::assert_replay_reproduces(&record);
-    let residuals = std::fs::read_to_string(record.join("residuals.csv")).unwrap();
+    let exported = system_tests::assert_replay_reproduces(&record);
+    let residuals = std::fs::read_to_string(exported.join("residuals.csv")).unwrap();
     assert!(
         residuals.contains(",gps,1,0,0,0,0,0,0,"),
         "the alarm is in the recording"

@@ -143,8 +143,10 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
         "{report}"
     );
 
-    // residuals.csv carries them, and the replay reproduces the run with them
-    let csv = std::fs::read_to_string(record.join("residuals.csv")).unwrap();
+    // the recording carries them (exported as residuals.csv), and the replay reproduces the run
+    // with them
+    let exported = system_tests::assert_replay_reproduces(&record);
+    let csv = std::fs::read_to_string(exported.join("residuals.csv")).unwrap();
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let column = |name: &str| header.iter().position(|h| *h == name).unwrap();
@@ -160,7 +162,6 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
             .count(),
         0
     );
-    system_tests::assert_replay_reproduces(&record);
 }
 
 /// A recording directory as `serve --record` leaves it, of `frames` flown with `settings`.

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use simulator::model_flight::turning_hover;
 use system_tests::{
-    C_FLAGS, Reaped, Service, Setup, Sitl, build_client, count, output_ok, sitl_observer,
+    C_FLAGS, Reaped, Service, Setup, Sitl, build_client, count, output_ok, run_ok, sitl_observer,
 };
 use wire::{RejectReason, Status};
 
@@ -156,9 +156,9 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("run");
     // a size limit on every file the service writes (RLIMIT_FSIZE): a write past it fails with
-    // EFBIG, as one on a full disk fails with ENOSPC (2 MiB: above its shared-memory segments,
-    // 1.4 MB, below the 3 s flight's residuals.csv)
-    let limit = 2 << 20;
+    // EFBIG, as one on a full disk fails with ENOSPC (34 MiB: above its largest shared-memory
+    // segment, the residuals' 32 MB, below the 90 s flight's recording of about 60 MB)
+    let limit = 34 << 20;
     let service = Service::start_with(
         &setup,
         &["--record", record.to_str().unwrap()],
@@ -177,7 +177,7 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
             });
         },
     );
-    let flight = turning_hover(3.0, 833, 0.0, 0.01);
+    let flight = turning_hover(90.0, 833, 0.0, 0.01);
     let answers = Sitl::open(&setup.0).fly(&flight);
     assert!(answers[1..].iter().all(|a| a.status() == Some(Status::Ok)));
     let (report, log) = service.stop_with_log();
@@ -196,21 +196,22 @@ fn a_recording_that_fills_its_disk_stops_once_with_the_reason_and_what_it_wrote_
         report.contains("recording stopped early: File too large"),
         "{report}"
     );
-    // whole rows, the same number in every file, and a replay of them equal to what was recorded
-    let lines = |name: &str| {
-        let text = std::fs::read_to_string(record.join(name)).unwrap();
-        assert!(text.ends_with('\n'), "{name} ends on a whole row");
-        text.lines().count()
-    };
-    assert_eq!(lines("frames.csv"), written + 1);
-    assert_eq!(lines("residuals.csv"), written + 1);
+    let mcap = record.join("run.mcap");
+    assert!(std::fs::metadata(&mcap).unwrap().len() <= limit);
+    // the file holds the whole chunks written before: `recover` indexes them, and a replay of
+    // them equals what was recorded
+    let recovered = run_ok(&["recover", mcap.to_str().unwrap()]);
+    assert!(recovered.contains("indexed"), "{recovered}");
+    let exported = system_tests::assert_replay_reproduces(&record);
+    let rows = std::fs::read_to_string(exported.join("frames.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
     assert!(
-        std::fs::metadata(record.join("residuals.csv"))
-            .unwrap()
-            .len()
-            <= limit
+        rows <= written && rows + 2000 > written,
+        "{rows} frames kept of {written} written"
     );
-    system_tests::assert_replay_reproduces(&record);
 }
 
 #[test]

@@ -256,15 +256,14 @@ fn every_group_of_a_simulated_flight_comes_back_from_the_recording_bit_for_bit()
     );
     service.stop();
 
-    let file = std::fs::File::open(record.join("frames.csv")).unwrap();
-    let read: Vec<wire::Frame> =
-        recording::frames_csv::FramesReader::new(std::io::BufReader::new(file))
-            .unwrap()
-            .collect::<Result<_, _>>()
-            .unwrap();
+    let read: Vec<wire::Frame> = recording::RunDir::new(&record)
+        .frames()
+        .unwrap()
+        .collect::<Result<_, _>>()
+        .unwrap();
     assert_eq!(read.len(), sent.len());
     for (k, (a, b)) in read.iter().zip(&sent).enumerate() {
-        assert_eq!(a, b, "frame {k} comes back whole");
+        assert_eq!(a, b, "frame {k} comes back whole from run.mcap");
     }
     // and the service read what the simulator wrote: each sensor's measurement is its field
     let (first, frame) = (&answers[100], &sent[100]);
@@ -288,5 +287,13 @@ fn every_group_of_a_simulated_flight_comes_back_from_the_recording_bit_for_bit()
         first.y[observer::output::Output::AhrsYaw.index()],
         frame.ahrs_attitude[2]
     );
-    system_tests::assert_replay_reproduces(&record);
+    // and from the frames.csv `export` writes of it
+    let exported = system_tests::assert_replay_reproduces(&record);
+    let file = std::fs::File::open(exported.join("frames.csv")).unwrap();
+    let csv: Vec<wire::Frame> =
+        recording::frames_csv::FramesReader::new(std::io::BufReader::new(file))
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+    assert!(csv == sent, "frames.csv's frames come back whole");
 }

@@ -65,15 +65,14 @@ fn every_frame_is_answered_and_replay_reproduces_the_run_bit_for_bit() {
         "{report}"
     );
 
-    // the recording: one row per frame, the report's logs one line per frame taken
-    assert_eq!(lines_of(&record.join("frames.csv")), frames.len() + 1);
-    assert_eq!(lines_of(&record.join("residuals.csv")), frames.len() + 1);
+    // replay with the settings the run used gives the same residuals, byte for byte
+    let exported = system_tests::assert_replay_reproduces(&record);
+    // exported: one row per frame, the report's logs one line per frame taken
+    assert_eq!(lines_of(&exported.join("frames.csv")), frames.len() + 1);
+    assert_eq!(lines_of(&exported.join("residuals.csv")), frames.len() + 1);
     for log in ["Observer state.txt", "Sensor state.txt", "Error.txt"] {
-        assert_eq!(lines_of(&record.join(log)), frames.len() - 1, "{log}");
+        assert_eq!(lines_of(&exported.join(log)), frames.len() - 1, "{log}");
     }
-
-    // replay with the settings the run used gives the same file, byte for byte
-    system_tests::assert_replay_reproduces(&record);
 }
 
 /// The first line a `watch` prints (its header, once it is subscribed).

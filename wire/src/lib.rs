@@ -8,6 +8,7 @@
 //! - [`services`]: the service names per SITL instance, their topics and sizes, and how both
 //!   sides open them;
 //! - [`rendezvous`]: who sleeps on an event, so that a publisher notifies only a sleeper;
+//! - [`gap`]: a hole in what a subscriber kept;
 //! - [`claim`]: one observer service per instance;
 //! - [`departure`]: the last process of a setup removes what the setup kept;
 //! - [`error`]: why the transport refused;
@@ -21,6 +22,7 @@ pub mod claim;
 pub mod departure;
 pub mod error;
 pub mod frame;
+pub mod gap;
 pub mod rendezvous;
 pub mod residual;
 pub mod services;
@@ -28,5 +30,6 @@ pub mod sys;
 
 pub use error::TransportError;
 pub use frame::{Frame, FrameStamp};
+pub use gap::Gap;
 pub use residual::{Alarm, AlarmEvent, RejectReason, Residual, Status};
 pub use services::{Alarms, Frames, Residuals, Topic, Transport};

@@ -198,7 +198,11 @@ fn start_service(
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     if let Some(dir) = record {
-        command.arg("--record").arg(dir);
+        // the simulator runs faster than real time: the service waits for the disk, drops none
+        command
+            .arg("--record")
+            .arg(dir)
+            .args(["--record-full", "wait"]);
     }
     let mut service = Peer::start(&mut command).context("cannot start the observer service")?;
     service
@@ -250,6 +254,10 @@ pub fn run(args: &Args) -> Result<()> {
         .record
         .clone()
         .or_else(|| args.plots.as_ref().map(|_| work.join("demo")));
+    if let Some(dir) = &record {
+        // beside the recording before the run: the recorder puts it into the file's metadata
+        RunDir::create(dir)?.write_scenario(&scenario)?;
+    }
     let service = start_service(&exe, &prefix, &config, record.as_ref())?;
     let watch = Peer::start(
         Command::new(&exe)
@@ -335,7 +343,6 @@ pub fn run(args: &Args) -> Result<()> {
     let figures = match &record {
         Some(dir) => {
             let run = RunDir::new(dir);
-            run.write_scenario(&scenario)?;
             match &args.plots {
                 Some(out) => {
                     let calibration = &service_settings.detection.channel;

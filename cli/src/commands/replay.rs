@@ -1,4 +1,4 @@
-//! `sitl-observer replay`: the service's pipeline over a recorded `frames.csv`, offline.
+//! `sitl-observer replay`: the service's pipeline over a recording's frames, offline.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -16,8 +16,9 @@ use service::sources::recording::RecordedFrames;
 /// Arguments of `replay`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Frames to replay (`frames.csv` of `serve --record`, or any file with its columns).
-    #[arg(long, value_name = "FILE.csv")]
+    /// Frames to replay: the `run.mcap` of `serve --record`, or a `frames.csv` (`export`'s, an
+    /// earlier version's, or any file with its columns).
+    #[arg(long, value_name = "FILE.mcap|FILE.csv")]
     frames: PathBuf,
     /// Where to write the residuals (the columns of `residuals.csv`).
     #[arg(long, value_name = "FILE.csv")]
@@ -45,6 +46,12 @@ pub fn run(args: &Args) -> Result<()> {
         Err(LoopError::Sink(e)) => return Err(e).with_context(writing),
     }
     out.0.finish().with_context(writing)?;
+    if let Some(reason) = frames.0.cut_short() {
+        tracing::warn!(
+            "{} ends before its index ({reason}): its recorder was stopped short; every whole frame before was replayed",
+            args.frames.display()
+        );
+    }
     let (timing, pipeline) = (frame_loop.timing(), frame_loop.pipeline());
     println!(
         "replayed {} frame(s): {} rejected, {} reinitialised, {} lost, {} re-linearisation(s); final psi0 {:.4} rad; alarms {}",

@@ -5,13 +5,14 @@ use std::sync::atomic::Ordering;
 
 use anyhow::{Context, Result};
 use recording::RunDir;
+use recording::run_mcap::RunInfo;
 use service::frame_loop::FrameLoop;
 use service::pipeline::Pipeline;
 use service::settings::Settings;
 use service::sinks::Sink;
 use service::sinks::alarm_log::AlarmLog;
 use service::sinks::publisher::AnswerPublisher;
-use service::sinks::recorder::Recorder;
+use service::sinks::recorder::{Recorder, WhenFull};
 use service::sources::sitl::SitlSource;
 use service::wait::WaitStrategy;
 use wire::Transport;
@@ -43,9 +44,15 @@ pub struct Args {
     /// [config: service.cpus, default none].
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     cpus: Option<Vec<usize>>,
-    /// Record frames.csv, residuals.csv, the report's three logs and the settings used into DIR.
+    /// Record the run into DIR: `run.mcap` (every frame, residual, alarm and gap; `export` writes
+    /// the CSV files and the report's logs from it) and the settings used.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
+    /// What a frame the recorder's queue (6.8 s) has no room for gets: `drop` (counted and
+    /// marked in the file; the frame loop never waits) or `wait` (for runs faster than real
+    /// time, as the demo's: nothing is dropped).
+    #[arg(long, value_name = "drop|wait", default_value = "drop")]
+    record_full: WhenFull,
     /// Stop after this many frames (default: run until SIGINT or SIGTERM).
     #[arg(long, value_name = "N")]
     frames: Option<u64>,
@@ -96,9 +103,23 @@ pub fn run(args: &Args) -> Result<()> {
         Some(dir) => {
             let recording = || -> Result<Recorder> {
                 let run = RunDir::create(dir)?;
-                let recorder = Recorder::create(&run)?;
-                run.write_settings(&settings.to_toml())?;
-                Ok(recorder)
+                let text = settings.to_toml();
+                run.write_settings(&text)?;
+                // a scenario put beside the recording before the run (the demo's) goes into it
+                let scenario = std::fs::read_to_string(dir.join(RunDir::SCENARIO)).ok();
+                let info = RunInfo {
+                    instance,
+                    measured: settings.observer.measured.clone(),
+                    settings: text,
+                    scenario,
+                };
+                let path = run.mcap_path();
+                Recorder::create(&path, &info, args.record_full).with_context(|| {
+                    format!(
+                        "cannot create {} (a recording goes into a new file)",
+                        path.display()
+                    )
+                })
             };
             Some(recording().with_context(|| format!("cannot record into {}", dir.display()))?)
         }
@@ -155,15 +176,17 @@ pub fn run(args: &Args) -> Result<()> {
             .finish()
             .with_context(|| format!("recording into {} failed", dir.display()))?;
         println!(
-            "recorded {} frame(s) into {} ({} stall(s) waiting for the disk, {} dropped)",
+            "recorded {} frame(s) into {} ({} dropped, in {} gap(s) marked in the file; {} stall(s) waiting for the disk; the queue holds {:.1} s)",
             summary.written,
-            dir.display(),
+            RunDir::new(dir).mcap_path().display(),
+            summary.dropped,
+            summary.gaps,
             summary.stalls,
-            summary.dropped
+            service::sinks::recorder::QUEUE_S
         );
         if let Some(reason) = summary.stopped {
             println!(
-                "recording stopped early: {reason} (the files hold the first {} frame(s) whole)",
+                "recording stopped early: {reason} (the file holds the first {} frame(s); `sitl-observer recover` indexes them)",
                 summary.written
             );
         }
