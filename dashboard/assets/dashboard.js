@@ -5,6 +5,7 @@
 
 const COLORS = ["#1565c0", "#c62828", "#2e7d32", "#6a1b9a", "#ef6c00", "#00838f", "#4e342e", "#ad1457"];
 const ALARM_FILL = "rgba(229, 57, 53, 0.18)";
+const CHART_HEIGHT = 210; // px: a plot area of about 130 px under the time axis
 const KEEP_S = 300; // physics seconds kept in the page, whatever the window shown
 const DRAW_MS = 100; // the plots are redrawn at most 10 times a second: on a machine the page
                      // shares with SITL, the browser's drawing is what costs
@@ -105,7 +106,7 @@ function makeChart(div, panel, channels) {
   const width = chartWidth();
   const opts = {
     width,
-    height: 170,
+    height: CHART_HEIGHT,
     series,
     bands,
     legend: { show: false },
@@ -126,16 +127,48 @@ function makeChart(div, panel, channels) {
         },
       },
     },
-    axes: [{ label: "physics time, s" }, { size: 60 }],
+    axes: [{ label: "physics time, s" }, { size: 64, splits: ySplits, values: yValues }],
     hooks: {
       drawClear: [(u) => shadeAlarms(u)],
-      draw: [(u) => drawBands(u, channels)],
+      draw: [(u) => drawBands(u, channels), (u) => { div.dataset.yticks = (u.yLabels || []).join("|"); }],
       setSelect: [(u) => { if (u.select.width > 0) pause(true); }],
     },
   };
   const chart = new uPlot(opts, emptyData(channels.length), div);
   chart.over.addEventListener("dblclick", () => goLive());
   return { panel, chart, channels: channels.map(([, i]) => i) };
+}
+
+// At least three labelled ticks on every plot, however short it is: the largest step of 1, 2,
+// 2.5 or 5 times a power of ten that the range holds three times.
+function tickStep(span) {
+  const raw = span / 3;
+  const p = Math.pow(10, Math.floor(Math.log10(raw)));
+  for (const m of [5, 2.5, 2, 1]) if (m * p <= raw * (1 + 1e-9)) return m * p;
+  return p;
+}
+
+function ySplits(u, axis, min, max) {
+  if (!(Number.isFinite(min) && Number.isFinite(max) && max > min)) return [];
+  const step = tickStep(max - min);
+  const out = [];
+  for (let k = Math.ceil(min / step - 1e-9); k * step <= max + step * 1e-9; k++) out.push(k * step);
+  return out;
+}
+
+// Each tick with the decimals its step needs, never "-0".
+function yValues(u, splits) {
+  const step = splits.length > 1 ? splits[1] - splits[0] : 1;
+  let labels;
+  if (step < 1e-3 || step >= 1e5) {
+    labels = splits.map((v) => (Math.abs(v) < step / 2 ? "0" : v.toExponential(1)));
+  } else {
+    let d = 0;
+    while (d < 6 && Math.abs(step * 10 ** d - Math.round(step * 10 ** d)) > 1e-6) d++;
+    labels = splits.map((v) => (Math.abs(v) < step / 2 ? 0 : v).toFixed(d));
+  }
+  u.yLabels = labels;
+  return labels;
 }
 
 function chartWidth() {
@@ -247,7 +280,17 @@ function renderHeader(m) {
   });
 }
 
+// The alarms that stand, at the top of the page, for every viewer, however late they joined.
+function renderStanding() {
+  const open = state.alarms.filter((a) => a.cleared_s === null);
+  const banner = $("standing");
+  banner.hidden = open.length === 0;
+  banner.textContent = open.length === 0 ? "" : "ALARM " +
+    open.map((a) => `${a.class} since ${a.raised_s.toFixed(2)} s`).join(", ");
+}
+
 function renderAlarmLog() {
+  renderStanding();
   const body = $("alarm-log").querySelector("tbody");
   body.innerHTML = "";
   for (const a of [...state.alarms].reverse().slice(0, 50)) {
@@ -305,7 +348,7 @@ $("window").addEventListener("change", (e) => {
   state.dirty = true;
 });
 window.addEventListener("resize", () => {
-  for (const { chart } of state.charts) chart.setSize({ width: chartWidth(), height: 170 });
+  for (const { chart } of state.charts) chart.setSize({ width: chartWidth(), height: CHART_HEIGHT });
 });
 window.dashboard = state; // for whoever wants to look from the console
 connect();

@@ -273,6 +273,9 @@ impl McapRun {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(CHUNK_BYTES))
+            // 16 bytes a message, uncompressed, for five messages a frame: a fifth of the file;
+            // readers find a time in the chunks' own index
+            .emit_message_indexes(false)
             .profile("ros2")
             .library(format!("sitl-observer {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))?;

@@ -70,6 +70,13 @@ fn start_service(
         "0",
     ];
     serve.extend(cpus.iter().map(String::as_str));
+    let record = options
+        .record
+        .as_ref()
+        .map(|dir| dir.to_string_lossy().into_owned());
+    if let Some(dir) = &record {
+        serve.extend(["--record", dir]);
+    }
     let mut service = spawn(exe, &serve, false)?;
     service.wait_for_log("waiting for frames")?;
     let mut peers = vec![service];

@@ -193,6 +193,8 @@ pub struct Options {
     pub soak: Option<Soak>,
     /// One JSON object instead of the tables.
     pub json: bool,
+    /// A directory the service records into (`serve --record`), if any.
+    pub record: Option<PathBuf>,
 }
 
 /// Runs the benchmark with `exe` (the `sitl-observer` binary) as every peer, and returns what to

@@ -195,6 +195,29 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     // whose calibrated band is within 0.3 % of its own)
     let ink = pixels(&mut browser, &page, "position", [0x15, 0x65, 0xc0], 12);
     assert!(ink > 30, "only {ink} pixels of gps_n's trace");
+    // every plot's y axis carries three labelled ticks or more, at the page's default size
+    let ticks = browser.evaluate(
+        &page,
+        "[...document.querySelectorAll('.panel')].map((p) => p.id + '=' + (p.dataset.yticks || ''))",
+    );
+    let ticks: Vec<&str> = ticks
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert_eq!(ticks.len(), 5, "{ticks:?}");
+    for panel in &ticks {
+        let labels: Vec<&str> = panel.split_once('=').unwrap().1.split('|').collect();
+        assert!(labels.len() >= 3, "{panel}");
+        // numbers, and none a negative zero
+        assert!(
+            labels.iter().all(|l| l
+                .parse::<f64>()
+                .is_ok_and(|v| v != 0.0 || !l.starts_with('-'))),
+            "{panel}"
+        );
+    }
 
     // an alarm: logged, named in the header while it stands, shaded
     // the canvas is transparent: a shaded pixel holds the fill's own colour, at its alpha
@@ -204,6 +227,13 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     let raised_s = service.time_us() as f64 * 1e-6;
     service.fly(0.3, Alarm::Gps.bit(), fill(None));
     wait_text(&mut browser, &page, "alarms", "alarms gps");
+    // the standing alarm at the top, also for a viewer who joins while it stands
+    let standing = format!("ALARM gps since {raised_s:.2} s");
+    wait_text(&mut browser, &page, "standing", &standing);
+    let late = browser.open(&url, 1000, 800);
+    wait_text(&mut browser, &late, "standing", &standing);
+    // the first page to the front again: a page behind is not redrawn
+    browser.call(Some(&page), "Page.bringToFront", serde_json::json!({}));
     service.fly(0.9, Alarm::Gps.bit(), fill(None));
     service.event(Alarm::Gps, false);
     let cleared_s = service.time_us() as f64 * 1e-6;
@@ -215,6 +245,13 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         "the alarm log reads {log:?}"
     );
     wait_text(&mut browser, &page, "alarms", "alarms -");
+    for p in [&page, &late] {
+        assert_eq!(
+            browser.evaluate(p, "document.getElementById('standing').hidden"),
+            Value::Bool(true),
+            "the banner goes with the alarm"
+        );
+    }
     let shaded = pixels(&mut browser, &page, "position", shade, 8);
     assert!(
         shaded > unshaded + 500,
@@ -227,8 +264,8 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
 
     // eight pages at once, and a viewer that never reads, which delays nobody
     let _stalled = stalled_viewer(port);
-    let mut pages = vec![page.clone()];
-    for _ in 1..8 {
+    let mut pages = vec![page.clone(), late];
+    for _ in 2..8 {
         pages.push(browser.open(&url, 1000, 800));
     }
     service.fly(1.0, 0, fill(None));

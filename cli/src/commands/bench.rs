@@ -40,6 +40,10 @@ pub struct Args {
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     json: bool,
+    /// Have the service record into this new directory too (`serve --record`), as a flight's
+    /// would: to measure what recording costs, and whether it keeps every frame.
+    #[arg(long, value_name = "DIR")]
+    record: Option<std::path::PathBuf>,
 }
 
 impl Args {
@@ -111,6 +115,7 @@ pub fn run(args: &Args) -> Result<()> {
             window: args.window,
         }),
         json: args.json,
+        record: args.record.clone(),
     };
     let exe = std::env::current_exe().context("cannot find the sitl-observer binary")?;
     print!("{}", roundtrip::run(&exe, &options)?);
