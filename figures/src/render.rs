@@ -120,8 +120,15 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> R
         .map_err(e)?;
         shade(&mut chart, &figure.faults, &figure.alarms, (lo, hi)).map_err(e)?;
         for (v, style, label) in values {
+            // segment by segment: a wide polyline's mitred joins shoot far past a sharp turn
+            // (out of the plot, below its axis), while segments drawn apart have no joins
+            let points = envelope(&figure.time_s, v, t0, t1);
             chart
-                .draw_series(LineSeries::new(envelope(&figure.time_s, v, t0, t1), style))
+                .draw_series(
+                    points
+                        .windows(2)
+                        .map(|w| PathElement::new([w[0], w[1]], style)),
+                )
                 .map_err(e)?
                 .label(label)
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));

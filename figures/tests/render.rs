@@ -181,3 +181,55 @@ fn svg_figures_are_written_and_a_spike_survives_the_envelope() {
     assert_eq!(e.iter().filter(|p| p.1 == 7.0).count(), 1);
     assert!(e.iter().any(|p| p == &(54.321, 7.0)));
 }
+
+#[test]
+fn a_sharp_turn_of_the_wide_measurement_line_stays_inside_its_plot() {
+    // 140 s at 1200 Hz, gps_n noisy about 0 but for a dip to -1 and back within 0.1 s at 36 s
+    // (as a gyro reads a sharp manoeuvre): the envelope of the noise zigzags, and the wide line
+    // turns sharply at the dip's bottom (drawn as one polyline, its mitred join there shot 50 px
+    // below it, past the plot's axis)
+    let time_s: Vec<f64> = (0..168_000).map(|k| f64::from(k) / 1200.0).collect();
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let y: Vec<f64> = time_s
+        .iter()
+        .map(|&t| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let noise = 0.02 * ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+            noise - (1.0 - ((t - 36.05) / 0.05).abs()).max(0.0)
+        })
+        .collect();
+    let r = vec![0.0; y.len()];
+    let run = Recording {
+        name: "dip".into(),
+        time_s,
+        channels: vec![Channel {
+            channel: Output::GpsN,
+            y,
+            r,
+        }],
+        alarms: Vec::new(),
+    };
+    let all = figures(&run, |_| None, &[]);
+    let dir = tempfile::tempdir().unwrap();
+    let image = Image::open(&render(&all[0], dir.path(), Format::Png).unwrap());
+    let half = image.width / 2;
+    // the thin estimate reaches the sample's depth at the spike's column
+    let (x, estimate) = image
+        .find(0..half, rgb(ESTIMATE), 0)
+        .into_iter()
+        .max_by_key(|p| p.1)
+        .unwrap();
+    // the wide measurement under it no further than its own width, in the columns about it
+    let measurement = image
+        .find(x - 4..x + 5, rgb(MEASUREMENT), 0)
+        .iter()
+        .map(|p| p.1)
+        .max()
+        .unwrap();
+    assert!(
+        measurement <= estimate + 3,
+        "the measurement's line reaches row {measurement}, the estimate's {estimate}"
+    );
+}

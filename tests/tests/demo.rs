@@ -158,8 +158,12 @@ fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thr
         "altitude = 15.0\n[[waypoint]]\nn = 5.0\ne = 5.0\nyaw_deg = 45.0\nhold_s = 35.0\n",
     )
     .unwrap();
+    // under a prefix of the user's (the demo removes the files of its own prefix itself)
+    let setup = system_tests::Setup::new("demoprefix");
     let stdout = demo(
         &[
+            OsStr::new("--iceoryx-prefix"),
+            OsStr::new(&setup.0),
             OsStr::new("--mission"),
             mission.as_os_str(),
             OsStr::new("--wind"),
@@ -190,6 +194,12 @@ fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thr
     );
     assert!(!flagged(&stdout, "baro_alt"), "{stdout}");
     detected(&stdout, "actuator", "motor", "32");
+    // its service, watcher and shim gone, the setup's files went with the last of them
+    assert!(
+        setup.files().is_empty(),
+        "left behind: {:#?}",
+        setup.files()
+    );
 }
 
 #[test]
