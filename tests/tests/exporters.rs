@@ -143,6 +143,17 @@ fn read_mcap(bytes: &[u8]) -> Mcap {
     (topics, messages)
 }
 
+/// The Foxglove server's address, as the dashboard's ready line names it.
+fn foxglove_address(dashboard: &Service) -> String {
+    dashboard
+        .ready
+        .split("Foxglove at ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .unwrap_or_else(|| panic!("no Foxglove address in {:?}", dashboard.ready))
+        .to_owned()
+}
+
 /// A Foxglove client offering `subprotocol` alone, once the server has said who it is and
 /// advertised its channels: the socket, the server's info, and the channels by topic.
 fn foxglove_client(
@@ -243,13 +254,7 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
         "dashboard of SITL instance 0 at http://",
         |_| {},
     );
-    let foxglove = dashboard
-        .ready
-        .split("Foxglove at ")
-        .nth(1)
-        .and_then(|s| s.split(',').next())
-        .unwrap_or_else(|| panic!("no Foxglove address in {:?}", dashboard.ready))
-        .to_owned();
+    let foxglove = foxglove_address(&dashboard);
 
     // a Foxglove client: the subprotocol, the server's advertisement, a subscription
     let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.sdk.v1");
@@ -471,13 +476,7 @@ fn a_client_of_the_protocols_first_name_gets_the_wall_clock_the_servers_time_and
         "dashboard of SITL instance 0 at http://",
         |_| {},
     );
-    let foxglove = dashboard
-        .ready
-        .split("Foxglove at ")
-        .nth(1)
-        .and_then(|s| s.split(',').next())
-        .unwrap_or_else(|| panic!("no Foxglove address in {:?}", dashboard.ready))
-        .to_owned();
+    let foxglove = foxglove_address(&dashboard);
     // the public specification's name, as @foxglove/ws-protocol and Lichtblick offer it
     let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.websocket.v1");
     assert!(
