@@ -3,11 +3,11 @@
 //! - [`publisher`]: each residual and alarm event on the instance's iceoryx2 services, waking a
 //!   sleeping subscriber (the shim, `watch`, dashboards);
 //! - [`alarm_log`]: each alarm's raise and clear in the log;
-//! - [`recorder`]: the whole run into its directory, from a thread of its own;
+//! - [`recorder`]: the whole run into one MCAP file, from a thread of its own;
 //! - [`residuals_file`]: `residuals.csv`, written as the frames come (what `replay` writes).
 //!
 //! Any closure `FnMut(&Answer)` is a sink too: a campaign's scoring, a calibration's learning.
-//! A new sink (an MCAP recorder, a network bridge) is one more file: a type that implements
+//! A new sink (a network bridge, a ground station's link) is one more file: a type that implements
 //! [`Sink`]. What a live sink cannot deliver it counts and reports; it never slows the frame
 //! path, which is why the recorder writes from its own thread.
 

@@ -1,5 +1,6 @@
-//! A recorded run's frames (`frames.csv` of `serve --record`, or any file with its columns), as
-//! fast as they read: what `replay` and `calibrate --recording` run through the loop.
+//! A recorded run's frames (the `run.mcap` of `serve --record`, or a `frames.csv`: `export`'s,
+//! an earlier version's, or any file with its columns), as fast as they read: what `replay` and
+//! `calibrate --recording` run through the loop.
 
 use recording::{FramesFile, RecordingError};
 
