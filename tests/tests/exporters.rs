@@ -155,13 +155,13 @@ fn foxglove_address(dashboard: &Service) -> String {
 }
 
 /// A Foxglove client offering `subprotocol` alone, once the server has said who it is and
-/// advertised its channels: the socket, the server's info, and the channels by topic.
+/// advertised its channels (and said it broadcasts its time): the socket, and the channels by
+/// topic.
 fn foxglove_client(
     address: &str,
     subprotocol: &str,
 ) -> (
     tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<std::net::TcpStream>>,
-    Value,
     BTreeMap<String, Value>,
 ) {
     let mut request = address.into_client_request().unwrap();
@@ -190,7 +190,15 @@ fn foxglove_client(
             _ => {}
         }
     }
-    (client, info, advertised)
+    // every server broadcasts its time
+    assert!(
+        info["capabilities"]
+            .as_array()
+            .unwrap()
+            .contains(&json!("time")),
+        "{info}"
+    );
+    (client, advertised)
 }
 
 /// Subscribes `client` to `topics`, numbered from 1: subscription id -> topic.
@@ -257,14 +265,7 @@ fn foxglove_clients_mcap_and_plotjuggler_get_every_frame_with_its_physics_time()
     let foxglove = foxglove_address(&dashboard);
 
     // a Foxglove client: the subprotocol, the server's advertisement, a subscription
-    let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.sdk.v1");
-    assert!(
-        info["capabilities"]
-            .as_array()
-            .unwrap()
-            .contains(&json!("time")),
-        "{info}"
-    );
+    let (mut client, advertised) = foxglove_client(&foxglove, "foxglove.sdk.v1");
     let residual = &advertised["/sitl/0/residual"];
     assert_eq!(
         (
@@ -478,14 +479,7 @@ fn a_client_of_the_protocols_first_name_gets_the_wall_clock_the_servers_time_and
     );
     let foxglove = foxglove_address(&dashboard);
     // the public specification's name, as @foxglove/ws-protocol and Lichtblick offer it
-    let (mut client, info, advertised) = foxglove_client(&foxglove, "foxglove.websocket.v1");
-    assert!(
-        info["capabilities"]
-            .as_array()
-            .unwrap()
-            .contains(&json!("time")),
-        "{info}"
-    );
+    let (mut client, advertised) = foxglove_client(&foxglove, "foxglove.websocket.v1");
     let ids = subscribe(
         &mut client,
         &advertised,

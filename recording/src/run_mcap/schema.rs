@@ -4,43 +4,6 @@ use wire::{Alarm, Frame, RejectReason, Status};
 
 use crate::cdr::{CdrError, CdrReader, CdrWriter};
 
-/// The channels of one kind of message: its name, its ROS 2 schema.
-pub(super) struct Kind {
-    /// The topic's last part.
-    pub(super) topic: &'static str,
-    /// The ROS 2 schema's name.
-    pub(super) schema: &'static str,
-}
-
-pub(super) const FRAME: Kind = Kind {
-    topic: "frame",
-    schema: "sitl_observer/msg/Frame",
-};
-pub(super) const RESIDUAL: Kind = Kind {
-    topic: "residual",
-    schema: "sitl_observer/msg/Residual",
-};
-pub(super) const MEASUREMENT: Kind = Kind {
-    topic: "measurement",
-    schema: "sitl_observer/msg/Measurement",
-};
-pub(super) const ESTIMATE: Kind = Kind {
-    topic: "estimate",
-    schema: "sitl_observer/msg/Estimate",
-};
-pub(super) const STATUS: Kind = Kind {
-    topic: "status",
-    schema: "sitl_observer/msg/Status",
-};
-pub(super) const ALARMS: Kind = Kind {
-    topic: "alarms",
-    schema: "sitl_observer/msg/AlarmEvent",
-};
-pub(super) const GAPS: Kind = Kind {
-    topic: "gaps",
-    schema: "sitl_observer/msg/Gap",
-};
-
 /// The frame's schema: wire::Frame's fields, in an order CDR packs without padding.
 pub(super) const FRAME_SCHEMA: &str = "\
 # One physics frame of SITL, as the shim published it.

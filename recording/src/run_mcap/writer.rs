@@ -11,8 +11,7 @@ use observer::state::State;
 use wire::{Alarm, AlarmEvent, Frame, Gap, Residual};
 
 use super::schema::{
-    ALARMS, ESTIMATE, EVENT_SCHEMA, FRAME, FRAME_SCHEMA, GAP_SCHEMA, GAPS, MEASUREMENT, RESIDUAL,
-    STATUS, channels_schema, status_schema, write_frame,
+    EVENT_SCHEMA, FRAME_SCHEMA, GAP_SCHEMA, channels_schema, status_schema, write_frame,
 };
 use super::{CHUNK_BYTES, McapError, RUN_METADATA, RunInfo, SUMMARY_METADATA};
 use crate::cdr::CdrWriter;
@@ -82,10 +81,12 @@ impl McapRun {
         let names: Vec<(&str, &str)> = info.measured.iter().map(|c| (c.name(), c.unit())).collect();
         let list = names.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(",");
         let states = State::ALL.map(|s| (s.name(), s.unit()));
+        // (topic, ROS 2 message name, schema), in the order of `Channels`
         let schemas = [
-            (&FRAME, FRAME_SCHEMA.to_owned()),
+            ("frame", "Frame", FRAME_SCHEMA.to_owned()),
             (
-                &RESIDUAL,
+                "residual",
+                "Residual",
                 channels_schema(
                     "What the model expected each measured channel to read, minus what it read.",
                     names.iter().copied(),
@@ -93,7 +94,8 @@ impl McapRun {
                 ),
             ),
             (
-                &MEASUREMENT,
+                "measurement",
+                "Measurement",
                 channels_schema(
                     "Each measured channel as the autopilot read it.",
                     names.iter().copied(),
@@ -101,22 +103,24 @@ impl McapRun {
                 ),
             ),
             (
-                &ESTIMATE,
+                "estimate",
+                "Estimate",
                 channels_schema(
                     "The observer's estimate of the state.",
                     states.iter().copied(),
                     "estimate",
                 ),
             ),
-            (&STATUS, status_schema()),
-            (&ALARMS, EVENT_SCHEMA.to_owned()),
-            (&GAPS, GAP_SCHEMA.to_owned()),
+            ("status", "Status", status_schema()),
+            ("alarms", "AlarmEvent", EVENT_SCHEMA.to_owned()),
+            ("gaps", "Gap", GAP_SCHEMA.to_owned()),
         ];
         let mut ids = Vec::with_capacity(schemas.len());
-        for (kind, text) in &schemas {
-            let schema = writer.add_schema(kind.schema, "ros2msg", text.as_bytes())?;
+        for (topic, message, text) in &schemas {
+            let name = format!("sitl_observer/msg/{message}");
+            let schema = writer.add_schema(&name, "ros2msg", text.as_bytes())?;
             let metadata = BTreeMap::from([("channels".to_owned(), list.clone())]);
-            let topic = format!("/sitl/{}/{}", info.instance, kind.topic);
+            let topic = format!("/sitl/{}/{topic}", info.instance);
             ids.push(writer.add_channel(schema, &topic, "cdr", &metadata)?);
         }
         let mut run = BTreeMap::from([
