@@ -24,6 +24,13 @@ pub const HOLD_SIGMAS: f64 = 4.0;
 /// position for the alarm to stand.
 pub const HOLD_SHARE: f64 = 0.5;
 
+/// Least distance, m, the fixes must stay off the carried position for the alarm to stand: a
+/// receiver's position wanders against its velocity by about a metre over minutes, so a nearer
+/// offset does not tell a glitch from that wander. (On a receiver as quiet as ArduPilot SITL's,
+/// whose steps' sigma is millimetres, the sigmas alone held alarms that no glitch raised, a
+/// baro drift's say, for a minute.)
+pub const HOLD_FLOOR_M: f64 = 1.0;
+
 /// Longest a GPS alarm is held against the carried position, s.
 pub const MAX_HOLD_S: f64 = 60.0;
 
@@ -100,7 +107,8 @@ impl GlitchHold {
         }
         let fresh = time_us.saturating_sub(self.trusted_us) as f64 * 1e-6 <= MAX_HOLD_S;
         let least = HOLD_SIGMAS.max(HOLD_SHARE * self.peak_z2.sqrt());
-        self.unbroken && fresh && self.z2() > least * least
+        let metres: f64 = self.offset.iter().map(|o| o * o).sum::<f64>().sqrt();
+        self.unbroken && fresh && self.z2() > least * least && metres > HOLD_FLOOR_M
     }
 }
 
@@ -220,6 +228,13 @@ mod tests {
         let times = held_for(&SITL, &track, 30.0);
         assert_eq!(times.len(), 50, "{times:?}");
         assert!(times.iter().all(|t| (30.0..40.0).contains(t)), "{times:?}");
+    }
+
+    #[test]
+    fn a_quiet_receivers_wander_holds_no_alarm_that_no_glitch_raised() {
+        // an alarm of another cause while the GPS is fine: its wander of 4 sigmas is no glitch
+        let track = fixes_of(&SITL, 100.0, 0.0, (0.0, 0.0));
+        assert!(held_for(&SITL, &track, 30.0).is_empty());
     }
 
     #[test]
