@@ -194,8 +194,10 @@ const char *const ALARM_NAMES[7] = {"gps", "baro", "gyro", "accel", "attitude", 
 // The observer's answers inside the autopilot's own tools: each new residual into SITL's
 // DataFlash log, as three messages of names ArduPilot does not use, so that MAVExplorer and
 // Mission Planner graph them beside the EKF's innovations:
-//   SOBS  TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS   the frame, status, reason, alarm bits and
-//                                                      the service's compute time (us)
+//   SOBS  TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS,RtUS
+//                                                      the frame, status, reason, alarm bits, the
+//                                                      service's compute time and the shim's round
+//                                                      trip of an earlier publish (us, 0: none)
 //   SOBG  TimeUS,Frame,GN,GE,GD,GVN,GVE,GVD,Baro      the GPS and baro residuals (m, m/s)
 //   SOBI  TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw
 //                                                      the IMU (rad/s, m/s^2) and AHRS (rad) ones
@@ -227,9 +229,10 @@ public:
         sequence_ = residual.sequence;
         logged_++;
         const double *r = residual.r;
-        logger.Write("SOBS", "TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS", "QQIBBIf", now_us, residual.time_us,
-                     residual.frame_count, uint8_t(residual.status), uint8_t(residual.reason),
-                     uint32_t(residual.alarms), float(double(residual.compute_ns) * 1e-3));
+        logger.Write("SOBS", "TimeUS,PhysUS,Frame,Stat,Why,Alarm,CompUS,RtUS", "QQIBBIff", now_us,
+                     residual.time_us, residual.frame_count, uint8_t(residual.status), uint8_t(residual.reason),
+                     uint32_t(residual.alarms), float(double(residual.compute_ns) * 1e-3),
+                     float(double(residual.round_trip_ns) * 1e-3));
         logger.Write("SOBG", "TimeUS,Frame,GN,GE,GD,GVN,GVE,GVD,Baro", "QIfffffff", now_us, residual.frame_count,
                      float(r[0]), float(r[1]), float(r[2]), float(r[3]), float(r[4]), float(r[5]), float(r[6]));
         logger.Write("SOBI", "TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw", "QIfffffffff", now_us,

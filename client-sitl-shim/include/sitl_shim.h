@@ -478,6 +478,11 @@ typedef struct SitlResidual {
    * Which of that link's publishes it answers (its sequence number, as the shim stamped it).
    */
   uint64_t sequence;
+  /**
+   * The SITL side's round trip the shim reported with this frame: from an earlier publish of
+   * the link to the shim holding its answer, ns (0: none reported).
+   */
+  uint64_t round_trip_ns;
 } SitlResidual;
 
 /**
@@ -661,13 +666,14 @@ SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, baro_altitude) == 352, "SitlFrame.ba
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, ahrs_attitude) == 360, "SitlFrame.ahrs_attitude at 360");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, ekf_velocity_ratio) == 384, "SitlFrame.ekf_velocity_ratio at 384");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlFrame, gps_status) == 440, "SitlFrame.gps_status at 440");
-SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 600, "SitlResidual is 600 bytes");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlResidual) == 608, "SitlResidual is 608 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, status) == 16, "SitlResidual.status at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, compute_ns) == 32, "SitlResidual.compute_ns at 32");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, xhat) == 40, "SitlResidual.xhat at 40");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, y) == 136, "SitlResidual.y at 136");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 360, "SitlResidual.r at 360");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 592, "SitlResidual.sequence at 592");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, round_trip_ns) == 600, "SitlResidual.round_trip_ns at 600");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, alarms) == 24, "SitlResidual.alarms at 24");
 SITL_SHIM_STATIC_ASSERT(sizeof(SitlAlarmEvent) == 40, "SitlAlarmEvent is 40 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlAlarmEvent, alarms) == 32, "SitlAlarmEvent.alarms at 32");

@@ -169,12 +169,36 @@ pub struct SitlShim {
     observed: bool,
     /// The newest answer to one of this link's publishes.
     latest: Option<Residual>,
+    /// The publish times of the latest publishes, by sequence, to time their answers.
+    sent: SendTimes,
+    /// The round trip to report with the next publish (0: no answer taken since the last).
+    round_trip_ns: u64,
     timeout: Duration,
     spin: Duration,
     stats: SitlShimStats,
     /// Declared last, so dropped after every port: the last process of the setup to close
     /// leaves no file behind.
     _last_out: LastOut,
+}
+
+/// How many publishes back an answer is still timed: a SITL that polls takes the answer to a
+/// publish after its next publish, rarely later.
+const TIMED_PUBLISHES: usize = 16;
+
+/// The publish times of the latest [`TIMED_PUBLISHES`] publishes, by sequence.
+#[derive(Default)]
+struct SendTimes([(u64, u64); TIMED_PUBLISHES]);
+
+impl SendTimes {
+    fn sent(&mut self, stamp: &FrameStamp) {
+        self.0[stamp.sequence as usize % TIMED_PUBLISHES] = (stamp.sequence, stamp.published_ns);
+    }
+
+    /// When publish `sequence` was sent, if it is still kept.
+    fn of(&self, sequence: u64) -> Option<u64> {
+        let (kept, ns) = self.0[sequence as usize % TIMED_PUBLISHES];
+        (kept == sequence && sequence > 0).then_some(ns)
+    }
 }
 
 /// The ports that read residuals and alarm events back.
@@ -318,6 +342,8 @@ impl SitlShim {
             published: (0, 0),
             observed: false,
             latest: None,
+            sent: SendTimes::default(),
+            round_trip_ns: 0,
             timeout,
             spin: Duration::from_micros(options.spin_us),
             stats: SitlShimStats::default(),
@@ -339,7 +365,12 @@ impl SitlShim {
             )
         })?;
         let sequence = self.published.0 + 1;
-        *sample.user_header_mut() = FrameStamp::now(self.link, sequence, FrameStamp::COUNTS_SLEEPS);
+        let stamp = FrameStamp {
+            round_trip_ns: std::mem::take(&mut self.round_trip_ns),
+            ..FrameStamp::now(self.link, sequence, FrameStamp::COUNTS_SLEEPS)
+        };
+        self.sent.sent(&stamp);
+        *sample.user_header_mut() = stamp;
         let delivered = sample.write_payload(*frame).send().map_err(|e| {
             (
                 SITL_SHIM_ERR_TRANSPORT,
@@ -367,7 +398,8 @@ impl SitlShim {
         })
     }
 
-    /// Takes every residual that arrived; keeps the newest answer to this link's publishes.
+    /// Takes every residual that arrived; keeps the newest answer to this link's publishes and
+    /// times it from its publish, for the next publish to report.
     fn drain(&mut self) -> Result<(), (i32, String)> {
         let residuals = &Self::answers(&self.answers)?.residuals;
         while let Some(sample) = residuals.receive().map_err(|e| {
@@ -383,6 +415,9 @@ impl SitlShim {
             self.stats.residuals += 1;
             if self.latest.is_none_or(|r| r.sequence < sample.sequence) {
                 self.latest = Some(*sample);
+                if let Some(sent_ns) = self.sent.of(sample.sequence) {
+                    self.round_trip_ns = wire::sys::monotonic_ns().saturating_sub(sent_ns).max(1);
+                }
             }
         }
         Ok(())

@@ -266,6 +266,12 @@ function renderHeader(m) {
   const c = m.counts;
   $("counts").textContent = `frames ${c.frames}, lost ${c.lost}, rejected ${c.rejected}, reinitialised ${c.reinitialised}`;
   $("compute").textContent = `compute p50 ${fmt(m.compute_us[0])} us, p99 ${fmt(m.compute_us[1])} us`;
+  const trip = $("round-trip");
+  const reported = m.round_trip_us[0] !== null;
+  trip.textContent = reported
+    ? `sitl round trip p50 ${fmt(m.round_trip_us[0])} us, p99 ${fmt(m.round_trip_us[1])} us`
+    : "sitl round trip not reported";
+  trip.className = "field" + (reported ? "" : " quiet");
   const rows = $("channels").querySelectorAll("tbody tr");
   rows.forEach((tr, i) => {
     const recent = state.recent[i] || [];

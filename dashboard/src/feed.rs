@@ -1,5 +1,5 @@
 //! The dashboard's subscriber: it drains one instance's residuals and alarm events, keeps the
-//! counts, the compute-time quantiles and whether the service is alive, closes a bucket per tick,
+//! counts, the quantiles of the compute time and of SITL's round trip, whether the service is alive, closes a bucket per tick,
 //! and hands each residual, event and tick to the outputs. It runs on its own thread, never in
 //! the frame loop: when it falls behind, the service's bounded subscriber queue drops the oldest
 //! residuals for this subscriber alone (counted as lost).
@@ -22,8 +22,8 @@ pub const SILENCE: Duration = Duration::from_secs(2);
 const POLL: Duration = Duration::from_millis(4);
 /// How often it asks whether a service still publishes, while residuals are missing.
 const PRESENCE: Duration = Duration::from_millis(500);
-/// Compute times kept for the quantiles (1 s at 1200 Hz).
-const COMPUTE_WINDOW: usize = 1200;
+/// Residuals whose compute times and round trips the quantiles cover (1 s at 1200 Hz).
+const TIMING_WINDOW: usize = 1200;
 
 /// Whether frames and the service are alive, as the page shows it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -81,6 +81,9 @@ pub struct Tick {
     pub counts: Counts,
     /// The service's compute time over the last second, p50 and p99, us.
     pub compute_us: [f64; 2],
+    /// SITL's round trip over the last second's frames whose shim reported one, p50 and p99, us
+    /// (NaN: none reported).
+    pub round_trip_us: [f64; 2],
     /// Frames and the service.
     pub liveness: Liveness,
     /// Seconds since the last residual (0 while live).
@@ -109,7 +112,8 @@ pub struct Feed {
     alarms: u64,
     last_frame: Option<u32>,
     latest: Option<Residual>,
-    compute: VecDeque<u64>,
+    /// The compute time and reported round trip (0: none) of the latest residuals, ns.
+    timings: VecDeque<(u64, u64)>,
     heard: Option<Instant>,
     started: Instant,
     publishers: usize,
@@ -128,7 +132,7 @@ impl Feed {
             alarms: 0,
             last_frame: None,
             latest: None,
-            compute: VecDeque::with_capacity(COMPUTE_WINDOW),
+            timings: VecDeque::with_capacity(TIMING_WINDOW),
             heard: None,
             started: Instant::now(),
             publishers: 0,
@@ -157,10 +161,10 @@ impl Feed {
             c.lost += gap.frames;
         }
         self.last_frame = Some(r.frame_count);
-        if self.compute.len() == COMPUTE_WINDOW {
-            self.compute.pop_front();
+        if self.timings.len() == TIMING_WINDOW {
+            self.timings.pop_front();
         }
-        self.compute.push_back(r.compute_ns);
+        self.timings.push_back((r.compute_ns, r.round_trip_ns));
         // a restarted run: the old run's bucket is sent on its own
         let before = if self.latest.is_some() && starts_a_run(r) {
             let bucket = self.buckets.take();
@@ -221,20 +225,14 @@ impl Feed {
             (_, _, 0) => Liveness::ServiceGone,
             _ => Liveness::NoFrames,
         };
-        let mut sorted: Vec<u64> = self.compute.iter().copied().collect();
-        sorted.sort_unstable();
-        let quantile = |q: f64| {
-            sorted
-                .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
-                .map_or(f64::NAN, |&ns| ns as f64 * 1e-3)
-        };
         let tick = Tick {
             bucket,
             restart: std::mem::take(&mut self.restart),
             latest: self.latest,
             alarms: std::mem::take(&mut self.alarms),
             counts: self.counts,
-            compute_us: [quantile(0.5), quantile(0.99)],
+            compute_us: median_and_p99_us(self.timings.iter().map(|t| t.0)),
+            round_trip_us: median_and_p99_us(self.timings.iter().map(|t| t.1).filter(|&ns| ns > 0)),
             liveness,
             silent_s: if liveness == Liveness::Live {
                 0.0
@@ -296,6 +294,18 @@ pub fn run<O: Outputs>(
     Ok(feed.counts)
 }
 
+/// The median and the 99th percentile of `ns`, in us (NaN when there are none).
+fn median_and_p99_us(ns: impl Iterator<Item = u64>) -> [f64; 2] {
+    let mut sorted: Vec<u64> = ns.collect();
+    sorted.sort_unstable();
+    let quantile = |q: f64| {
+        sorted
+            .get(((sorted.len() as f64 - 1.0) * q).round() as usize)
+            .map_or(f64::NAN, |&ns| ns as f64 * 1e-3)
+    };
+    [quantile(0.5), quantile(0.99)]
+}
+
 /// Whether the service says this residual starts a new run: the first frame its observer took
 /// (a new service), or one that restarted it after SITL's restart or physics reset (a gap
 /// forward in time restarts the observer, but not the run).
@@ -355,6 +365,8 @@ mod tests {
         assert_eq!(tick.bucket.unwrap().samples, 6);
         assert_eq!(tick.alarms, 0b10);
         assert!(tick.compute_us[0] > 0.0 && tick.compute_us[1] >= tick.compute_us[0]);
+        // no shim reported a round trip: none is shown, rather than 0
+        assert!(tick.round_trip_us.iter().all(|us| us.is_nan()));
         // the alarm still stands in the next tick, with no residual in it
         let quiet = feed.tick(Instant::now());
         assert!(quiet.bucket.is_none() && quiet.alarms == 0b10);
@@ -385,5 +397,28 @@ mod tests {
         restarted.status = Status::Reinitialised as u32;
         restarted.reason = RejectReason::FrameCountDecreased as u32;
         assert!(feed.residual(&restarted).is_some());
+    }
+
+    #[test]
+    fn round_trips_are_the_reported_ones_of_the_last_second() {
+        let mut feed = Feed::new(Layout::new(0, Output::SENSORS, |_| None));
+        // a polling shim reports on every other frame: in the last second 1 us .. 600 us
+        for f in 1..=2 * TIMING_WINDOW as u32 {
+            let mut r = residual(f, u64::from(f) * 833);
+            r.round_trip_ns = if f.is_multiple_of(2) {
+                1000 * u64::from(f / 2 % 600 + 1)
+            } else {
+                0
+            };
+            feed.residual(&r);
+        }
+        let [p50, p99] = feed.tick(Instant::now()).round_trip_us;
+        assert!((299.0..=302.0).contains(&p50), "{p50}");
+        assert!((593.0..=596.0).contains(&p99), "{p99}");
+        // a source that stops reporting: the window empties within a second's frames
+        for f in 0..TIMING_WINDOW as u32 {
+            feed.residual(&residual(3 * TIMING_WINDOW as u32 + f, 0));
+        }
+        assert!(feed.tick(Instant::now()).round_trip_us[0].is_nan());
     }
 }

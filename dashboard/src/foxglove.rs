@@ -171,6 +171,13 @@ fn status_properties() -> Map<String, Value> {
         "compute_us".into(),
         property("number", "the service's compute time, us".into()),
     );
+    p.insert(
+        "round_trip_us".into(),
+        property(
+            "number",
+            "SITL's round trip of an earlier publish, as its shim reported it with this frame, us (0: none)".into(),
+        ),
+    );
     for class in Alarm::ALL {
         p.insert(
             class.name().into(),
@@ -450,11 +457,12 @@ impl Foxglove {
         log(|c| &c.status, &|t| {
             let _ = write!(
                 t,
-                ",\"status\":{},\"reason\":{},\"alarms\":{},\"compute_us\":{}",
+                ",\"status\":{},\"reason\":{},\"alarms\":{},\"compute_us\":{},\"round_trip_us\":{}",
                 r.status,
                 r.reason,
                 r.alarms,
-                r.compute_ns as f64 * 1e-3
+                r.compute_ns as f64 * 1e-3,
+                r.round_trip_ns as f64 * 1e-3
             );
             for class in Alarm::ALL {
                 let on = u8::from(r.alarms & class.bit() != 0);

@@ -122,6 +122,7 @@ struct TickMessage<'a> {
     status: Option<String>,
     counts: crate::feed::Counts,
     compute_us: [f64; 2],
+    round_trip_us: [f64; 2],
     liveness: crate::feed::Liveness,
     silent_s: f64,
     events: Vec<EventView<'a>>,
@@ -216,6 +217,7 @@ impl Hub {
             status: tick.latest.map(|r| r.status_text()),
             counts: tick.counts,
             compute_us: tick.compute_us,
+            round_trip_us: tick.round_trip_us,
             liveness: tick.liveness,
             silent_s: tick.silent_s,
             events: tick

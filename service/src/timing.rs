@@ -1,5 +1,6 @@
 //! What the service measures: per-frame compute time, end-to-end latency (frame published to
-//! residual published), re-linearisation time, deadline misses, and the frames refused or lost.
+//! residual published), SITL's round trip as its shim reports it, re-linearisation time, deadline
+//! misses, and the frames refused or lost.
 //! Recording a frame touches only preallocated histograms and counters.
 
 use std::fmt::Write as _;
@@ -16,6 +17,7 @@ const REASONS: usize = RejectReason::COUNT;
 pub struct Timing {
     compute: Histogram<u64>,
     latency: Histogram<u64>,
+    round_trip: Histogram<u64>,
     relinearise: Histogram<u64>,
     /// Frames processed, whatever their status.
     pub frames: u64,
@@ -52,6 +54,7 @@ impl Default for Timing {
         Timing {
             compute: histogram(),
             latency: histogram(),
+            round_trip: histogram(),
             relinearise: histogram(),
             frames: 0,
             rejected: 0,
@@ -104,7 +107,8 @@ impl Timing {
     }
 
     /// Records one processed frame: its residual, the frames lost before it, its compute
-    /// time, and, when the frame carried a publish stamp, its latency and deadline (ns).
+    /// time, the round trip its shim reported, and, when the frame carried a publish stamp, its
+    /// latency and deadline (ns).
     pub fn record_frame(
         &mut self,
         residual: &Residual,
@@ -129,6 +133,9 @@ impl Timing {
             *count += 1;
         }
         self.compute.saturating_record(compute_ns.max(1));
+        if residual.round_trip_ns > 0 {
+            self.round_trip.saturating_record(residual.round_trip_ns);
+        }
         if let Some((latency_ns, deadline_ns)) = latency {
             self.record_latency(latency_ns, deadline_ns);
         }
@@ -162,6 +169,11 @@ impl Timing {
         Quantiles::of(&self.latency)
     }
 
+    /// The quantiles of SITL's round trips, as the shims reported them (none: no shim timed one).
+    pub fn round_trip(&self) -> Quantiles {
+        Quantiles::of(&self.round_trip)
+    }
+
     /// The quantiles of the re-linearisation-time histogram.
     pub fn relinearise(&self) -> Quantiles {
         Quantiles::of(&self.relinearise)
@@ -169,7 +181,7 @@ impl Timing {
 
     /// One line for the periodic log.
     pub fn summary(&self) -> String {
-        format!(
+        let mut line = format!(
             "frames {} rejected {} reinitialised {} lost {} deadline misses {} | compute {} | latency {}",
             self.frames,
             self.rejected,
@@ -178,7 +190,12 @@ impl Timing {
             self.deadline_misses,
             self.compute().short(),
             self.latency().short(),
-        )
+        );
+        let round_trip = self.round_trip();
+        if round_trip.count > 0 {
+            let _ = write!(line, " | sitl round trip {}", round_trip.short());
+        }
+        line
     }
 
     /// The report printed at exit, one `key: value` line each.
@@ -202,6 +219,7 @@ impl Timing {
         let _ = writeln!(s, "alarms: {}", self.alarms());
         let _ = writeln!(s, "compute: {}", self.compute().long());
         let _ = writeln!(s, "latency: {}", self.latency().long());
+        let _ = writeln!(s, "sitl round trip: {}", self.round_trip().long());
         let _ = writeln!(
             s,
             "relinearisations: {} (failed {}), each {}",
@@ -279,9 +297,15 @@ mod tests {
         let mut t = Timing::default();
         let mut r = Residual::pending(0, 1, 10);
         r.status = Status::Ok as u32;
+        assert!(t.report().contains("sitl round trip: none\n"));
         for i in 1..=1000u64 {
+            r.round_trip_ns = if i % 2 == 0 { i * 3000 } else { 0 };
             t.record_frame(&r, 0, i * 1000, Some((i * 2000, 1_500_000)));
         }
+        // the frames whose shim reported none are not counted as round trips of 0
+        let trip = t.round_trip();
+        assert_eq!(trip.count, 500);
+        assert!((1_497_000..=1_503_000).contains(&trip.p50), "{trip:?}");
         r.status = Status::Rejected as u32;
         r.reason = RejectReason::PwmOutOfRange as u32;
         t.record_frame(&r, 3, 1000, None);

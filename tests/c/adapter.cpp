@@ -134,6 +134,7 @@ void check_reporter() {
     r.time_us = 60026000;
     r.status = SITL_STATUS_OK;
     r.compute_ns = 2500;
+    r.round_trip_ns = 1250000;
     for (int i = 0; i < 28; i++) r.r[i] = i < 16 ? 0.5 * (i + 1) : NAN;
     for (uint64_t seq = 1; seq <= 3; seq++) {
         r.sequence = seq;
@@ -143,10 +144,10 @@ void check_reporter() {
     }
     check(reporter.logged() == 3 && logger.messages.size() == 9, "each new residual logged once, in 3 messages");
     check(logger.within_limits, "names, labels and formats within AP_Logger's limits");
-    check(logger.messages[0] == "SOBS 1001 60026000 72060 1 0 0 2.5", "the status message");
+    check(logger.messages[0] == "SOBS 1001 60026000 72060 1 0 0 2.5 1250", "the status message");
     check(logger.messages[1] == "SOBG 1001 72060 0.5 1 1.5 2 2.5 3 3.5", "the GPS and baro residuals");
     check(logger.messages[2] == "SOBI 1001 72060 4 4.5 5 5.5 6 6.5 7 7.5 8", "the IMU and AHRS residuals");
-    check(logger.messages[3] == "SOBS 1002 60026000 72060 1 0 65 2.5", "the alarm bits");
+    check(logger.messages[3] == "SOBS 1002 60026000 72060 1 0 65 2.5 1250", "the alarm bits");
     check(sent.size() == 4 && reporter.texts() == 4, "one text per raise and per clear");
     check(sent.size() == 4 && sent[0] == "WARNING observer: gps alarm raised at 60.03 s" &&
               sent[1] == "WARNING observer: unexplained alarm raised at 60.03 s" &&

@@ -163,6 +163,25 @@ impl Browser {
         }
     }
 
+    /// The text the element of id `id` shows in `page` (empty if there is none).
+    pub fn text(&mut self, page: &Page, id: &str) -> String {
+        let v = self.evaluate(
+            page,
+            &format!("document.getElementById('{id}').textContent"),
+        );
+        v.as_str().unwrap_or_default().to_owned()
+    }
+
+    /// The count of frames the dashboard's header shows in `page`.
+    pub fn dashboard_frames(&mut self, page: &Page) -> u64 {
+        let counts = self.text(page, "counts");
+        counts
+            .strip_prefix("frames ")
+            .and_then(|s| s.split(',').next())
+            .and_then(|n| n.parse().ok())
+            .unwrap_or_else(|| panic!("no frames count in {counts:?}"))
+    }
+
     /// Saves a PNG screenshot of `page` to `path`.
     pub fn screenshot(&mut self, page: &Page, path: &Path) {
         let shot = self.call(

@@ -316,6 +316,13 @@ impl Service {
         self.child.signal(signal);
     }
 
+    /// The address a `dashboard` said it serves its page at (its ready line ends `at URL`).
+    pub fn url(&self) -> String {
+        let url = self.ready.rsplit("at ").next().unwrap_or_default().trim();
+        assert!(url.starts_with("http://"), "no address in {:?}", self.ready);
+        url.to_owned()
+    }
+
     /// Stops it with SIGTERM and returns its final report.
     pub fn stop(self) -> String {
         self.stop_with_log().0
@@ -480,8 +487,9 @@ impl FakeService {
     }
 
     /// Publishes `seconds` of residuals at 1200 Hz in real time, status ok, with `alarms`
-    /// standing, a compute time of 2.5 us, measurements `10 + k` and estimates 0.5; `fill` sets
-    /// the residuals.
+    /// standing, a compute time of 2.5 us, SITL's round trip of 830 us on every other frame (as
+    /// a shim that polls reports it), measurements `10 + k` and estimates 0.5; `fill` sets the
+    /// residuals.
     pub fn fly(&mut self, seconds: f64, alarms: u64, fill: impl Fn(&mut Residual)) {
         let start = std::time::Instant::now();
         let frames = (seconds * 1200.0) as u32;
@@ -497,6 +505,7 @@ impl FakeService {
             r.status = status as u32;
             r.alarms = alarms;
             r.compute_ns = 2500;
+            r.round_trip_ns = if self.frame.is_multiple_of(2) { 830_000 } else { 0 };
             for (i, c) in observer::output::Output::SENSORS.iter().enumerate() {
                 r.y[c.index()] = 10.0 + i as f64;
             }

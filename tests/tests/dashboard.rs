@@ -40,14 +40,6 @@ fn fill(spike: Option<u32>) -> impl Fn(&mut Residual) {
     }
 }
 
-fn text(browser: &mut Browser, page: &Page, id: &str) -> String {
-    let v = browser.evaluate(
-        page,
-        &format!("document.getElementById('{id}').textContent"),
-    );
-    v.as_str().unwrap_or_default().to_owned()
-}
-
 fn wait_text(browser: &mut Browser, page: &Page, id: &str, want: &str) {
     let (v, ok) = browser.wait_for(
         page,
@@ -68,16 +60,6 @@ fn pixels(browser: &mut Browser, page: &Page, panel: &str, rgb: [u8; 3], toleran
          return n; }})()"
     );
     browser.evaluate(page, &script).as_u64().unwrap()
-}
-
-/// The frames count the page's header shows.
-fn frames_shown(browser: &mut Browser, page: &Page) -> u64 {
-    let counts = text(browser, page, "counts");
-    counts
-        .strip_prefix("frames ")
-        .and_then(|s| s.split(',').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no frames count in {counts:?}"))
 }
 
 /// A raw HTTP request; returns the status line.
@@ -110,13 +92,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         "dashboard of SITL instance 0 at http://",
         |_| {},
     );
-    let url = dashboard
-        .ready
-        .split("at ")
-        .nth(1)
-        .unwrap()
-        .trim()
-        .to_owned();
+    let url = dashboard.url();
     let port: u16 = url
         .trim_start_matches("http://127.0.0.1:")
         .trim_end_matches('/')
@@ -154,6 +130,10 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         "liveness",
         "waiting for the observer service",
     );
+    assert_eq!(
+        browser.text(&page, "round-trip"),
+        "sitl round trip not reported"
+    );
 
     // residuals arrive: the page goes live and shows what was published
     let mut service = FakeService::new(&setup);
@@ -175,8 +155,15 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
             value(k)
         );
     }
-    assert!(frames_shown(&mut browser, &page) >= 2000);
+    assert!(browser.dashboard_frames(&page) >= 2000);
     wait_text(&mut browser, &page, "compute", "p50 2.500 us");
+    // SITL's round trip, from the frames whose shim reported one
+    wait_text(
+        &mut browser,
+        &page,
+        "round-trip",
+        "sitl round trip p50 830.0 us",
+    );
     // the one-frame spike among 40 frames a tick survives into the plotted maxima
     let maxima = browser.evaluate(&page, &format!("window.dashboard.hi[{SPIKE_CHANNEL}]"));
     let maxima: Vec<f64> = maxima
@@ -239,7 +226,7 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     let cleared_s = service.time_us() as f64 * 1e-6;
     service.fly(1.0, 0, fill(None));
     wait_text(&mut browser, &page, "alarm-log", &format!("{cleared_s:.3}"));
-    let log = text(&mut browser, &page, "alarm-log");
+    let log = browser.text(&page, "alarm-log");
     assert!(
         log.contains(&format!("gps{raised_s:.3}{cleared_s:.3}")),
         "the alarm log reads {log:?}"
@@ -274,12 +261,9 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
         wait_text(&mut browser, p, "alarm-log", &format!("{raised_s:.3}"));
         // a page opened after the alarm has it once: from the log, not again from the history
         let rows = browser.evaluate(p, "document.querySelectorAll('#alarm-log tbody tr').length");
-        assert_eq!(rows, 1, "{}", text(&mut browser, p, "alarm-log"));
+        assert_eq!(rows, 1, "{}", browser.text(p, "alarm-log"));
     }
-    let before: Vec<u64> = pages
-        .iter()
-        .map(|p| frames_shown(&mut browser, p))
-        .collect();
+    let before: Vec<u64> = pages.iter().map(|p| browser.dashboard_frames(p)).collect();
     service.fly(1.5, 0, fill(None));
     let published = u64::from(service.frame);
     for (p, before) in pages.iter().zip(before) {

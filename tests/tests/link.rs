@@ -101,6 +101,50 @@ fn an_answer_belongs_to_its_publish_even_when_counts_repeat() {
 }
 
 #[test]
+fn each_answer_reports_sitls_round_trip_of_the_publish_before() {
+    let setup = Setup::new("trip");
+    let service = Service::start(&setup, &[]);
+    let mut sitl = Sitl::open(&setup.0);
+    let flight = turning_hover(0.1, 833, 0.0, 0.01);
+    // lockstep: the shim times each answer it takes and reports it with its next publish; the
+    // time lies within what the caller saw from before that publish to the answer
+    let mut seen_ns = 0;
+    for (k, f) in flight.iter().enumerate() {
+        let start = Instant::now();
+        assert!(sitl.publish(f));
+        let answer = sitl.wait(f.frame_count, 2_000_000).expect("answered");
+        if k == 0 {
+            assert_eq!(answer.round_trip_ns, 0, "no answer taken before the first");
+        } else {
+            assert!(
+                (1..=seen_ns).contains(&answer.round_trip_ns),
+                "frame {}: reported {} ns, the caller saw {seen_ns} ns",
+                f.frame_count,
+                answer.round_trip_ns
+            );
+        }
+        seen_ns = start.elapsed().as_nanos() as u64;
+    }
+    // an answer the shim takes late, as a SITL that polls a frame later: timed to when it took it
+    let mut next = *flight.last().unwrap();
+    let late = Duration::from_millis(20);
+    let mut answers = Vec::new();
+    for _ in 0..2 {
+        (next.frame_count, next.time_us) = (next.frame_count + 1, next.time_us + 833);
+        assert!(sitl.publish(&next));
+        std::thread::sleep(late);
+        answers.push(sitl.wait(next.frame_count, 2_000_000).expect("answered"));
+    }
+    assert!(
+        answers[1].round_trip_ns >= late.as_nanos() as u64,
+        "{} ns",
+        answers[1].round_trip_ns
+    );
+    let report = service.stop();
+    assert!(report.contains("sitl round trip: p50"), "{report}");
+}
+
+#[test]
 fn a_restarted_publisher_never_takes_the_previous_runs_answers() {
     let setup = Setup::new("restart");
     let service = Service::start(&setup, &[]);
@@ -407,7 +451,7 @@ fn peer_of_another_type_version_is_refused() {
     let (rc, message) = open(&options(&p, 20_000)).unwrap_err();
     assert_eq!(rc, SITL_SHIM_ERR_INCOMPATIBLE);
     assert!(
-        message.contains("sitl_observer::Residual@3") && message.contains("another version"),
+        message.contains("sitl_observer::Residual@4") && message.contains("another version"),
         "{message}"
     );
 }

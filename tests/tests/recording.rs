@@ -2,14 +2,26 @@
 //! CRC checks on (every frame on every channel, the run's metadata, the settings attached), from
 //! which a replay reproduces the live residuals bit for bit; and a recorder killed outright
 //! (`kill -9`) loses at most its last second, which `sitl-observer recover` makes a complete,
-//! indexed file again.
+//! indexed file again; and a recorder beside a dashboard that eight browser pages load keeps every
+//! frame of a flight at SITL's pace.
 
 use std::time::{Duration, Instant};
 
 use recording::RunDir;
 use simulator::model_flight::turning_hover;
 use simulator::scenario::Scenario;
+use system_tests::browser::{Browser, Page};
 use system_tests::{Service, Setup, Sitl, python_mcap, run_ok};
+
+/// Flies `flight` at SITL's pace, 1200 frames a second, each in lockstep with the service.
+fn fly_at_pace(sitl: &mut Sitl, flight: &[wire::Frame]) {
+    let start = Instant::now();
+    for (k, chunk) in flight.chunks(12).enumerate() {
+        assert_eq!(sitl.fly(chunk).len(), chunk.len());
+        let due = start + Duration::from_secs_f64((k + 1) as f64 * 0.01);
+        std::thread::sleep(due.saturating_duration_since(Instant::now()));
+    }
+}
 
 #[test]
 fn serve_records_one_mcap_that_the_official_reader_opens_and_a_replay_reproduces() {
@@ -71,15 +83,8 @@ fn a_recorder_killed_outright_loses_at_most_its_last_second_and_recover_indexes_
     let dir = tempfile::tempdir().unwrap();
     let record = dir.path().join("run");
     let service = Service::start(&setup, &["--record", record.to_str().unwrap()]);
-    // 5 s of flight at SITL's pace, 1200 frames a second
     let flight = turning_hover(5.0, 833, 0.0, 0.01);
-    let mut sitl = Sitl::open(&setup.0);
-    let start = Instant::now();
-    for (k, chunk) in flight.chunks(12).enumerate() {
-        assert_eq!(sitl.fly(chunk).len(), chunk.len());
-        let due = start + Duration::from_secs_f64((k + 1) as f64 * 0.01);
-        std::thread::sleep(due.saturating_duration_since(Instant::now()));
-    }
+    fly_at_pace(&mut Sitl::open(&setup.0), &flight);
     service.signal(libc::SIGKILL);
     drop(service);
 
@@ -105,4 +110,74 @@ fn a_recorder_killed_outright_loses_at_most_its_last_second_and_recover_indexes_
     assert_eq!(read["topics"]["/sitl/0/frame"], kept.len() as u64);
     assert_eq!(read["topics"]["/sitl/0/residual"], kept.len() as u64);
     assert!(record.join("run.mcap.cut").exists(), "the cut file is kept");
+}
+
+/// Seconds of the flight beside the dashboard: 60 in the suite; `SITL_OBSERVER_SOAK_S=600` flies
+/// the ten minutes BENCHMARKS.md reports.
+fn soak_seconds() -> f64 {
+    std::env::var("SITL_OBSERVER_SOAK_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60.0)
+}
+
+#[test]
+fn a_recorder_beside_a_dashboard_with_eight_viewers_keeps_every_frame() {
+    let setup = Setup::new("mcapsoak");
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("run");
+    // the recorder as a flight runs it: it never waits for the disk, it drops and counts
+    let service = Service::start(&setup, &["--record", record.to_str().unwrap()]);
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &["--bind", "127.0.0.1:0"],
+        "dashboard of SITL instance 0 at http://",
+        |_| {},
+    );
+    let mut browser = Browser::launch();
+    let url = dashboard.url();
+    let pages: Vec<Page> = (0..8).map(|_| browser.open(&url, 1400, 1000)).collect();
+
+    let seconds = soak_seconds();
+    let flight = turning_hover(seconds, 833, 0.0, 0.01);
+    let n = flight.len() as u64;
+    let start = Instant::now();
+    fly_at_pace(&mut Sitl::open(&setup.0), &flight);
+    assert!(
+        start.elapsed().as_secs_f64() >= seconds * 0.99,
+        "at SITL's pace"
+    );
+    // every page was live throughout: it saw every frame, or counted the ones it missed
+    for page in &pages {
+        let (v, ok) = browser.wait_for(
+            page,
+            &format!(
+                "(() => {{ const m = document.getElementById('counts').textContent.match(/frames (\\d+), lost (\\d+)/); \
+                 return m && +m[1] + +m[2] >= {n} && m[0]; }})()"
+            ),
+            Duration::from_secs(10),
+        );
+        assert!(ok, "a page stopped at {v} of {n} frames");
+    }
+    let shown = browser.text(&pages[0], "counts");
+    drop(pages);
+    drop(browser);
+    dashboard.stop();
+
+    let (report, _) = service.stop_by(libc::SIGINT);
+    eprintln!("{seconds} s beside 8 viewers ({shown}):\n{report}");
+    assert!(
+        report.contains(&format!("recorded {n} frame(s)"))
+            && report.contains("0 dropped, in 0 gap(s)"),
+        "{report}"
+    );
+    let read = python_mcap::read(&record.join("run.mcap")).expect("the official reader opens it");
+    assert_eq!(read["topics"]["/sitl/0/frame"], n);
+    assert_eq!(read["topics"]["/sitl/0/residual"], n);
+    assert!(
+        read["topics"].get("/sitl/0/gaps").is_none_or(|g| g == 0),
+        "{}",
+        read["topics"]
+    );
 }

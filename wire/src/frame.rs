@@ -151,11 +151,11 @@ pub struct Frame {
 /// The iceoryx2 user header of every frame sample: which publish of which link it is, when and on
 /// which CPU it was published. The shim stamps it, so C callers never fill it. The service echoes
 /// `link` and `sequence` in the frame's [`Residual`](crate::Residual), so that the shim takes an
-/// answer only for the publish it answers; it measures its end-to-end latency from `published_ns`
-/// and counts the frames for which it ran on SITL's CPU.
+/// answer only for the publish it answers; it measures its end-to-end latency from `published_ns`,
+/// counts the frames for which it ran on SITL's CPU, and passes `round_trip_ns` on in the residual.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("sitl_observer::FrameStamp@3")]
+#[type_name("sitl_observer::FrameStamp@4")]
 pub struct FrameStamp {
     /// [`crate::sys::monotonic_ns`] at publish.
     pub published_ns: u64,
@@ -169,6 +169,9 @@ pub struct FrameStamp {
     /// [`FrameStamp::COUNTS_SLEEPS`] or zero (a shim of an earlier version, whose field was
     /// reserved and zero).
     pub flags: u32,
+    /// The SITL side's round trip of the newest earlier publish whose answer the shim took since
+    /// its previous publish: from that publish to the shim holding its residual, ns (0: none).
+    pub round_trip_ns: u64,
 }
 
 impl FrameStamp {
@@ -187,6 +190,7 @@ impl FrameStamp {
             sequence,
             publisher_cpu: crate::sys::current_cpu().unwrap_or(Self::UNKNOWN_CPU),
             flags,
+            round_trip_ns: 0,
         }
     }
 }
@@ -286,11 +290,17 @@ mod tests {
 
     #[test]
     fn stamp_layout_is_pinned_and_links_differ() {
-        assert_eq!(size_of::<FrameStamp>(), 32);
+        assert_eq!(size_of::<FrameStamp>(), 40);
         assert_eq!(offset_of!(FrameStamp, link), 8);
         assert_eq!(offset_of!(FrameStamp, sequence), 16);
         assert_eq!(offset_of!(FrameStamp, publisher_cpu), 24);
         assert_eq!(offset_of!(FrameStamp, flags), 28);
+        assert_eq!(offset_of!(FrameStamp, round_trip_ns), 32);
+        assert_eq!(
+            // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
+            unsafe { <FrameStamp as iceoryx2::prelude::ZeroCopySend>::type_name() },
+            "sitl_observer::FrameStamp@4"
+        );
         let links: std::collections::HashSet<u64> = (0..1000).map(|_| new_link_id()).collect();
         assert_eq!(links.len(), 1000);
         assert!(!links.contains(&0));

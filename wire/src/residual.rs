@@ -241,7 +241,7 @@ pub struct AlarmEvent {
 /// `repr(C)` inserts no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("sitl_observer::Residual@3")]
+#[type_name("sitl_observer::Residual@4")]
 pub struct Residual {
     /// SITL instance the frame came from.
     pub instance: u32,
@@ -268,6 +268,9 @@ pub struct Residual {
     pub link: u64,
     /// Which of that link's publishes it answers (its sequence number, as the shim stamped it).
     pub sequence: u64,
+    /// The SITL side's round trip the shim reported with this frame: from an earlier publish of
+    /// the link to the shim holding its answer, ns (0: none reported).
+    pub round_trip_ns: u64,
 }
 
 impl Residual {
@@ -286,13 +289,16 @@ impl Residual {
             r: [f64::NAN; OUTPUTS],
             link: 0,
             sequence: 0,
+            round_trip_ns: 0,
         }
     }
 
-    /// Marks this as the answer to the publish `stamp` stands for (its link and sequence).
+    /// Marks this as the answer to the publish `stamp` stands for (its link and sequence), with
+    /// the round trip the stamp reports.
     pub fn answers(&mut self, stamp: &crate::FrameStamp) {
         self.link = stamp.link;
         self.sequence = stamp.sequence;
+        self.round_trip_ns = stamp.round_trip_ns;
     }
 
     /// The status, if the raw value is a known one.
@@ -324,7 +330,7 @@ mod tests {
 
     #[test]
     fn layout_is_pinned() {
-        assert_eq!(size_of::<Residual>(), 600);
+        assert_eq!(size_of::<Residual>(), 608);
         assert_eq!(align_of::<Residual>(), 8);
         assert_eq!(offset_of!(Residual, instance), 0);
         assert_eq!(offset_of!(Residual, frame_count), 4);
@@ -338,10 +344,11 @@ mod tests {
         assert_eq!(offset_of!(Residual, r), 360);
         assert_eq!(offset_of!(Residual, link), 584);
         assert_eq!(offset_of!(Residual, sequence), 592);
+        assert_eq!(offset_of!(Residual, round_trip_ns), 600);
         assert_eq!(
             // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
             unsafe { <Residual as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "sitl_observer::Residual@3"
+            "sitl_observer::Residual@4"
         );
     }
 

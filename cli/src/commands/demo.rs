@@ -184,12 +184,14 @@ fn service_settings(vehicle: Vehicle<'_>, config: Option<&std::path::Path>) -> R
     Ok(settings)
 }
 
-/// Starts `serve` and waits until it listens.
+/// Starts `serve` and waits until it listens; a recorder at real time drops (and counts) what the
+/// disk cannot take, as a flight's does, and one faster than real time waits for the disk.
 fn start_service(
     exe: &PathBuf,
     prefix: &str,
     config: &PathBuf,
     record: Option<&PathBuf>,
+    realtime: bool,
 ) -> Result<Peer> {
     let mut command = Command::new(exe);
     command
@@ -198,11 +200,11 @@ fn start_service(
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     if let Some(dir) = record {
-        // the simulator runs faster than real time: the service waits for the disk, drops none
+        let full = if realtime { "drop" } else { "wait" };
         command
             .arg("--record")
             .arg(dir)
-            .args(["--record-full", "wait"]);
+            .args(["--record-full", full]);
     }
     let mut service = Peer::start(&mut command).context("cannot start the observer service")?;
     service
@@ -258,7 +260,7 @@ pub fn run(args: &Args) -> Result<()> {
         // beside the recording before the run: the recorder puts it into the file's metadata
         RunDir::create(dir)?.write_scenario(&scenario)?;
     }
-    let service = start_service(&exe, &prefix, &config, record.as_ref())?;
+    let service = start_service(&exe, &prefix, &config, record.as_ref(), args.realtime)?;
     let watch = Peer::start(
         Command::new(&exe)
             .args(["watch", "--iceoryx-prefix", &prefix, "--every"])

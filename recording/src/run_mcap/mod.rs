@@ -109,6 +109,7 @@ mod tests {
             f.ekf_airspeed_ratio = -f64::MIN_POSITIVE;
             let mut r = Residual::pending(3, k, f.time_us);
             (r.status, r.reason, r.compute_ns) = (Status::Ok as u32, 6, u64::from(k) * 7);
+            r.round_trip_ns = u64::from(k) * 11;
             r.alarms = if (20..30).contains(&k) {
                 Alarm::Baro.bit()
             } else {
@@ -158,8 +159,22 @@ mod tests {
             };
             assert_eq!(bits(r), bits(wr));
             assert_eq!(
-                (r.status, r.reason, r.alarms, r.compute_ns, r.time_us),
-                (wr.status, wr.reason, wr.alarms, wr.compute_ns, wr.time_us)
+                (
+                    r.status,
+                    r.reason,
+                    r.alarms,
+                    r.compute_ns,
+                    r.round_trip_ns,
+                    r.time_us
+                ),
+                (
+                    wr.status,
+                    wr.reason,
+                    wr.alarms,
+                    wr.compute_ns,
+                    wr.round_trip_ns,
+                    wr.time_us
+                )
             );
         }
         let events: Vec<(u32, u32)> = items

@@ -155,6 +155,7 @@ impl McapReader {
                     res.reason = r.u32().map_err(bad)?;
                     res.alarms = r.u64().map_err(bad)?;
                     res.compute_ns = r.u64().map_err(bad)?;
+                    res.round_trip_ns = r.u64().map_err(bad)?;
                 }
                 // the status is a frame's last message
                 return Ok(self.frame.take().map(|f| Recorded::Frame(Box::new(f))));

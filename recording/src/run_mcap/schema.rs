@@ -94,6 +94,7 @@ pub(super) fn status_schema() -> String {
     text +=
         "uint32 status # STATUS_*\nuint32 reason # REASON_*: why refused, or what was unusual\n";
     text += "uint64 alarms # the standing alarms, ALARM_* bits\nuint64 compute_ns # the service's compute time, ns\n";
+    text += "uint64 round_trip_ns # SITL's round trip of an earlier publish, as its shim reported it with this frame, ns (0: none)\n";
     for a in Alarm::ALL {
         text += &format!("uint8 {a} # 1 while the {a} alarm stands\n");
     }

@@ -196,6 +196,7 @@ impl McapRun {
             w.u32(r.reason);
             w.u64(r.alarms);
             w.u64(r.compute_ns);
+            w.u64(r.round_trip_ns);
             for a in Alarm::ALL {
                 w.u8(u8::from(r.alarms & a.bit() != 0));
             }
