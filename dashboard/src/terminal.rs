@@ -22,6 +22,8 @@ use wire::Gap;
 pub struct Watch {
     /// The SITL instance.
     pub instance: u32,
+    /// Whether each line starts with the instance (a watch of several).
+    pub instance_column: bool,
     /// The channels whose residual each line prints.
     pub channels: Vec<Output>,
     /// Time between two lines.
@@ -46,6 +48,14 @@ struct Terminal<'a, W: Write> {
 }
 
 impl<W: Write> Terminal<'_, W> {
+    /// The instance column, if the lines have one.
+    fn column(&self) -> String {
+        match self.watch.instance_column {
+            true => format!("{:>8} ", self.watch.instance),
+            false => String::new(),
+        }
+    }
+
     fn print(&mut self, line: &str) {
         if writeln!(self.out, "{line}")
             .and_then(|()| self.out.flush())
@@ -63,7 +73,7 @@ impl<W: Write> Outputs for Terminal<'_, W> {
     fn gap(&mut self, _gap: &Gap) {}
 
     fn event(&mut self, event: &AlarmEvent) {
-        let line = alarm_line(event);
+        let line = self.column() + &alarm_line(event);
         self.print(&line);
     }
 
@@ -94,24 +104,22 @@ impl<W: Write> Outputs for Terminal<'_, W> {
             reinitialised: tick.counts.reinitialised - self.counted.reinitialised,
         };
         self.counted = tick.counts;
-        let line = line(&latest, tick.alarms, &since, &self.watch.channels);
+        let line = self.column() + &line(&latest, tick.alarms, &since, &self.watch.channels);
         self.print(&line);
         self.printed.set(self.printed.get() + 1);
     }
 }
 
-/// Prints the header, then the feed of `watch.instance` as lines into `out`, until `stop` says
-/// so, `watch.lines` are printed, or `out` fails; returns the feed's counts.
+/// Prints the feed of `watch.instance` as lines into `out` (under [`header`]), until `stop` says
+/// so, `watch.lines` are printed, or `out` fails; returns the feed's counts. Each line is one
+/// write, so that the watches of several instances can share one output.
 pub fn watch(
     transport: &Transport,
     watch: &Watch,
-    mut out: impl Write,
+    out: impl Write,
     stop: &dyn Fn() -> bool,
 ) -> Result<Counts, DashboardError> {
     let (printed, failed) = (Cell::new(0), Cell::new(false));
-    if writeln!(out, "{}", header(&watch.channels)).is_err() {
-        return Ok(Counts::default());
-    }
     let mut terminal = Terminal {
         out,
         watch,
@@ -140,8 +148,14 @@ fn alarm_line(event: &AlarmEvent) -> String {
     )
 }
 
-fn header(columns: &[Output]) -> String {
-    let mut s = format!(
+/// The line above the lines of [`watch`]: the columns' names (the instance's first, with
+/// `instance_column`).
+pub fn header(columns: &[Output], instance_column: bool) -> String {
+    let mut s = match instance_column {
+        true => format!("{:>8} ", "instance"),
+        false => String::new(),
+    };
+    s += &format!(
         "{:>10} {:>11} {:<18} {:<12}",
         "frame", "time_s", "status", "alarms"
     );

@@ -3,7 +3,7 @@
 //! but paused outside the lane's own rounds, and the measuring process it runs once per round.
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use peers::{Peer, PeerError};
@@ -14,10 +14,31 @@ use crate::{BenchError, Options, Placement, Rate};
 
 /// Runs a measuring peer to its end and reads its JSON line.
 fn measure(exe: &Path, args: &[&str]) -> Result<Report, BenchError> {
-    let command = args.join(" ");
-    let out = Command::new(exe)
+    let child = start_measuring(exe, args)?;
+    finish_measuring(args, child)
+}
+
+/// Starts a measuring peer, its output piped.
+pub(crate) fn start_measuring(exe: &Path, args: &[&str]) -> Result<Child, BenchError> {
+    Command::new(exe)
         .args(args)
-        .output()
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|source| {
+            PeerError::Start {
+                command: format!("sitl-observer {}", args.join(" ")),
+                source,
+            }
+            .into()
+        })
+}
+
+/// Waits for the measuring peer started with `args` to end, and reads its JSON line.
+pub(crate) fn finish_measuring(args: &[&str], child: Child) -> Result<Report, BenchError> {
+    let command = args.join(" ");
+    let out = child
+        .wait_with_output()
         .map_err(|source| PeerError::Start {
             command: format!("sitl-observer {command}"),
             source,
@@ -38,7 +59,7 @@ fn measure(exe: &Path, args: &[&str]) -> Result<Report, BenchError> {
 
 /// Starts `sitl-observer ARGS` with its standard error piped, and its standard output piped
 /// when `stdout`.
-fn spawn(exe: &Path, args: &[&str], stdout: bool) -> Result<Peer, BenchError> {
+pub(crate) fn spawn(exe: &Path, args: &[&str], stdout: bool) -> Result<Peer, BenchError> {
     let mut command = Command::new(exe);
     command
         .args(args)
@@ -51,19 +72,22 @@ fn spawn(exe: &Path, args: &[&str], stdout: bool) -> Result<Peer, BenchError> {
     Ok(Peer::start(&mut command)?)
 }
 
-/// The service's side: `serve` on a setup of its own with `--subscribers` `watch` processes
-/// beside it, ready; returns them and the setup's prefix.
-fn start_service(
+/// The service's side: `serve` of `--instances` on a setup of its own with `--subscribers`
+/// `watch` processes of them all beside it, ready; returns them and the setup's prefix.
+pub(crate) fn start_service(
     exe: &Path,
     options: &Options,
     placement: Option<Placement>,
 ) -> Result<(Vec<Peer>, String), BenchError> {
     let prefix = format!("bench{}s_", std::process::id());
     let cpus = Placement::flag(placement, false);
+    let instances = format!("0-{}", options.instances.max(1) - 1);
     let mut serve = vec![
         "serve",
         "--iceoryx-prefix",
         &prefix,
+        "--instances",
+        &instances,
         "--wait",
         options.wait.name(),
         "--summary-every",
@@ -83,7 +107,15 @@ fn start_service(
     for _ in 0..options.subscribers {
         let mut w = spawn(
             exe,
-            &["watch", "--iceoryx-prefix", &prefix, "--every", "1"],
+            &[
+                "watch",
+                "--iceoryx-prefix",
+                &prefix,
+                "--instances",
+                &instances,
+                "--every",
+                "1",
+            ],
             true,
         )?;
         w.wait_for_output("time_s")?;

@@ -14,8 +14,10 @@
 //! `sitl-observer bench-peer ROLE`), placed on two CPUs ([`Placement`]). The transports take turns
 //! in interleaved rounds ([`lanes`]), a lane's answering processes paused outside its own rounds;
 //! [`report`] sums the rounds up, [`usage`] reads the service's CPU and memory from `/proc`.
-//! With a soak ([`Soak`]), only `shm` runs, for that long, summed up per window.
+//! With a soak ([`Soak`]), only `shm` runs, for that long, summed up per window. With several
+//! instances ([`instances`]), only `shm` runs, one publisher per instance at once.
 
+pub mod instances;
 pub mod lanes;
 pub mod load;
 pub mod report;
@@ -67,6 +69,14 @@ pub enum BenchError {
         file: &'static str,
         /// What is wrong.
         reason: String,
+    },
+    /// An answer came for another frame than the one sent: (instance, frame count) of each.
+    #[error("frame {} of instance {} was answered by the residual of frame {} of instance {}", sent.1, sent.0, answered.1, answered.0)]
+    Mismatch {
+        /// The frame sent.
+        sent: (u32, u32),
+        /// What the answer said it answers.
+        answered: (u32, u32),
     },
     /// The shim refused.
     #[error(transparent)]
@@ -195,6 +205,8 @@ pub struct Options {
     pub json: bool,
     /// A directory the service records into (`serve --record`), if any.
     pub record: Option<PathBuf>,
+    /// SITL instances served at once (1: today's single vehicle).
+    pub instances: u32,
 }
 
 /// Runs the benchmark with `exe` (the `sitl-observer` binary) as every peer, and returns what to
@@ -202,6 +214,20 @@ pub struct Options {
 pub fn run(exe: &Path, options: &Options) -> Result<String, BenchError> {
     let placement = options.cpus.placement()?;
     let exe: PathBuf = exe.to_owned();
+    if !(1..=64).contains(&options.instances) {
+        return Err(BenchError::Invalid(format!(
+            "--instances {} must be between 1 and 64",
+            options.instances
+        )));
+    }
+    if options.instances > 1 {
+        if options.soak.is_some() || options.json {
+            return Err(BenchError::Invalid(
+                "--instances takes neither --duration nor --json".to_owned(),
+            ));
+        }
+        return instances::run_instances(&exe, options, placement);
+    }
     if let Some(soak) = options.soak {
         return run_soak(&exe, options, placement, soak);
     }

@@ -171,7 +171,7 @@ pub fn soak_report(
 }
 
 /// Where the two sides ran, in words.
-fn placed(placement: Option<Placement>) -> String {
+pub(crate) fn placed(placement: Option<Placement>) -> String {
     placement.map_or("placed by the kernel".to_owned(), |p| {
         format!(
             "SITL side on CPU {}, service side on CPU {}",

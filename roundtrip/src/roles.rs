@@ -24,6 +24,8 @@ pub enum Role {
     Publisher {
         /// The setup's iceoryx2 prefix.
         prefix: String,
+        /// The SITL instance it publishes as.
+        instance: u32,
         /// What to send.
         load: Load,
     },
@@ -80,7 +82,11 @@ pub fn play(role: &Role, cpus: &[usize], ready: Ready, stop: Stop) -> Result<Str
     service::sched::pin_current_thread(cpus)?;
     precise_timers();
     match role {
-        Role::Publisher { prefix, load } => publisher(prefix, load),
+        Role::Publisher {
+            prefix,
+            instance,
+            load,
+        } => publisher(prefix, *instance, load),
         Role::Pong { prefix, wait } => pong(prefix, *wait, ready, stop),
         Role::FloorPong { prefix } => floor_pong(prefix, ready, stop),
         Role::FloorPing { prefix, load } => floor_ping(prefix, load),
@@ -99,9 +105,12 @@ fn receive_error(e: impl std::fmt::Debug) -> BenchError {
     BenchError::Ports(format!("cannot receive: {e:?}"))
 }
 
-fn publisher(prefix: &str, load: &Load) -> Result<String, BenchError> {
-    let mut link = ShimLink::open(0, Some(prefix), true, LOCKSTEP_SPIN_US)?;
-    let hover = hover();
+fn publisher(prefix: &str, instance: u32, load: &Load) -> Result<String, BenchError> {
+    let mut link = ShimLink::open(instance, Some(prefix), true, LOCKSTEP_SPIN_US)?;
+    let hover = Frame {
+        instance,
+        ..hover()
+    };
     // wait until the answering side is subscribed
     let ready = Instant::now() + Duration::from_secs(10);
     while !link.publish(&frame(&hover, 0))? {
@@ -114,7 +123,15 @@ fn publisher(prefix: &str, load: &Load) -> Result<String, BenchError> {
     let measured = load.run(|k| {
         let sent = Instant::now();
         link.publish(&frame(&hover, k))?;
-        Ok(link.wait(k, timeout)?.map(|_| sent.elapsed()))
+        match link.wait(k, timeout)? {
+            Some(answer) if (answer.instance, answer.frame_count) != (instance, k) => {
+                Err(BenchError::Mismatch {
+                    sent: (instance, k),
+                    answered: (answer.instance, answer.frame_count),
+                })
+            }
+            answer => Ok(answer.map(|_| sent.elapsed())),
+        }
     })?;
     Ok(json_line(&measured))
 }

@@ -16,6 +16,8 @@
 //! - [`pipeline`]: frame in, residual out (validation, PWM mapping, the yaw-scheduled observer,
 //!   detection, the frame's alarm events);
 //! - [`frame_loop`]: the loop itself;
+//! - [`instance`]: one SITL instance served from its claim to its report (`serve` runs one per
+//!   instance, each on its own thread);
 //! - [`answer`]: what each sink takes, one frame and what became of it;
 //! - [`sources`] and [`sinks`]: the traits, one file per kind;
 //! - [`timing`]: HDR histograms of compute time and latency, and the run's counters;
@@ -26,6 +28,7 @@
 pub mod answer;
 pub mod calibrate;
 pub mod frame_loop;
+pub mod instance;
 pub mod measurement;
 pub mod pipeline;
 pub mod sched;

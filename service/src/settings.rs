@@ -1,9 +1,12 @@
 //! The configuration file of `serve`, `replay` and `gain`: the observer's `[vehicle]` and
 //! `[observer]` tables, the detector's `[detection]` (written by `sitl-observer calibrate`), and
-//! the service's own `[frames]` (validation limits) and `[service]` (how it waits and reports).
+//! the service's own `[frames]` (validation limits) and `[service]` (how it waits and reports),
+//! and for a `serve` of several instances, `[instance.N]` tables that instance N takes instead,
+//! key by key (`[instance.3.vehicle]` with `mass = 1.8`: instance 3 is heavier).
 //! Every key is optional and defaults to the report's values; an unknown key or a bad value is an
 //! error that names it.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use observer::config::{Config, ConfigError, ObserverSettings, parse_toml};
@@ -62,6 +65,10 @@ pub struct Settings {
     pub frames: FrameLimits,
     /// The running service.
     pub service: ServiceSettings,
+    /// What each instance takes instead of the tables above, by instance number: tables of the
+    /// same shape, merged key by key ([`Settings::for_instance`]).
+    #[serde(skip_serializing_if = "BTreeMap::is_empty")]
+    pub instance: BTreeMap<String, toml::Table>,
 }
 
 /// Why settings cannot be used.
@@ -139,8 +146,53 @@ impl Settings {
         Ok(settings)
     }
 
-    /// Checks every value the schema cannot.
+    /// The settings of instance `n`: these, with `[instance.n]`'s keys in place of theirs, and
+    /// `service.instance` set to `n`; without `[instance]` tables.
+    pub fn for_instance(&self, n: u32) -> Result<Settings, SettingsError> {
+        let mut base = self.clone();
+        base.instance.clear();
+        base.service.instance = n;
+        let Some(over) = self.instance.get(&n.to_string()) else {
+            return Ok(base);
+        };
+        let invalid = |what: String| SettingsError::Value(format!("instance.{n}: {what}"));
+        if over
+            .get("service")
+            .and_then(|s| s.as_table())
+            .is_some_and(|s| s.contains_key("instance"))
+        {
+            return Err(invalid(
+                "service.instance cannot be set per instance (the table's number is the instance)"
+                    .into(),
+            ));
+        }
+        let mut table = toml::Table::try_from(&base).map_err(|e| invalid(e.to_string()))?;
+        merge(&mut table, over);
+        let settings: Settings = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| invalid(e.message().trim().replace('\n', "; ")))?;
+        settings
+            .validate_one()
+            .map_err(|e| invalid(e.to_string()))?;
+        Ok(settings)
+    }
+
+    /// Checks every value the schema cannot, each instance's too.
     pub fn validate(&self) -> Result<(), SettingsError> {
+        self.validate_one()?;
+        for key in self.instance.keys() {
+            let n: u32 = key.parse().map_err(|_| {
+                SettingsError::Value(format!(
+                    "[instance.{key}]: an instance is a number (as `-I N` gives it)"
+                ))
+            })?;
+            self.for_instance(n)?;
+        }
+        Ok(())
+    }
+
+    /// Checks the values of these settings' own tables.
+    fn validate_one(&self) -> Result<(), SettingsError> {
         self.observer_config().validate()?;
         self.detection.validate()?;
         self.frames.validate().map_err(SettingsError::Value)?;
@@ -163,6 +215,18 @@ impl Settings {
         Config {
             vehicle: self.vehicle.clone(),
             observer: self.observer.clone(),
+        }
+    }
+}
+
+/// Puts `over`'s keys into `table`, table into table.
+fn merge(table: &mut toml::Table, over: &toml::Table) {
+    for (key, value) in over {
+        match (table.get_mut(key), value) {
+            (Some(toml::Value::Table(inner)), toml::Value::Table(over)) => merge(inner, over),
+            _ => {
+                table.insert(key.clone(), value.clone());
+            }
         }
     }
 }
@@ -205,6 +269,39 @@ mod tests {
         ] {
             let err = Settings::from_toml_str(text).unwrap_err().to_string();
             assert!(err.contains(key), "{text:?}: {err}");
+        }
+    }
+
+    #[test]
+    fn an_instance_takes_its_own_keys_and_the_shared_rest() {
+        let text = "[vehicle]\nmass = 1.5\n[service]\nwait = \"block\"\n\
+                    [instance.3.vehicle]\nmass = 1.8\n[instance.3.service]\ncpus = [1]\n";
+        let s = Settings::from_toml_str(text).unwrap();
+        let three = s.for_instance(3).unwrap();
+        assert_eq!(three.vehicle.mass, 1.8);
+        assert_eq!(three.service.cpus, vec![1]);
+        assert_eq!(
+            (three.service.instance, three.service.wait),
+            (3, WaitStrategy::Block)
+        );
+        assert!(three.instance.is_empty());
+        let four = s.for_instance(4).unwrap();
+        assert_eq!((four.vehicle.mass, four.service.instance), (1.5, 4));
+        assert_eq!(four.vehicle.inertia, three.vehicle.inertia);
+        for (text, said) in [
+            (
+                "[instance.3.vehicle]\nmas = 1.8\n",
+                "instance.3: unknown field `mas`",
+            ),
+            ("[instance.3.vehicle]\nmass = 0.0\n", "instance.3: "),
+            ("[instance.x.vehicle]\nmass = 1.0\n", "[instance.x]"),
+            (
+                "[instance.3.service]\ninstance = 4\n",
+                "cannot be set per instance",
+            ),
+        ] {
+            let err = Settings::from_toml_str(text).unwrap_err().to_string();
+            assert!(err.contains(said), "{text:?}: {err}");
         }
     }
 

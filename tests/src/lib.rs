@@ -335,14 +335,23 @@ impl Service {
 
     /// Stops it with `signal` (SIGTERM or SIGINT), and returns its final report and all it
     /// logged.
-    pub fn stop_by(mut self, signal: i32) -> (String, String) {
-        self.signal(signal);
-        let status = self.child.0.wait().unwrap();
+    pub fn stop_by(self, signal: i32) -> (String, String) {
+        let command = self.command.clone();
+        let (status, report, log) = self.stop_by_with_status(signal);
         assert!(
             status.success(),
-            "{} exits cleanly on signal {signal}: {status}",
-            self.command
+            "{command} exits cleanly on signal {signal}: {status}\n{log}"
         );
+        (report, log)
+    }
+
+    /// Stops it with `signal`, and returns how it exited, its final report and all it logged.
+    pub fn stop_by_with_status(
+        mut self,
+        signal: i32,
+    ) -> (std::process::ExitStatus, String, String) {
+        self.signal(signal);
+        let status = self.child.0.wait().unwrap();
         let mut report = String::new();
         self.child
             .0
@@ -352,6 +361,7 @@ impl Service {
             .read_to_string(&mut report)
             .unwrap();
         (
+            status,
             report,
             self.log.join().expect("the log reader ends with the log"),
         )

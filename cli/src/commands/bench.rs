@@ -44,6 +44,10 @@ pub struct Args {
     /// would: to measure what recording costs, and whether it keeps every frame.
     #[arg(long, value_name = "DIR")]
     record: Option<std::path::PathBuf>,
+    /// Serve this many SITL instances at once (`serve --instances 0-(N-1)`), each from a
+    /// publisher process of its own at the rate, `--frames` each: one row per instance.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    instances: u32,
 }
 
 impl Args {
@@ -116,6 +120,7 @@ pub fn run(args: &Args) -> Result<()> {
         }),
         json: args.json,
         record: args.record.clone(),
+        instances: args.instances,
     };
     let exe = std::env::current_exe().context("cannot find the sitl-observer binary")?;
     print!("{}", roundtrip::run(&exe, &options)?);

@@ -26,6 +26,9 @@ enum RoleArg {
     Publisher {
         #[arg(long)]
         prefix: String,
+        /// The SITL instance it publishes as.
+        #[arg(long, default_value_t = 0)]
+        instance: u32,
         #[command(flatten)]
         load: LoadArg,
     },
@@ -97,8 +100,13 @@ impl LoadArg {
 impl RoleArg {
     fn role(&self) -> Role {
         match self {
-            RoleArg::Publisher { prefix, load } => Role::Publisher {
+            RoleArg::Publisher {
+                prefix,
+                instance,
+                load,
+            } => Role::Publisher {
                 prefix: prefix.clone(),
+                instance: *instance,
                 load: load.load(),
             },
             RoleArg::Pong { prefix, wait } => Role::Pong {

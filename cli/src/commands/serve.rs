@@ -1,19 +1,17 @@
-//! `sitl-observer serve`: answers every frame of one SITL instance with its residual.
+//! `sitl-observer serve`: answers every frame of one SITL instance, or of several (one thread
+//! each, `service::instance`), with its residual.
 
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::Duration;
 
-use anyhow::{Context, Result};
-use recording::RunDir;
-use recording::run_mcap::RunInfo;
-use service::frame_loop::FrameLoop;
-use service::pipeline::Pipeline;
+use anyhow::{Context, Result, anyhow};
+use service::instance::{InstanceError, Options};
 use service::settings::Settings;
-use service::sinks::Sink;
-use service::sinks::alarm_log::AlarmLog;
-use service::sinks::publisher::AnswerPublisher;
-use service::sinks::recorder::{Recorder, WhenFull};
-use service::sources::sitl::SitlSource;
+use service::sinks::recorder::WhenFull;
 use service::wait::WaitStrategy;
 use wire::Transport;
 use wire::departure::LastOut;
@@ -28,8 +26,13 @@ pub struct Args {
     #[arg(long, value_name = "FILE.toml")]
     config: Option<PathBuf>,
     /// SITL instance to observe (`-I N`) [config: service.instance, default 0].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "instances")]
     instance: Option<u32>,
+    /// SITL instances to observe, each on a thread of its own: `0-7`, `0,2,5` (as
+    /// `sim_vehicle.py --count N` numbers them from 0); `[instance.N]` tables of `--config` set
+    /// each one's own keys.
+    #[arg(long, value_name = "LIST", value_parser = super::instance_list)]
+    instances: Option<super::InstanceList>,
     /// How to wait for frames [config: service.wait, default hybrid].
     #[arg(long, value_parser = super::wait_strategy())]
     wait: Option<WaitStrategy>,
@@ -40,12 +43,14 @@ pub struct Args {
     /// Seconds between summary lines (0: none) [config: service.summary_interval_s, default 5].
     #[arg(long, value_name = "SECONDS")]
     summary_every: Option<f64>,
-    /// CPUs the frame loop may run on, e.g. `1` or `2,3` (none: the kernel's choice)
-    /// [config: service.cpus, default none].
+    /// CPUs the frame loops may run on, e.g. `1` or `2,3` (none: the kernel's choice); every
+    /// instance's unless its `[instance.N.service]` says otherwise [config: service.cpus,
+    /// default none].
     #[arg(long, value_name = "LIST", value_delimiter = ',')]
     cpus: Option<Vec<usize>>,
     /// Record the run into DIR: `run.mcap` (every frame, residual, alarm and gap; `export` writes
-    /// the CSV files and the report's logs from it) and the settings used.
+    /// the CSV files and the report's logs from it) and the settings used; of several instances,
+    /// each into `DIR/instance-N`.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
     /// What a frame the recorder's queue (6.8 s) has no room for gets: `drop` (counted and
@@ -87,109 +92,123 @@ impl Args {
 /// Runs `serve`.
 pub fn run(args: &Args) -> Result<()> {
     let settings = args.settings()?;
-    let instance = settings.service.instance;
-    let pipeline = Pipeline::new(&settings).context("cannot design the observer")?;
+    let instances = args
+        .instances
+        .clone()
+        .map_or_else(|| vec![settings.service.instance], |list| list.0);
+    let prefix = args.shm.iceoryx_prefix.clone();
     // dropped after every port: the last process of the setup leaves no file behind
-    let _last_out = LastOut::new(args.shm.iceoryx_prefix.as_deref())?;
-    let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
-    let _claim = transport.claim_instance(instance)?;
-    let cleaned = transport.clean_up_dead_peers();
+    let _last_out = LastOut::new(prefix.as_deref())?;
+    let cleaned = Transport::new(prefix.as_deref())?.clean_up_dead_peers();
     if cleaned > 0 {
         tracing::info!("removed what {cleaned} crashed process(es) left in shared memory");
     }
-    let mut source = SitlSource::open(&transport, instance, settings.service.wait)?;
-    let mut publisher = AnswerPublisher::open(&transport, instance)?;
-    let mut recorder = match &args.record {
-        Some(dir) => {
-            let recording = || -> Result<Recorder> {
-                let run = RunDir::create(dir)?;
-                let text = settings.to_toml();
-                run.write_settings(&text)?;
-                // a scenario put beside the recording before the run (the demo's) goes into it
-                let scenario = std::fs::read_to_string(dir.join(RunDir::SCENARIO)).ok();
-                let info = RunInfo {
-                    instance,
-                    measured: settings.observer.measured.clone(),
-                    settings: text,
-                    scenario,
-                };
-                let path = run.mcap_path();
-                Recorder::create(&path, &info, args.record_full).with_context(|| {
-                    format!(
-                        "cannot create {} (a recording goes into a new file)",
-                        path.display()
-                    )
-                })
-            };
-            Some(recording().with_context(|| format!("cannot record into {}", dir.display()))?)
+    for n in settings.instance.keys() {
+        if !instances.iter().any(|i| i.to_string() == *n) {
+            tracing::warn!("[instance.{n}] of the configuration is not served: not in --instances");
         }
-        None => None,
-    };
-    // after the recorder's thread has started: it writes files wherever the kernel likes
-    service::sched::pin_current_thread(&settings.service.cpus).context("service.cpus")?;
+    }
     let stop = super::stop_flag()?;
-    service::sched::precise_timers();
-    let placement = match settings.service.cpus.as_slice() {
-        [] => String::new(),
-        cpus => format!(", on CPU {}", service::sched::list(cpus)),
-    };
-    let detection = if pipeline.detects() {
-        "fault detection on"
-    } else {
-        "fault detection off: no calibrated [detection] table (sitl-observer calibrate)"
-    };
-    tracing::info!(
-        "serving SITL instance {instance} ({} wait{placement}, psi0 {:.4} rad, {detection}): waiting for frames",
-        settings.service.wait.name(),
-        pipeline.psi0()
-    );
-
-    let mut frame_loop = FrameLoop::new(pipeline, &settings.service);
-    let mut alarm_log = AlarmLog;
-    let mut sinks: Vec<&mut dyn Sink> = vec![&mut publisher, &mut alarm_log];
-    if let Some(recorder) = recorder.as_mut() {
-        sinks.push(recorder);
+    let (ready_tx, ready_rx) = mpsc::channel();
+    let mut served = Vec::new();
+    for &n in &instances {
+        let settings = settings
+            .for_instance(n)
+            .with_context(|| format!("instance {n}"))?;
+        let options = Options {
+            prefix: prefix.clone(),
+            record: args.record.as_ref().map(|dir| match instances.len() {
+                1 => dir.clone(),
+                _ => dir.join(format!("instance-{n}")),
+            }),
+            record_full: args.record_full,
+            frames: args.frames,
+        };
+        served.push((n, spawn(n, settings, options, Arc::clone(&stop), ready_tx.clone())?));
     }
-    let frames = args.frames;
-    frame_loop.run(&mut source, &mut sinks, &|timing| {
-        stop.load(Ordering::Relaxed) || frames.is_some_and(|n| timing.frames >= n)
-    })?;
-
-    let pipeline = frame_loop.pipeline();
-    println!("sitl-observer serve: instance {instance}");
-    print!("{}", frame_loop.timing().report());
-    println!("publish failures: {}", publisher.failures());
-    println!(
-        "frames of a second SITL, not answered: {}",
-        source.other_link_frames()
-    );
-    println!(
-        "linearised at psi0 {:.4} rad, {} discretisation(s) computed, {}",
-        pipeline.psi0(),
-        pipeline.discretisations_computed(),
-        source
-            .pace()
-            .map_or("frame period unknown".to_owned(), |p| p.to_string())
-    );
-    if let (Some(recorder), Some(dir)) = (recorder, &args.record) {
-        let summary = recorder
-            .finish()
-            .with_context(|| format!("recording into {} failed", dir.display()))?;
-        println!(
-            "recorded {} frame(s) into {} ({} dropped, in {} gap(s) marked in the file; {} stall(s) waiting for the disk; the queue holds {:.1} s)",
-            summary.written,
-            RunDir::new(dir).mcap_path().display(),
-            summary.dropped,
-            summary.gaps,
-            summary.stalls,
-            service::sinks::recorder::QUEUE_S
-        );
-        if let Some(reason) = summary.stopped {
-            println!(
-                "recording stopped early: {reason} (the file holds the first {} frame(s); `sitl-observer recover` indexes them)",
-                summary.written
-            );
+    drop(ready_tx);
+    // every instance ready, or ended before it was
+    let mut waiting = served.len();
+    while waiting > 0 {
+        match ready_rx.recv_timeout(Duration::from_millis(50)) {
+            Ok(line) => {
+                tracing::info!("{line}");
+                waiting -= 1;
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {
+                let ended = served.iter().filter(|(_, h)| h.is_finished()).count();
+                if ended >= waiting {
+                    break;
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
     }
-    Ok(())
+    let live: Vec<u32> = served
+        .iter()
+        .filter(|(_, h)| !h.is_finished())
+        .map(|(n, _)| *n)
+        .collect();
+    if !live.is_empty() {
+        tracing::info!("waiting for frames of instance(s) {}", list(&live));
+    }
+
+    let mut failed = Vec::new();
+    for (n, handle) in served {
+        match handle.join() {
+            Ok(Ok(report)) => print!("{report}"),
+            Ok(Err(e)) => failed.push((n, anyhow!(e))),
+            Err(panic) => failed.push((n, anyhow!("panicked: {}", panic_text(&panic)))),
+        }
+    }
+    match (instances.len(), failed.len()) {
+        (_, 0) => Ok(()),
+        (1, _) => Err(failed.remove(0).1),
+        (all, _) => {
+            for (n, e) in &failed {
+                println!("sitl-observer serve: instance {n} failed: {e:#}");
+            }
+            Err(anyhow!(
+                "{} of {all} instance(s) failed: {}",
+                failed.len(),
+                list(&failed.iter().map(|(n, _)| *n).collect::<Vec<_>>())
+            ))
+        }
+    }
+}
+
+/// Serves instance `n` on a thread of its own; its ready line goes to `ready`.
+fn spawn(
+    n: u32,
+    settings: Settings,
+    options: Options,
+    stop: Arc<AtomicBool>,
+    ready: mpsc::Sender<String>,
+) -> Result<JoinHandle<Result<String, InstanceError>>> {
+    std::thread::Builder::new()
+        .name(format!("instance-{n}"))
+        .spawn(move || {
+            service::instance::serve(&settings, &options, &stop, |line| {
+                let _ = ready.send(line);
+            })
+        })
+        .context("cannot start a thread")
+}
+
+/// Instances as a list: `0,1,2`.
+fn list(instances: &[u32]) -> String {
+    instances
+        .iter()
+        .map(u32::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// What a panic said, if it said it in text.
+fn panic_text(panic: &Box<dyn std::any::Any + Send>) -> &str {
+    panic
+        .downcast_ref::<&str>()
+        .copied()
+        .or_else(|| panic.downcast_ref::<String>().map(String::as_str))
+        .unwrap_or("(no message)")
 }

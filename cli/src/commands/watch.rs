@@ -1,10 +1,11 @@
-//! `sitl-observer watch`: prints the residuals of one SITL instance at a readable rate (the
-//! dashboard's feed as terminal lines, `dashboard::terminal`).
+//! `sitl-observer watch`: prints the residuals of one SITL instance, or of several (a thread
+//! each, their lines interleaved under one header), at a readable rate (the dashboard's feed as
+//! terminal lines, `dashboard::terminal`).
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use anyhow::{Result, anyhow};
+use anyhow::{Context, Result, anyhow};
 use dashboard::terminal::Watch;
 use observer::output::Output;
 use wire::Transport;
@@ -15,8 +16,11 @@ use super::Shm;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// SITL instance whose residuals to print (`-I N`).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "instances")]
     instance: u32,
+    /// SITL instances whose residuals to print, each line led by its instance: `0-7`, `0,2,5`.
+    #[arg(long, value_name = "LIST", value_parser = super::instance_list)]
+    instances: Option<super::InstanceList>,
     /// Seconds between two printed lines.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
     every: f64,
@@ -24,7 +28,7 @@ pub struct Args {
     /// (gps_n, baro_alt, accel_z, ..., as `[observer] measured` names them).
     #[arg(long, value_name = "CHANNELS", default_value = "sensors", value_parser = channels)]
     channels: Channels,
-    /// Stop after printing this many lines (default: run until SIGINT or SIGTERM).
+    /// Stop after printing this many lines, per instance (default: run until SIGINT or SIGTERM).
     #[arg(long, value_name = "N")]
     lines: Option<u64>,
     #[command(flatten)]
@@ -56,25 +60,57 @@ pub fn run(args: &Args) -> Result<()> {
     }
     // dropped after every port: the last process of the setup leaves no file behind
     let _last_out = wire::departure::LastOut::new(args.shm.iceoryx_prefix.as_deref())?;
-    let transport = Transport::new(args.shm.iceoryx_prefix.as_deref())?;
+    let instances = args
+        .instances
+        .clone()
+        .map_or_else(|| vec![args.instance], |list| list.0);
+    let several = args.instances.is_some();
     let prefix = args
         .shm
         .iceoryx_prefix
         .as_ref()
         .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
-    let watch = Watch {
-        instance: args.instance,
-        channels: args.channels.0.clone(),
-        every: Duration::from_secs_f64(args.every),
-        lines: args.lines,
-        hint: format!(
-            "is `sitl-observer serve --instance {}{prefix}` running, and SITL publishing frames?",
-            args.instance
-        ),
+    let serve = match several {
+        true => format!("--instances {}", instances.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
+        false => format!("--instance {}", args.instance),
     };
+    let watches: Vec<Watch> = instances
+        .iter()
+        .map(|&instance| Watch {
+            instance,
+            instance_column: several,
+            channels: args.channels.0.clone(),
+            every: Duration::from_secs_f64(args.every),
+            lines: args.lines,
+            hint: format!(
+                "is `sitl-observer serve {serve}{prefix}` running, and SITL publishing frames?"
+            ),
+        })
+        .collect();
     let stop = super::stop_flag()?;
-    dashboard::terminal::watch(&transport, &watch, std::io::stdout().lock(), &|| {
-        stop.load(Ordering::Relaxed)
-    })?;
-    Ok(())
+    println!(
+        "{}",
+        dashboard::terminal::header(&args.channels.0, several)
+    );
+    std::thread::scope(|scope| {
+        let threads: Vec<_> = watches
+            .iter()
+            .map(|watch| {
+                let stop = &stop;
+                let prefix = args.shm.iceoryx_prefix.as_deref();
+                scope.spawn(move || -> Result<()> {
+                    let transport = Transport::new(prefix)?;
+                    dashboard::terminal::watch(&transport, watch, std::io::stdout(), &|| {
+                        stop.load(Ordering::Relaxed)
+                    })
+                    .with_context(|| format!("instance {}", watch.instance))?;
+                    Ok(())
+                })
+            })
+            .collect();
+        threads.into_iter().try_for_each(|t| {
+            t.join()
+                .unwrap_or_else(|_| Err(anyhow!("a watch thread panicked")))
+        })
+    })
 }
