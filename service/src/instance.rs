@@ -108,11 +108,9 @@ pub fn serve(
     let mut publisher = AnswerPublisher::open(&transport, instance)?;
     let mut recorder = match &options.record {
         Some(dir) => Some(
-            record(dir, settings, options.record_full).map_err(|source| {
-                InstanceError::Record {
-                    dir: dir.clone(),
-                    source,
-                }
+            record(dir, settings, options.record_full).map_err(|source| InstanceError::Record {
+                dir: dir.clone(),
+                source,
             })?,
         ),
         None => None,
@@ -191,7 +189,11 @@ pub fn serve(
 
 /// Starts the recording of a run with `settings` into `dir`: its settings file, and the MCAP
 /// file with the run's metadata (a scenario put beside it before the run, as the demo's, too).
-fn record(dir: &PathBuf, settings: &Settings, when_full: WhenFull) -> Result<Recorder, RecordError> {
+fn record(
+    dir: &PathBuf,
+    settings: &Settings,
+    when_full: WhenFull,
+) -> Result<Recorder, RecordError> {
     let run = RunDir::create(dir)?;
     let text = settings.to_toml();
     run.write_settings(&text)?;

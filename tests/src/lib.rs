@@ -515,7 +515,11 @@ impl FakeService {
             r.status = status as u32;
             r.alarms = alarms;
             r.compute_ns = 2500;
-            r.round_trip_ns = if self.frame.is_multiple_of(2) { 830_000 } else { 0 };
+            r.round_trip_ns = if self.frame.is_multiple_of(2) {
+                830_000
+            } else {
+                0
+            };
             for (i, c) in observer::output::Output::SENSORS.iter().enumerate() {
                 r.y[c.index()] = 10.0 + i as f64;
             }

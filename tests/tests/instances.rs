@@ -17,7 +17,11 @@ fn one_service_answers_each_vehicle_with_its_own_settings_and_a_failed_one_stays
     let other = Service::start(&setup, &["--instance", "2"]);
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("swarm.toml");
-    std::fs::write(&config, "[vehicle]\nmass = 1.5\n[instance.1.vehicle]\nmass = 1.8\n").unwrap();
+    std::fs::write(
+        &config,
+        "[vehicle]\nmass = 1.5\n[instance.1.vehicle]\nmass = 1.8\n",
+    )
+    .unwrap();
     let record = dir.path().join("run");
     let service = Service::start(
         &setup,
@@ -31,7 +35,9 @@ fn one_service_answers_each_vehicle_with_its_own_settings_and_a_failed_one_stays
         ],
     );
     assert!(
-        service.ready.contains("waiting for frames of instance(s) 0,1"),
+        service
+            .ready
+            .contains("waiting for frames of instance(s) 0,1"),
         "{}",
         service.ready
     );
@@ -87,8 +93,14 @@ fn one_service_answers_each_vehicle_with_its_own_settings_and_a_failed_one_stays
     }
 
     let (status, report, log) = service.stop_by_with_status(libc::SIGINT);
-    assert!(!status.success(), "a failed instance fails the run:\n{report}");
-    let blocks: Vec<&str> = report.split("sitl-observer serve: instance ").skip(1).collect();
+    assert!(
+        !status.success(),
+        "a failed instance fails the run:\n{report}"
+    );
+    let blocks: Vec<&str> = report
+        .split("sitl-observer serve: instance ")
+        .skip(1)
+        .collect();
     for (block, n) in blocks.iter().take(2).zip(&flown) {
         assert_eq!(count(block, "frames"), *n, "{block}");
         assert_eq!(count(block, "lost"), 0, "{block}");

@@ -124,7 +124,10 @@ pub fn run(args: &Args) -> Result<()> {
             record_full: args.record_full,
             frames: args.frames,
         };
-        served.push((n, spawn(n, settings, options, Arc::clone(&stop), ready_tx.clone())?));
+        served.push((
+            n,
+            spawn(n, settings, options, Arc::clone(&stop), ready_tx.clone())?,
+        ));
     }
     drop(ready_tx);
     // every instance ready, or ended before it was

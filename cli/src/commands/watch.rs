@@ -71,7 +71,14 @@ pub fn run(args: &Args) -> Result<()> {
         .as_ref()
         .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
     let serve = match several {
-        true => format!("--instances {}", instances.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
+        true => format!(
+            "--instances {}",
+            instances
+                .iter()
+                .map(u32::to_string)
+                .collect::<Vec<_>>()
+                .join(",")
+        ),
         false => format!("--instance {}", args.instance),
     };
     let watches: Vec<Watch> = instances
@@ -88,10 +95,7 @@ pub fn run(args: &Args) -> Result<()> {
         })
         .collect();
     let stop = super::stop_flag()?;
-    println!(
-        "{}",
-        dashboard::terminal::header(&args.channels.0, several)
-    );
+    println!("{}", dashboard::terminal::header(&args.channels.0, several));
     std::thread::scope(|scope| {
         let threads: Vec<_> = watches
             .iter()
