@@ -19,14 +19,16 @@ INCLUDES = """#include <AP_AHRS/AP_AHRS.h>
 #include <AP_GPS/AP_GPS.h>
 #include <AP_InertialSensor/AP_InertialSensor.h>
 #include <GCS_MAVLink/GCS.h>
+#include <AP_HAL_SITL/AP_HAL_SITL.h>
 #include "sitl_shim_ardupilot.h"  // sitl-observer: the observer shim's adapter
+extern const HAL_SITL &hal_sitl;  // sitl-observer: SITL's own instance (-I N)
 """
 
 BEFORE = "    const uint32_t shim_frame_before = frame_counter;  // sitl-observer\n"
 
 AFTER = """    if (frame_counter != shim_frame_before) {  // sitl-observer: a fresh frame was applied
         SitlFrame shim_frame;
-        sitl_shim_ardupilot::fill_frame(shim_frame, sitl_shim_ardupilot::link().instance(), frame_counter,
+        sitl_shim_ardupilot::fill_frame(shim_frame, sitl_shim_ardupilot::link(hal_sitl.get_instance()).instance(), frame_counter,
                                         time_now_us, get_position_relhome(), velocity_ef, gyro, accel_body, dcm,
                                         input.servos, 16);  // 32 with SERVO_32_ENABLE=1
         sitl_shim_ardupilot::fill_commanded(shim_frame, *hal.rcout);

@@ -117,13 +117,14 @@ inline void fill_sensors(SitlFrame &frame, const Ins &ins, const Baro &baro, con
     }
 }
 
-// The process's link to the observer: for SITL instance $SITL_SHIM_INSTANCE (default 0, read when
-// the link is made, so that instance() is right before the first publish), opened on first use
+// The process's link to the observer: for SITL instance $SITL_SHIM_INSTANCE if it is set, else
+// SITL's own (`-I N`, as the call site passes it; read when the link is made, so that instance()
+// is right before the first publish), opened on first use
 // under iceoryx2 prefix $SITL_SHIM_PREFIX (default: none). If opening fails it says so once on
 // stderr and tries again at most once a second; SITL runs on either way.
 class Link {
 public:
-    Link() : instance_(instance_from_environment()) {}
+    explicit Link(uint32_t sitl_instance) : instance_(instance_from_environment(sitl_instance)) {}
     Link(const Link &) = delete;
     Link &operator=(const Link &) = delete;
     ~Link() { sitl_shim_close(shim_); }
@@ -170,9 +171,9 @@ private:
         return true;
     }
 
-    static uint32_t instance_from_environment() {
+    static uint32_t instance_from_environment(uint32_t otherwise) {
         const char *instance = getenv("SITL_SHIM_INSTANCE");
-        return instance != nullptr ? uint32_t(strtoul(instance, nullptr, 10)) : 0u;
+        return instance != nullptr ? uint32_t(strtoul(instance, nullptr, 10)) : otherwise;
     }
 
     SitlShim *shim_ = nullptr;
@@ -183,8 +184,10 @@ private:
 };
 
 // The one link of this process.
-inline Link &link() {
-    static Link the_link;
+// The link, made on the first call: `sitl_instance` is SITL's own instance (`-I N`), which
+// $SITL_SHIM_INSTANCE overrides; later calls may leave it out.
+inline Link &link(uint32_t sitl_instance = 0) {
+    static Link the_link(sitl_instance);
     return the_link;
 }
 

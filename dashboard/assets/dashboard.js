@@ -335,7 +335,8 @@ function goLive() {
 }
 
 function connect() {
-  const socket = new WebSocket(`ws://${location.host}/live`);
+  // ?instance=N: that vehicle's plots, when the dashboard shows several
+  const socket = new WebSocket(`ws://${location.host}/live${location.search}`);
   socket.onmessage = (event) => {
     const m = JSON.parse(event.data);
     if (m.type === "hello") build(m);
@@ -356,6 +357,31 @@ $("window").addEventListener("change", (e) => {
 window.addEventListener("resize", () => {
   for (const { chart } of state.charts) chart.setSize({ width: chartWidth(), height: CHART_HEIGHT });
 });
+// The overview of a swarm: every instance the dashboard shows, its liveness and standing
+// alarms, each a link to its own plots; hidden when there is one.
+async function pollVehicles() {
+  try {
+    const vehicles = await (await fetch("/vehicles.json", { cache: "no-store" })).json();
+    const nav = $("vehicles");
+    nav.hidden = vehicles.length < 2;
+    const current = state.hello ? state.hello.instance : null;
+    nav.replaceChildren(...vehicles.map((v) => {
+      const a = document.createElement("a");
+      a.href = `?instance=${v.instance}`;
+      a.dataset.instance = v.instance;
+      const alarms = v.standing.length ? "alarms " + v.standing.join("+") : "no alarm";
+      a.textContent = `instance ${v.instance}: ${v.liveness}, ${alarms}, ${v.frames} frames`;
+      a.className = "vehicle" + (v.standing.length ? " raised" : "") + (v.liveness === "live" ? "" : " quiet");
+      if (v.instance === current) a.setAttribute("aria-current", "page");
+      return a;
+    }));
+  } catch (e) {
+    // the dashboard is away: the badge says so; the overview waits for it
+  }
+  setTimeout(pollVehicles, 1000);
+}
+
 window.dashboard = state; // for whoever wants to look from the console
 connect();
+pollVehicles();
 requestAnimationFrame(redraw);

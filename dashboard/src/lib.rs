@@ -63,6 +63,9 @@ pub enum DashboardError {
         /// What the writer said.
         reason: String,
     },
+    /// No instance was given to show.
+    #[error("no instance to show")]
+    NoInstance,
     /// A Foxglove channel could not be made.
     #[error("cannot open a Foxglove channel: {0}")]
     Foxglove(String),
@@ -74,8 +77,9 @@ pub enum DashboardError {
 /// What a dashboard serves, and where.
 #[derive(Debug, Clone)]
 pub struct Options {
-    /// The instance and its channels.
-    pub layout: Layout,
+    /// The instances shown, each with its channels (the page's overview lists them; Foxglove,
+    /// the MCAP recording and PlotJuggler take the first).
+    pub layouts: Vec<Layout>,
     /// iceoryx2 prefix of the setup.
     pub prefix: Option<String>,
     /// The page's address.
@@ -151,26 +155,29 @@ impl Outputs for Sinks {
     }
 }
 
-/// Runs a dashboard until `stop` says so; `ready` is told where it listens once it does.
+/// Runs a dashboard until `stop` says so; `ready` is told where it listens once it does. Each
+/// instance's feed runs on a thread of its own (the first on the calling thread).
 pub fn run(
     options: Options,
-    stop: &dyn Fn() -> bool,
+    stop: &(dyn Fn() -> bool + Sync),
     ready: impl FnOnce(&Endpoints),
 ) -> Result<Summary, DashboardError> {
+    let Some(first) = options.layouts.first().cloned() else {
+        return Err(DashboardError::NoInstance);
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
         .thread_name("dashboard-net")
         .enable_all()
         .build()
         .map_err(DashboardError::Runtime)?;
-    let hub = Hub::new(
-        &options.layout,
-        options.history_s,
-        options.tick,
-        options.max_viewers,
-    );
+    let hubs: Vec<Arc<Hub>> = options
+        .layouts
+        .iter()
+        .map(|layout| Hub::new(layout, options.history_s, options.tick, options.max_viewers))
+        .collect();
     let (web, serve) = runtime
-        .block_on(web::bind(options.web, Arc::clone(&hub)))
+        .block_on(web::bind(options.web, hubs.clone()))
         .map_err(|e| DashboardError::Bind {
             what: "dashboard's web server",
             addr: options.web,
@@ -180,7 +187,7 @@ pub fn run(
     let foxglove = match (options.foxglove, &options.mcap) {
         (None, None) => None,
         (addr, mcap) => Some(foxglove::Foxglove::start(
-            &options.layout,
+            &first,
             addr.map(|a| (a, runtime.handle())),
             mcap.as_deref(),
             options.foxglove_serving,
@@ -208,21 +215,64 @@ pub fn run(
         foxglove: foxglove_addr,
     });
     let mut sinks = Sinks {
-        hub: Arc::clone(&hub),
+        hub: Arc::clone(&hubs[0]),
         foxglove,
         plotjuggler,
     };
-    let feed = Feed::new(options.layout.clone());
-    let counts = feed::run(&transport, feed, options.tick, &mut sinks, stop);
+    let counts: Vec<Result<Counts, DashboardError>> = std::thread::scope(|scope| {
+        let others: Vec<_> = options.layouts[1..]
+            .iter()
+            .zip(&hubs[1..])
+            .map(|(layout, hub)| {
+                let prefix = options.prefix.as_deref();
+                let tick = options.tick;
+                scope.spawn(move || {
+                    let transport = Transport::new(prefix)?;
+                    let mut sinks = Sinks {
+                        hub: Arc::clone(hub),
+                        foxglove: None,
+                        plotjuggler: None,
+                    };
+                    feed::run(
+                        &transport,
+                        Feed::new(layout.clone()),
+                        tick,
+                        &mut sinks,
+                        stop,
+                    )
+                })
+            })
+            .collect();
+        let mut counts = vec![feed::run(
+            &transport,
+            Feed::new(first.clone()),
+            options.tick,
+            &mut sinks,
+            stop,
+        )];
+        counts.extend(others.into_iter().map(|t| {
+            t.join()
+                .unwrap_or_else(|_| Err(DashboardError::Receive("a feed thread panicked".into())))
+        }));
+        counts
+    });
     server.abort();
     let plotjuggler = sinks.plotjuggler.as_ref().map(|p| (p.sent, p.refused));
     if let Some(f) = sinks.foxglove.take() {
         f.finish()?;
     }
     runtime.shutdown_timeout(Duration::from_secs(1));
+    let mut total = Counts::default();
+    for c in counts {
+        let c = c?;
+        total.frames += c.frames;
+        total.lost += c.lost;
+        total.rejected += c.rejected;
+        total.reinitialised += c.reinitialised;
+    }
     Ok(Summary {
-        counts: counts?,
-        viewers_dropped: hub.dropped.load(Ordering::Relaxed),
+        counts: total,
+        viewers_dropped: hubs.iter().map(|h| h.dropped.load(Ordering::Relaxed)).sum(),
         plotjuggler,
     })
 }

@@ -1,6 +1,7 @@
 //! The live web page: a small HTTP server for the page and its embedded assets, and a WebSocket
-//! (`/live`) on which each viewer gets the layout, the alarm log and the last minute of ticks, then
-//! every tick as it closes.
+//! (`/live`, `/live?instance=N` for one of several vehicles) on which each viewer gets the layout,
+//! the alarm log and the last minute of ticks, then every tick as it closes; and `/vehicles.json`,
+//! every instance's state at its last tick, for the page's overview of a swarm.
 //!
 //! The feed serialises a tick once and hands it to a bounded broadcast queue; it never waits for
 //! a viewer. A viewer that falls more than the queue behind skips the ticks it missed (the page
@@ -88,6 +89,18 @@ struct HubState {
     history: VecDeque<(f64, Utf8Bytes)>,
     history_s: f64,
     seq: u64,
+    vehicle: VehicleView,
+}
+
+/// One instance in the overview: its state at its last tick.
+#[derive(Debug, Clone, Serialize)]
+struct VehicleView {
+    instance: u32,
+    liveness: crate::feed::Liveness,
+    frames: u64,
+    lost: u64,
+    standing: Vec<&'static str>,
+    silent_s: f64,
 }
 
 #[derive(Serialize)]
@@ -156,6 +169,14 @@ impl Hub {
                 history: VecDeque::new(),
                 history_s,
                 seq: 0,
+                vehicle: VehicleView {
+                    instance: layout.instance,
+                    liveness: crate::feed::Liveness::Waiting,
+                    frames: 0,
+                    lost: 0,
+                    standing: Vec::new(),
+                    silent_s: 0.0,
+                },
             }),
             viewers: AtomicUsize::new(0),
             dropped: AtomicUsize::new(0),
@@ -231,6 +252,14 @@ impl Hub {
                 })
                 .collect(),
         };
+        state.vehicle = VehicleView {
+            instance: state.hello.instance,
+            liveness: tick.liveness,
+            frames: tick.counts.frames,
+            lost: tick.counts.lost,
+            standing: message.standing.clone(),
+            silent_s: tick.silent_s,
+        };
         let text: Utf8Bytes = serde_json::to_string(&message)
             .expect("a tick serialises")
             .into();
@@ -258,6 +287,41 @@ impl Hub {
     }
 }
 
+/// Every instance's state at its last tick, as `/vehicles.json` serves it.
+fn overview(hubs: &[Arc<Hub>]) -> String {
+    let vehicles: Vec<VehicleView> = hubs
+        .iter()
+        .map(|h| {
+            h.state
+                .lock()
+                .expect("no panic holds the hub")
+                .vehicle
+                .clone()
+        })
+        .collect();
+    serde_json::to_string(&vehicles).expect("the overview serialises")
+}
+
+/// The hub of the instance `query` names (`instance=N`; none: the first), if it is shown.
+fn hub_of<'a>(hubs: &'a [Arc<Hub>], query: Option<&str>) -> Option<&'a Arc<Hub>> {
+    let asked = query
+        .into_iter()
+        .flat_map(|q| q.split('&'))
+        .find_map(|pair| pair.strip_prefix("instance="));
+    match asked {
+        None => hubs.first(),
+        Some(n) => hubs.iter().find(|h| {
+            n.parse()
+                == Ok(h
+                    .state
+                    .lock()
+                    .expect("no panic holds the hub")
+                    .hello
+                    .instance)
+        }),
+    }
+}
+
 /// The class names of `alarms`' bits.
 fn names(alarms: u64) -> Vec<&'static str> {
     Alarm::in_bits(alarms).map(Alarm::name).collect()
@@ -268,11 +332,13 @@ fn class_of(alarm: u64) -> &'static str {
     Alarm::in_bits(alarm).next().map_or("unknown", Alarm::name)
 }
 
-/// Binds the page's server to `addr`; returns the bound address and the task that serves.
+/// Binds the page's server of `hubs` (one per instance shown) to `addr`; returns the bound
+/// address and the task that serves.
 pub async fn bind(
     addr: SocketAddr,
-    hub: Arc<Hub>,
+    hubs: Vec<Arc<Hub>>,
 ) -> std::io::Result<(SocketAddr, impl Future<Output = ()>)> {
+    let hubs: Arc<[Arc<Hub>]> = hubs.into();
     let listener = TcpListener::bind(addr).await?;
     let bound = listener.local_addr()?;
     let serve = async move {
@@ -280,7 +346,7 @@ pub async fn bind(
             match listener.accept().await {
                 Ok((stream, _)) => {
                     let _ = stream.set_nodelay(true);
-                    tokio::spawn(connection(stream, Arc::clone(&hub)));
+                    tokio::spawn(connection(stream, Arc::clone(&hubs)));
                 }
                 Err(e) => {
                     tracing::warn!("the dashboard cannot accept a connection: {e}");
@@ -292,8 +358,8 @@ pub async fn bind(
     Ok((bound, serve))
 }
 
-/// One request: a page asset, or the live socket.
-async fn connection(mut stream: TcpStream, hub: Arc<Hub>) {
+/// One request: a page asset, the overview, or the live socket.
+async fn connection(mut stream: TcpStream, hubs: Arc<[Arc<Hub>]>) {
     let Ok(Ok(head)) = tokio::time::timeout(HEAD_TIMEOUT, read_head(&mut stream)).await else {
         return;
     };
@@ -316,8 +382,11 @@ async fn connection(mut stream: TcpStream, hub: Arc<Hub>) {
             .find(|h| h.name.eq_ignore_ascii_case(name))
             .and_then(|h| std::str::from_utf8(h.value).ok())
     };
-    let path = request.path.unwrap_or("/");
-    let path = path.split('?').next().unwrap_or(path);
+    let target = request.path.unwrap_or("/");
+    let (path, query) = match target.split_once('?') {
+        Some((path, query)) => (path, Some(query)),
+        None => (target, None),
+    };
     if request.method != Some("GET") {
         let _ = respond(
             &mut stream,
@@ -328,7 +397,22 @@ async fn connection(mut stream: TcpStream, hub: Arc<Hub>) {
         .await;
         return;
     }
+    if path == "/vehicles.json" {
+        let body = overview(&hubs);
+        let _ = respond(&mut stream, "200 OK", "application/json", body.as_bytes()).await;
+        return;
+    }
     if path == "/live" {
+        let Some(hub) = hub_of(&hubs, query).cloned() else {
+            let _ = respond(
+                &mut stream,
+                "404 Not Found",
+                "text/plain",
+                b"no such instance here\n",
+            )
+            .await;
+            return;
+        };
         let upgrade = header("upgrade").is_some_and(|u| u.eq_ignore_ascii_case("websocket"));
         let key = header("sec-websocket-key");
         // a page of another site must not read the residuals through the user's browser

@@ -173,7 +173,11 @@ struct RCOutput {
 
 int main() {
     // the instance is known before the link opens, for the first frame's fill_frame
-    check(sitl_shim_ardupilot::link().instance() == 3, "the instance of SITL_SHIM_INSTANCE before the first publish");
+    // SITL's own instance (7 here), unless SITL_SHIM_INSTANCE says otherwise
+    const bool from_environment = getenv("SITL_SHIM_INSTANCE") != nullptr;
+    check(sitl_shim_ardupilot::link(7).instance() == (from_environment ? 3u : 7u),
+          "the instance of SITL_SHIM_INSTANCE, else SITL's, before the first publish");
+    check(sitl_shim_ardupilot::link().instance() == sitl_shim_ardupilot::link(7).instance(), "one link");
     RCOutput rcout;
     const Vector3<double> position = {10.5, -3.25, -100.0};
     const Vector3<float> velocity = {1.0f, 2.0f, -0.5f};

@@ -281,8 +281,10 @@ impl Ardupilot {
                 &defaults,
             ])
             .current_dir(work.path())
+            // no SITL_SHIM_INSTANCE: the shim publishes as SITL's own `-I`, as each vehicle of
+            // `sim_vehicle.py --count N` does
             .env("SITL_SHIM_PREFIX", &setup.0)
-            .env("SITL_SHIM_INSTANCE", &instance)
+            .env_remove("SITL_SHIM_INSTANCE")
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()

@@ -468,24 +468,31 @@ pub fn build_client(source: &str, compiler: &str, flags: &[&str]) -> PathBuf {
     out
 }
 
-/// The observer service's side of the wire, played by a test: residuals and alarm events of
-/// instance 0, published in real time.
+/// The observer service's side of the wire, played by a test: residuals and alarm events of one
+/// instance, published in real time.
 pub struct FakeService {
     residuals: iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, Residual, ()>,
     alarms:
         iceoryx2::port::publisher::Publisher<iceoryx2::prelude::ipc::Service, wire::AlarmEvent, ()>,
+    instance: u32,
     /// The last frame published.
     pub frame: u32,
     _transport: wire::Transport,
 }
 
 impl FakeService {
-    /// Publishers on `setup`, starting at frame 1 (physics time 0).
+    /// Publishers of instance 0 on `setup`, starting at frame 1 (physics time 0).
     pub fn new(setup: &Setup) -> FakeService {
+        Self::of_instance(setup, 0)
+    }
+
+    /// Publishers of `instance` on `setup`, starting at frame 1 (physics time 0).
+    pub fn of_instance(setup: &Setup, instance: u32) -> FakeService {
         let transport = wire::Transport::new(Some(&setup.0)).unwrap();
         FakeService {
-            residuals: transport.publisher(wire::Residuals, 0).unwrap(),
-            alarms: transport.publisher(wire::Alarms, 0).unwrap(),
+            residuals: transport.publisher(wire::Residuals, instance).unwrap(),
+            alarms: transport.publisher(wire::Alarms, instance).unwrap(),
+            instance,
             frame: 0,
             _transport: transport,
         }
@@ -505,7 +512,7 @@ impl FakeService {
         let frames = (seconds * 1200.0) as u32;
         for k in 0..frames {
             self.frame += 1;
-            let mut r = Residual::pending(0, self.frame, self.time_us());
+            let mut r = Residual::pending(self.instance, self.frame, self.time_us());
             // a service's first answer is its observer's start, as the real one's is
             let status = if self.frame == 1 {
                 wire::Status::Initialising
@@ -537,7 +544,7 @@ impl FakeService {
     pub fn event(&mut self, alarm: wire::Alarm, raised: bool) {
         self.alarms
             .send_copy(wire::AlarmEvent {
-                instance: 0,
+                instance: self.instance,
                 frame_count: self.frame,
                 time_us: self.time_us(),
                 alarm: alarm.bit(),

@@ -304,3 +304,87 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     let report = dashboard.stop();
     assert!(report.starts_with("dashboard: "), "{report}");
 }
+
+#[test]
+fn a_swarms_page_lists_every_vehicle_with_its_alarms_and_shows_each_ones_plots() {
+    let setup = Setup::new("dashswarm");
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &["--bind", "127.0.0.1:0", "--instances", "0,1"],
+        "dashboard of SITL instances 0,1 at http://",
+        |_| {},
+    );
+    let url = dashboard.url();
+    let port: u16 = url
+        .trim_start_matches("http://127.0.0.1:")
+        .trim_end_matches('/')
+        .parse()
+        .unwrap();
+    assert_eq!(
+        request(port, "GET /live?instance=7 HTTP/1.1\r\n\r\n"),
+        "HTTP/1.1 404 Not Found",
+        "an instance the dashboard does not show"
+    );
+    // vehicle 1 has a GPS alarm standing, vehicle 0 none
+    let mut calm = FakeService::of_instance(&setup, 0);
+    let mut glitched = FakeService::of_instance(&setup, 1);
+    calm.fly(0.5, 0, fill(None));
+    glitched.fly(0.5, 0, fill(None));
+    glitched.event(Alarm::Gps, true);
+    glitched.fly(0.5, Alarm::Gps.bit(), fill(None));
+    calm.fly(0.5, 0, fill(None));
+
+    let mut browser = Browser::launch();
+    let page = browser.open(&url, 1400, 1000);
+    wait_text(&mut browser, &page, "instance", "instance 0");
+    let overview = |browser: &mut Browser, page: &Page, n: u32| {
+        browser
+            .evaluate(
+                page,
+                &format!(
+                    "(() => {{ const a = document.querySelector('#vehicles a[data-instance=\"{n}\"]'); \
+                     return a && !document.getElementById('vehicles').hidden && [a.textContent, a.className, a.getAttribute('aria-current')]; }})()"
+                ),
+            )
+    };
+    let (v, ok) = browser.wait_for(
+        &page,
+        "document.querySelectorAll('#vehicles a').length == 2 && document.querySelector('#vehicles a[data-instance=\"1\"]').textContent.includes('alarms gps')",
+        Duration::from_secs(10),
+    );
+    assert!(ok, "the overview never listed both vehicles: {v}");
+    let zero = overview(&mut browser, &page, 0);
+    let one = overview(&mut browser, &page, 1);
+    assert!(
+        zero[0].as_str().unwrap().starts_with("instance 0: ")
+            && zero[0]
+                .as_str()
+                .unwrap()
+                .contains(", no alarm, 1200 frames")
+            && zero[2] == "page",
+        "{zero}"
+    );
+    assert!(
+        one[0].as_str().unwrap().starts_with("instance 1: ")
+            && one[0]
+                .as_str()
+                .unwrap()
+                .contains(", alarms gps, 1200 frames")
+            && one[1].as_str().unwrap().contains("raised")
+            && one[2].is_null(),
+        "{one}"
+    );
+    assert_eq!(browser.text(&page, "alarms"), "alarms -");
+    let shot = build_dir().join("dashboard-swarm.png");
+    browser.screenshot(&page, &shot);
+    eprintln!("the swarm's page as it looked: {}", shot.display());
+    // the other vehicle's plots, on demand
+    let second = browser.open(&format!("{url}?instance=1"), 1400, 1000);
+    wait_text(&mut browser, &second, "instance", "instance 1");
+    wait_text(&mut browser, &second, "alarms", "alarms gps");
+    wait_text(&mut browser, &second, "standing", "gps");
+    drop(browser);
+    let report = dashboard.stop();
+    assert!(report.starts_with("dashboard: "), "{report}");
+}

@@ -203,6 +203,64 @@ fn the_demo_flies_a_mission_file_in_wind_and_shows_a_weak_motor_in_rates_and_thr
 }
 
 #[test]
+fn a_swarm_of_three_flies_side_by_side_each_judged_on_its_own_fault() {
+    let dir = tempfile::tempdir().unwrap();
+    let record = dir.path().join("swarm");
+    let setup = system_tests::Setup::new("demoswarm");
+    let stdout = system_tests::run_ok(&[
+        OsStr::new("demo"),
+        OsStr::new("--vehicles"),
+        OsStr::new("3"),
+        OsStr::new("--scenario"),
+        OsStr::new("gps-glitch,none,baro-drift"),
+        OsStr::new("--iceoryx-prefix"),
+        OsStr::new(&setup.0),
+        OsStr::new("--record"),
+        record.as_os_str(),
+    ]);
+    let vehicle = |i: usize| {
+        stdout
+            .split(&format!("\nvehicle {i} (instance {i}, seed {}):", i + 1))
+            .nth(1)
+            .and_then(|rest| rest.split("\nvehicle ").next())
+            .and_then(|rest| rest.split("the observer service's report").next())
+            .unwrap_or_else(|| panic!("no vehicle {i}:\n{stdout}"))
+    };
+    let (glitch, clean, drift) = (vehicle(0), vehicle(1), vehicle(2));
+    assert!(
+        glitch.contains("alarm gps raised 60.") && glitch.contains("the right class"),
+        "{glitch}"
+    );
+    assert!(clean.contains("no alarm rose in"), "{clean}");
+    assert!(
+        drift.contains("alarm baro raised") && drift.contains("the right class"),
+        "{drift}"
+    );
+    // each mission 20 m east of the one before, each vehicle its own instance of one service
+    assert!(drift.contains("from 40 m east"), "{drift}");
+    let report = stdout
+        .split("the observer service's report:")
+        .nth(1)
+        .unwrap();
+    for i in 0..3 {
+        let block = report
+            .split(&format!("sitl-observer serve: instance {i}\n"))
+            .nth(1)
+            .unwrap_or_else(|| panic!("no instance {i} in\n{report}"));
+        assert!(block.contains("  lost: 0\n"), "{block}");
+        assert!(
+            record.join(format!("instance-{i}/run.mcap")).exists(),
+            "instance {i} recorded"
+        );
+    }
+    assert!(
+        setup.files().is_empty(),
+        "left behind: {:#?}",
+        setup.files()
+    );
+}
+
+#[test]
 fn a_bad_scenario_is_refused_with_one_line() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = dir.path().join("bad.toml");

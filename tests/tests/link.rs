@@ -238,17 +238,22 @@ fn cpp_sim_json_loop_at_1200_hz_against_serve() {
 fn ardupilot_adapter_fills_frames_and_publishes() {
     let setup = Setup::new("adapter");
     let program = build_client("adapter.cpp", "c++", &ARDUPILOT_CXX);
-    let out = std::process::Command::new(&program)
-        .env("SITL_SHIM_PREFIX", &setup.0)
-        .env("SITL_SHIM_INSTANCE", "3")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "adapter ok");
+    // the instance from the environment, and without it SITL's own
+    for instance in [Some("3"), None] {
+        let mut command = std::process::Command::new(&program);
+        command.env("SITL_SHIM_PREFIX", &setup.0);
+        match instance {
+            Some(n) => command.env("SITL_SHIM_INSTANCE", n),
+            None => command.env_remove("SITL_SHIM_INSTANCE"),
+        };
+        let out = command.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{instance:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "adapter ok");
+    }
 }
 
 #[test]

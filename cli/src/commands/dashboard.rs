@@ -1,5 +1,6 @@
 //! `sitl-observer dashboard`: a subscriber process serving the live web page of one SITL
-//! instance, and optionally Foxglove, an MCAP recording and PlotJuggler (the `dashboard` crate).
+//! instance or of several (an overview of them all, each one's plots on demand), and optionally
+//! Foxglove, an MCAP recording and PlotJuggler of one (the `dashboard` crate).
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -19,8 +20,12 @@ pub struct Args {
     #[arg(long, value_name = "ADDR:PORT", default_value = "127.0.0.1:8080")]
     bind: SocketAddr,
     /// SITL instance whose residuals to show (`-I N`).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, conflicts_with = "instances")]
     instance: u32,
+    /// SITL instances to show, `0-7` or `0,2,5`: the page lists them all with their alarms and
+    /// shows one's plots at a time (`?instance=N`).
+    #[arg(long, value_name = "LIST", value_parser = super::instance_list, conflicts_with_all = ["foxglove", "mcap", "plotjuggler"])]
+    instances: Option<super::InstanceList>,
     /// The service's configuration: its measured channels and, from its `[detection]` table,
     /// each channel's alarm band (default: the shipped calibration of the built-in simulator).
     #[arg(long, value_name = "FILE.toml")]
@@ -84,11 +89,20 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let settings = service::settings::Settings::load_or_simulator(args.config.as_deref())?;
     let calibration = &settings.detection.channel;
-    let layout = Layout::new(args.instance, &settings.observer.measured, |c: Output| {
-        calibration.get(c.name()).map(|k| k.alarm_band())
-    });
+    let instances = args
+        .instances
+        .clone()
+        .map_or_else(|| vec![args.instance], |list| list.0);
+    let layouts = instances
+        .iter()
+        .map(|&n| {
+            Layout::new(n, &settings.observer.measured, |c: Output| {
+                calibration.get(c.name()).map(|k| k.alarm_band())
+            })
+        })
+        .collect();
     let options = dashboard::Options {
-        layout,
+        layouts,
         prefix: args.shm.iceoryx_prefix.clone(),
         web: args.bind,
         foxglove: args.foxglove,
@@ -104,10 +118,18 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let stop = super::stop_flag()?;
     let summary = dashboard::run(options, &|| stop.load(Ordering::Relaxed), |at| {
-        let mut line = format!(
-            "dashboard of SITL instance {} at http://{}/",
-            args.instance, at.web
-        );
+        let shown = match &args.instances {
+            Some(_) => format!(
+                "instances {}",
+                instances
+                    .iter()
+                    .map(u32::to_string)
+                    .collect::<Vec<_>>()
+                    .join(",")
+            ),
+            None => format!("instance {}", args.instance),
+        };
+        let mut line = format!("dashboard of SITL {shown} at http://{}/", at.web);
         if let Some(f) = at.foxglove {
             line += &format!(", Foxglove at ws://{f}");
         }

@@ -1,12 +1,14 @@
 //! `sitl-observer demo`: the whole system on one machine. It starts the observer service and a
 //! `watch` subscriber as separate processes, flies the built-in quadrotor's mission with a fault
 //! through the shim's C API in lockstep (each frame waits for its residual), and ends with a
-//! summary.
+//! summary; with `--vehicles N`, a swarm of them ([`swarm`]).
+
+mod swarm;
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -22,7 +24,7 @@ use simulator::scenario::{Fault, FaultKind, Scenario};
 use simulator::simulation::{SimSettings, Simulation};
 use simulator::wind::WindSpec;
 use sitl_shim::link::{LOCKSTEP_SPIN_US, ShimLink};
-use wire::Status;
+use wire::{Frame, Residual, Status};
 
 use super::Shm;
 
@@ -89,6 +91,12 @@ pub struct Args {
     /// Write the run's figures (as `plot`, PNG) into DIR at the end.
     #[arg(long, value_name = "DIR")]
     plots: Option<PathBuf>,
+    /// Fly this many vehicles side by side, each as its own SITL instance through its own shim,
+    /// against one `serve --instances`; `--scenario` then lists one scenario per vehicle
+    /// (`gps-glitch,none,motor`; the vehicles past the list fly none), `--seed` is vehicle 0's
+    /// (vehicle i's is seed + i), and each mission lies 20 m east of the one before.
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    vehicles: u32,
     #[command(flatten)]
     shm: Shm,
 }
@@ -191,12 +199,13 @@ fn start_service(
     prefix: &str,
     config: &PathBuf,
     record: Option<&PathBuf>,
-    realtime: bool,
+    (vehicles, realtime): (u32, bool),
 ) -> Result<Peer> {
     let mut command = Command::new(exe);
     command
         .args(["serve", "--iceoryx-prefix", prefix, "--config"])
         .arg(config)
+        .args(["--instances", &format!("0-{}", vehicles - 1)])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
     if let Some(dir) = record {
@@ -215,6 +224,9 @@ fn start_service(
 
 /// Runs `demo`.
 pub fn run(args: &Args) -> Result<()> {
+    if args.vehicles > 1 {
+        return swarm::run(args);
+    }
     let scenario = args.scenario()?;
     let plan = mission(&args.mission, args.seed)?;
     let wind = WindSpec {
@@ -260,7 +272,7 @@ pub fn run(args: &Args) -> Result<()> {
         // beside the recording before the run: the recorder puts it into the file's metadata
         RunDir::create(dir)?.write_scenario(&scenario)?;
     }
-    let service = start_service(&exe, &prefix, &config, record.as_ref(), args.realtime)?;
+    let service = start_service(&exe, &prefix, &config, record.as_ref(), (1, args.realtime))?;
     let watch = Peer::start(
         Command::new(&exe)
             .args(["watch", "--iceoryx-prefix", &prefix, "--every"])
@@ -302,60 +314,39 @@ pub fn run(args: &Args) -> Result<()> {
     .context("cannot design the observer")?;
     let mut sim = Simulation::new(&settings, Mission::new(plan), scenario.clone());
     let (mut before, mut during) = (ResidualWindow::default(), ResidualWindow::default());
-    let mut round_trip = Timing::default();
-    let mut alarms = AlarmLog::default();
     let mut phase = sim.phase();
-    let started = Instant::now();
-    while !sim.finished() && !stop.load(Ordering::Relaxed) {
-        let frame = sim.step();
-        let t = sim.time_s();
-        if args.realtime {
-            let due = started + Duration::from_secs_f64(t);
-            std::thread::sleep(due.saturating_duration_since(Instant::now()));
-        }
-        let sent = Instant::now();
-        link.publish(&frame)?;
-        let residual = link.wait(frame.frame_count, 1_000_000)?.ok_or_else(|| {
-            anyhow!(
-                "the observer service stopped answering at frame {}",
-                frame.frame_count
-            )
-        })?;
-        round_trip.record_frame(&residual, 0, 0, Some((sent.elapsed().as_nanos() as u64, 0)));
-        alarms.add(t, residual.alarms);
-        if residual.status() == Some(Status::Ok) {
-            if (fault_start - 30.0..fault_start).contains(&t) {
-                before.add(&residual);
-            } else if (fault_start..fault_end).contains(&t) {
-                during.add(&residual);
+    let flown = fly(
+        &mut sim,
+        &mut link,
+        0,
+        args.realtime,
+        &stop,
+        |sim, residual| {
+            let t = sim.time_s();
+            if residual.status() == Some(Status::Ok) {
+                if (fault_start - 30.0..fault_start).contains(&t) {
+                    before.add(residual);
+                } else if (fault_start..fault_end).contains(&t) {
+                    during.add(residual);
+                }
             }
-        }
-        if sim.phase() != phase {
-            phase = sim.phase();
-            println!("{t:7.1} s  {}", phase_name(phase));
-        }
-        if t > 600.0 {
-            bail!("the mission did not end within 600 s of simulated time");
-        }
-    }
-    let wall = started.elapsed();
+            if sim.phase() != phase {
+                phase = sim.phase();
+                println!("{t:7.1} s  {}", phase_name(phase));
+            }
+        },
+    )?;
+    let Flown {
+        round_trip,
+        alarms,
+        wall,
+    } = flown;
     drop(link);
     watch.stop()?;
     let report = service.stop()?;
-    let figures = match &record {
-        Some(dir) => {
-            let run = RunDir::new(dir);
-            match &args.plots {
-                Some(out) => {
-                    let calibration = &service_settings.detection.channel;
-                    figures::write_run(&run, out, figures::Format::Png, |c: Output| {
-                        calibration.get(c.name()).map(|k| k.alarm_band())
-                    })?
-                }
-                None => Vec::new(),
-            }
-        }
-        None => Vec::new(),
+    let figures = match (&record, &args.plots) {
+        (Some(dir), Some(out)) => write_figures(&RunDir::new(dir), out, &service_settings)?,
+        _ => Vec::new(),
     };
     let _ = std::fs::remove_dir_all(&work);
     if args.shm.iceoryx_prefix.is_none() {
@@ -378,6 +369,72 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The figures of a recorded run (as `plot`, PNG) into `out`, with the alarm bands of `settings`.
+fn write_figures(run: &RunDir, out: &std::path::Path, settings: &Settings) -> Result<Vec<PathBuf>> {
+    let calibration = &settings.detection.channel;
+    Ok(figures::write_run(
+        run,
+        out,
+        figures::Format::Png,
+        |c: Output| calibration.get(c.name()).map(|k| k.alarm_band()),
+    )?)
+}
+
+/// What a vehicle's flight through the shim gave: its round trips, its alarms, its wall time.
+struct Flown {
+    round_trip: Timing,
+    alarms: AlarmLog,
+    wall: Duration,
+}
+
+/// Flies `sim`'s mission through `link` as `instance`, each frame in lockstep with its answer
+/// (at real time with `realtime`), until it ends or `stop`; `each` sees every answer.
+fn fly(
+    sim: &mut Simulation,
+    link: &mut ShimLink,
+    instance: u32,
+    realtime: bool,
+    stop: &AtomicBool,
+    mut each: impl FnMut(&Simulation, &Residual),
+) -> Result<Flown> {
+    let mut flown = Flown {
+        round_trip: Timing::default(),
+        alarms: AlarmLog::default(),
+        wall: Duration::ZERO,
+    };
+    let started = Instant::now();
+    while !sim.finished() && !stop.load(Ordering::Relaxed) {
+        let frame = Frame {
+            instance,
+            ..sim.step()
+        };
+        let t = sim.time_s();
+        if realtime {
+            let due = started + Duration::from_secs_f64(t);
+            std::thread::sleep(due.saturating_duration_since(Instant::now()));
+        }
+        let sent = Instant::now();
+        link.publish(&frame)?;
+        let residual = link.wait(frame.frame_count, 1_000_000)?.ok_or_else(|| {
+            anyhow!(
+                "the observer service stopped answering instance {instance} at frame {}",
+                frame.frame_count
+            )
+        })?;
+        let ns = sent.elapsed().as_nanos() as u64;
+        flown
+            .round_trip
+            .record_frame(&residual, 0, 0, Some((ns, 0)));
+        flown.alarms.add(t, residual.alarms);
+        each(sim, &residual);
+        if t > 600.0 {
+            bail!("the mission did not end within 600 s of simulated time");
+        }
+    }
+    flown.wall = started.elapsed();
+    Ok(flown)
 }
 
 fn describe(scenario: &Scenario) -> String {
