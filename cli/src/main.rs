@@ -47,6 +47,9 @@ enum Command {
     Sim(commands::sim::Args),
     /// Measure the frame round trip through the service against UDP loopback and raw iceoryx2.
     Bench(commands::bench::Args),
+    /// Send the residuals and alarms to a ground station over MAVLink (runs
+    /// sitl-observer-bridge, built on its own: `cargo build --release -p sitl-observer-bridge`).
+    Bridge(commands::bridge::Args),
     /// One side of a `bench` round trip (spawned by `bench`).
     #[command(hide = true)]
     BenchPeer(commands::bench_peer::Args),
@@ -82,6 +85,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => commands::sim::run(&args),
         Command::Bench(args) => commands::bench::run(&args),
         Command::BenchPeer(args) => commands::bench_peer::run(&args),
+        Command::Bridge(args) => commands::bridge::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -35,48 +35,71 @@ pub fn binary() -> PathBuf {
     static CHECKED: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     CHECKED
         .get_or_init(|| {
-            let path = build_dir().join("sitl-observer");
-            let built = std::fs::metadata(&path)
-                .and_then(|m| m.modified())
-                .unwrap_or_else(|_| {
-                    panic!(
-                        "{} is missing: run the suite with `cargo test --workspace`, which builds it",
-                        path.display()
-                    )
-                });
-            let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-            let crates = [
-                "observer",
-                "wire",
-                "simulator",
-                "client-sitl-shim",
-                "recording",
-                "service",
-                "campaign",
-                "identify",
-                "dashboard",
-                "figures",
-                "peers",
-                "roundtrip",
-                "cli",
-            ];
-            if let Some(newer) = crates
-                .iter()
-                .flat_map(|c| files_below(&root.join(c).join("src")))
-                .chain(files_below(&root.join("dashboard/assets")))
-                .chain([root.join("Cargo.lock"), root.join("calibration/simulator.toml")])
-                .find(|f| std::fs::metadata(f).and_then(|m| m.modified()).is_ok_and(|t| t > built))
-            {
-                panic!(
-                    "{} is older than {}: build it first (`cargo test --workspace --no-run`, \
-                     then any filtered run), or run the whole suite",
-                    path.display(),
-                    newer.display()
-                );
-            }
-            path
+            checked_build(
+                "sitl-observer",
+                &[
+                    "observer",
+                    "wire",
+                    "simulator",
+                    "client-sitl-shim",
+                    "recording",
+                    "service",
+                    "campaign",
+                    "identify",
+                    "dashboard",
+                    "figures",
+                    "peers",
+                    "roundtrip",
+                    "cli",
+                ],
+            )
         })
         .clone()
+}
+
+/// The `sitl-observer-bridge` binary, checked once as [`binary`] is.
+pub fn bridge_binary() -> PathBuf {
+    static CHECKED: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    CHECKED
+        .get_or_init(|| checked_build("sitl-observer-bridge", &["observer", "wire", "bridge"]))
+        .clone()
+}
+
+/// The binary `name` of the build directory, after checking it is newer than the sources of
+/// `crates`, the dashboard's assets, `Cargo.lock` and the shipped calibration.
+fn checked_build(name: &str, crates: &[&str]) -> PathBuf {
+    let path = build_dir().join(name);
+    let built = std::fs::metadata(&path)
+        .and_then(|m| m.modified())
+        .unwrap_or_else(|_| {
+            panic!(
+                "{} is missing: run the suite with `cargo test --workspace`, which builds it",
+                path.display()
+            )
+        });
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    if let Some(newer) = crates
+        .iter()
+        .flat_map(|c| files_below(&root.join(c).join("src")))
+        .chain(files_below(&root.join("dashboard/assets")))
+        .chain([
+            root.join("Cargo.lock"),
+            root.join("calibration/simulator.toml"),
+        ])
+        .find(|f| {
+            std::fs::metadata(f)
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| t > built)
+        })
+    {
+        panic!(
+            "{} is older than {}: build it first (`cargo test --workspace --no-run`, \
+             then any filtered run), or run the whole suite",
+            path.display(),
+            newer.display()
+        );
+    }
+    path
 }
 
 /// Every file below `dir`.
@@ -278,10 +301,22 @@ impl Service {
         let mut command = sitl_observer();
         command
             .args([subcommand, "--iceoryx-prefix", &setup.0])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped());
+            .args(extra);
         prepare(&mut command);
+        Self::started(command, subcommand, ready)
+    }
+
+    /// Starts `program --iceoryx-prefix P extra...` (a binary other than `sitl-observer`) and
+    /// waits until it logs a line containing `ready`.
+    pub fn launch_program(program: PathBuf, setup: &Setup, extra: &[&str], ready: &str) -> Service {
+        let mut command = Command::new(&program);
+        command.args(["--iceoryx-prefix", &setup.0]).args(extra);
+        Self::started(command, &program.display().to_string(), ready)
+    }
+
+    /// Starts `command`, its output piped, and waits until it logs a line containing `ready`.
+    fn started(mut command: Command, subcommand: &str, ready: &str) -> Service {
+        command.stdout(Stdio::piped()).stderr(Stdio::piped());
         let mut child = command.spawn().expect("the command starts");
         let stderr = child.stderr.take().unwrap();
         let mut lines = BufReader::new(stderr).lines();

@@ -1,6 +1,7 @@
 //! The official Python MCAP reader (`mcap` 1.6 from PyPI), in a virtual environment of its own in
 //! the machine's cache (made once, under a lock, so that parallel tests share it): a reader this
-//! project did not write, run with its CRC checks on.
+//! project did not write, run with its CRC checks on. [`python_with`] makes such environments for
+//! other readers too (pymavlink).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -34,8 +35,14 @@ print(json.dumps(out))
 
 /// The virtual environment's python, made if need be.
 fn python() -> PathBuf {
+    python_with("python-mcap", "mcap==1.6.0")
+}
+
+/// The python of a virtual environment `name` in the machine's cache with `requirement`
+/// installed from PyPI, made once, under a lock, so that parallel tests share it.
+pub fn python_with(name: &str, requirement: &str) -> PathBuf {
     let home = std::env::var_os("HOME").map_or_else(|| PathBuf::from("/tmp"), PathBuf::from);
-    let dir = home.join(".cache/sitl-observer/python-mcap");
+    let dir = home.join(".cache/sitl-observer").join(name);
     std::fs::create_dir_all(&dir).expect("the cache directory");
     let lock = File::create(dir.join(".lock")).expect("the cache's lock");
     lock.lock().expect("the cache's lock");
@@ -49,10 +56,10 @@ fn python() -> PathBuf {
             .expect("python3 (.ci/run installs python3-venv)");
         assert!(venv.success(), "python3 -m venv failed");
         let pip = Command::new(&python)
-            .args(["-m", "pip", "install", "-q", "mcap==1.6.0"])
+            .args(["-m", "pip", "install", "-q", requirement])
             .status()
             .expect("pip");
-        assert!(pip.success(), "pip install mcap==1.6.0 failed");
+        assert!(pip.success(), "pip install {requirement} failed");
         std::fs::write(&ready, "").expect("the venv's mark");
     }
     python

@@ -439,9 +439,64 @@ fn port_error(port: &'static str, service: &str, e: impl Debug) -> TransportErro
     }
 }
 
+/// The most instances one process serves or follows.
+pub const MAX_INSTANCES: usize = 64;
+
+/// The instances an `--instances` flag lists, in its order.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct InstanceList(pub Vec<u32>);
+
+/// An `--instances` list: instances and ranges separated by commas (`0-7`, `0,2,5`, `0-3,6`),
+/// each once, at most [`MAX_INSTANCES`], in the order given.
+pub fn parse_instances(text: &str) -> Result<InstanceList, String> {
+    let number = |s: &str| {
+        s.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("{s:?} is not an instance number (as `-I N` gives it)"))
+    };
+    let mut list = Vec::new();
+    for part in text.split(',') {
+        let (first, last) = match part.split_once('-') {
+            Some((a, b)) => (number(a)?, number(b)?),
+            None => (number(part)?, number(part)?),
+        };
+        if first > last {
+            return Err(format!("{part:?}: a range runs upwards (`0-7`)"));
+        }
+        for n in first..=last {
+            if list.contains(&n) {
+                return Err(format!("instance {n} is listed twice"));
+            }
+            if list.len() == MAX_INSTANCES {
+                return Err(format!(
+                    "more than {MAX_INSTANCES} instances: run another process for the rest"
+                ));
+            }
+            list.push(n);
+        }
+    }
+    Ok(InstanceList(list))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn instance_lists_take_ranges_and_refuse_what_is_not_one() {
+        assert_eq!(parse_instances("0-3,6").unwrap().0, vec![0, 1, 2, 3, 6]);
+        assert_eq!(parse_instances("5").unwrap().0, vec![5]);
+        for (text, said) in [
+            ("0-x", "not an instance number"),
+            ("3-1", "runs upwards"),
+            ("0-2,1", "listed twice"),
+            ("0-100", "more than 64"),
+            ("", "not an instance number"),
+        ] {
+            let err = parse_instances(text).unwrap_err();
+            assert!(err.contains(said), "{text:?}: {err}");
+        }
+    }
 
     #[test]
     fn names_are_per_instance() {

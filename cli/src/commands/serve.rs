@@ -6,7 +6,6 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
-use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
 use service::instance::{InstanceError, Options};
@@ -31,8 +30,8 @@ pub struct Args {
     /// SITL instances to observe, each on a thread of its own: `0-7`, `0,2,5` (as
     /// `sim_vehicle.py --count N` numbers them from 0); `[instance.N]` tables of `--config` set
     /// each one's own keys.
-    #[arg(long, value_name = "LIST", value_parser = super::instance_list)]
-    instances: Option<super::InstanceList>,
+    #[arg(long, value_name = "LIST", value_parser = wire::services::parse_instances)]
+    instances: Option<wire::services::InstanceList>,
     /// How to wait for frames [config: service.wait, default hybrid].
     #[arg(long, value_parser = super::wait_strategy())]
     wait: Option<WaitStrategy>,
@@ -130,28 +129,22 @@ pub fn run(args: &Args) -> Result<()> {
         ));
     }
     drop(ready_tx);
-    // every instance ready, or ended before it was
-    let mut waiting = served.len();
-    while waiting > 0 {
-        match ready_rx.recv_timeout(Duration::from_millis(50)) {
-            Ok(line) => {
+    // every instance ready (its line) or ended before it was (none)
+    let mut live = Vec::new();
+    let mut decided = 0;
+    while decided < served.len() {
+        match ready_rx.recv() {
+            Ok((n, Some(line))) => {
                 tracing::info!("{line}");
-                waiting -= 1;
+                live.push(n);
+                decided += 1;
             }
-            Err(mpsc::RecvTimeoutError::Timeout) => {
-                let ended = served.iter().filter(|(_, h)| h.is_finished()).count();
-                if ended >= waiting {
-                    break;
-                }
-            }
-            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            Ok((_, None)) => decided += 1,
+            // every thread gone, a panic before it was ready among them
+            Err(mpsc::RecvError) => break,
         }
     }
-    let live: Vec<u32> = served
-        .iter()
-        .filter(|(_, h)| !h.is_finished())
-        .map(|(n, _)| *n)
-        .collect();
+    live.sort_unstable();
     if !live.is_empty() {
         tracing::info!("waiting for frames of instance(s) {}", list(&live));
     }
@@ -180,20 +173,27 @@ pub fn run(args: &Args) -> Result<()> {
     }
 }
 
-/// Serves instance `n` on a thread of its own; its ready line goes to `ready`.
+/// Serves instance `n` on a thread of its own; `ready` is told once: its ready line, or none if
+/// it ended before it was ready.
 fn spawn(
     n: u32,
     settings: Settings,
     options: Options,
     stop: Arc<AtomicBool>,
-    ready: mpsc::Sender<String>,
+    ready: mpsc::Sender<(u32, Option<String>)>,
 ) -> Result<JoinHandle<Result<String, InstanceError>>> {
     std::thread::Builder::new()
         .name(format!("instance-{n}"))
         .spawn(move || {
-            service::instance::serve(&settings, &options, &stop, |line| {
-                let _ = ready.send(line);
-            })
+            let mut told = false;
+            let served = service::instance::serve(&settings, &options, &stop, |line| {
+                told = true;
+                let _ = ready.send((n, Some(line)));
+            });
+            if !told {
+                let _ = ready.send((n, None));
+            }
+            served
         })
         .context("cannot start a thread")
 }

@@ -19,8 +19,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0, conflicts_with = "instances")]
     instance: u32,
     /// SITL instances whose residuals to print, each line led by its instance: `0-7`, `0,2,5`.
-    #[arg(long, value_name = "LIST", value_parser = super::instance_list)]
-    instances: Option<super::InstanceList>,
+    #[arg(long, value_name = "LIST", value_parser = wire::services::parse_instances)]
+    instances: Option<wire::services::InstanceList>,
     /// Seconds between two printed lines.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.5)]
     every: f64,
