@@ -12,6 +12,7 @@ const DRAW_MS = 100; // the plots are redrawn at most 10 times a second: on a ma
 
 const state = {
   hello: null,
+  vehicles: [],
   seq: 0,
   helloSeq: 0,      // the hello's alarm log holds the events of the ticks up to this one
   t: [],            // tick end times, s
@@ -58,6 +59,7 @@ function build(hello) {
   state.alarms = hello.alarms.slice();
   reset();
   $("instance").textContent = "instance " + hello.instance;
+  showVehicles();
   const panels = $("panels");
   state.charts.forEach((c) => c.chart.destroy());
   panels.innerHTML = "";
@@ -361,24 +363,30 @@ window.addEventListener("resize", () => {
 // alarms, each a link to its own plots; hidden when there is one.
 async function pollVehicles() {
   try {
-    const vehicles = await (await fetch("/vehicles.json", { cache: "no-store" })).json();
-    const nav = $("vehicles");
-    nav.hidden = vehicles.length < 2;
-    const current = state.hello ? state.hello.instance : null;
-    nav.replaceChildren(...vehicles.map((v) => {
-      const a = document.createElement("a");
-      a.href = `?instance=${v.instance}`;
-      a.dataset.instance = v.instance;
-      const alarms = v.standing.length ? "alarms " + v.standing.join("+") : "no alarm";
-      a.textContent = `instance ${v.instance}: ${v.liveness}, ${alarms}, ${v.frames} frames`;
-      a.className = "vehicle" + (v.standing.length ? " raised" : "") + (v.liveness === "live" ? "" : " quiet");
-      if (v.instance === current) a.setAttribute("aria-current", "page");
-      return a;
-    }));
+    state.vehicles = await (await fetch("/vehicles.json", { cache: "no-store" })).json();
+    showVehicles();
   } catch (e) {
     // the dashboard is away: the badge says so; the overview waits for it
   }
   setTimeout(pollVehicles, 1000);
+}
+
+// The overview as last fetched, this page's vehicle marked (once its hello has come).
+function showVehicles() {
+  const vehicles = state.vehicles;
+  const nav = $("vehicles");
+  nav.hidden = vehicles.length < 2;
+  const current = state.hello ? state.hello.instance : null;
+  nav.replaceChildren(...vehicles.map((v) => {
+    const a = document.createElement("a");
+    a.href = `?instance=${v.instance}`;
+    a.dataset.instance = v.instance;
+    const alarms = v.standing.length ? "alarms " + v.standing.join("+") : "no alarm";
+    a.textContent = `instance ${v.instance}: ${v.liveness}, ${alarms}, ${v.frames} frames`;
+    a.className = "vehicle" + (v.standing.length ? " raised" : "") + (v.liveness === "live" ? "" : " quiet");
+    if (v.instance === current) a.setAttribute("aria-current", "page");
+    return a;
+  }));
 }
 
 window.dashboard = state; // for whoever wants to look from the console

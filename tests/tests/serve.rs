@@ -92,7 +92,16 @@ fn sixteen_subscribers_one_never_reading_do_not_slow_the_service() {
         .unwrap()
         .to_string();
     let service = Service::start(&setup, &["--wait", "hybrid", "--cpus", &cpu]);
-    let status = std::fs::read_to_string(format!("/proc/{}/status", service.child.0.id())).unwrap();
+    // the frame loop is the thread of instance 0
+    let tasks = format!("/proc/{}/task", service.child.0.id());
+    let status = std::fs::read_dir(&tasks)
+        .unwrap()
+        .flatten()
+        .find(|t| {
+            std::fs::read_to_string(t.path().join("comm")).is_ok_and(|c| c.trim() == "instance-0")
+        })
+        .map(|t| std::fs::read_to_string(t.path().join("status")).unwrap())
+        .unwrap_or_else(|| panic!("no thread instance-0 in {tasks}"));
     assert!(
         status
             .lines()

@@ -26,6 +26,10 @@ pub fn run(args: &Args) -> Result<()> {
             bridge.display()
         );
     }
-    let error = std::process::Command::new(&bridge).args(&args.args).exec();
+    // named as it was called, in its usage and errors
+    let error = std::process::Command::new(&bridge)
+        .arg0("sitl-observer bridge")
+        .args(&args.args)
+        .exec();
     Err(error).with_context(|| format!("cannot run {}", bridge.display()))
 }
