@@ -52,6 +52,11 @@ pub fn binary() -> PathBuf {
                     "roundtrip",
                     "cli",
                 ],
+                &[
+                    "dashboard/assets",
+                    "Cargo.lock",
+                    "calibration/simulator.toml",
+                ],
             )
         })
         .clone()
@@ -61,13 +66,14 @@ pub fn binary() -> PathBuf {
 pub fn bridge_binary() -> PathBuf {
     static CHECKED: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     CHECKED
-        .get_or_init(|| checked_build("sitl-observer-bridge", &["observer", "wire", "bridge"]))
+        .get_or_init(|| checked_build("sitl-observer-bridge", &["observer", "wire", "bridge"], &[]))
         .clone()
 }
 
 /// The binary `name` of the build directory, after checking it is newer than the sources of
-/// `crates`, the dashboard's assets, `Cargo.lock` and the shipped calibration.
-fn checked_build(name: &str, crates: &[&str]) -> PathBuf {
+/// `crates` and the files below `inputs` (paths from the repository's top: what else it is built
+/// from, such as embedded assets).
+fn checked_build(name: &str, crates: &[&str], inputs: &[&str]) -> PathBuf {
     let path = build_dir().join(name);
     let built = std::fs::metadata(&path)
         .and_then(|m| m.modified())
@@ -81,11 +87,14 @@ fn checked_build(name: &str, crates: &[&str]) -> PathBuf {
     if let Some(newer) = crates
         .iter()
         .flat_map(|c| files_below(&root.join(c).join("src")))
-        .chain(files_below(&root.join("dashboard/assets")))
-        .chain([
-            root.join("Cargo.lock"),
-            root.join("calibration/simulator.toml"),
-        ])
+        .chain(inputs.iter().flat_map(|i| {
+            let path = root.join(i);
+            if path.is_dir() {
+                files_below(&path)
+            } else {
+                vec![path]
+            }
+        }))
         .find(|f| {
             std::fs::metadata(f)
                 .and_then(|m| m.modified())
