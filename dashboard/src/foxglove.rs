@@ -77,13 +77,20 @@ struct FrameChannels {
 /// The channels of one instance, and where they go.
 pub struct Foxglove {
     _context: Arc<Context>,
+    server: Option<Arc<WebSocketServerHandle>>,
+    door: Option<(SocketAddr, tokio::task::JoinHandle<()>)>,
+    mcap: Option<McapWriterHandle<BufWriter<File>>>,
+}
+
+/// One instance's channels of a [`Foxglove`]: what its feed logs each residual, event and gap
+/// on (from the feed's own thread).
+pub struct VehicleChannels {
     full: FrameChannels,
     thin: FrameChannels,
     alarms: Arc<RawChannel>,
     gaps: Arc<RawChannel>,
-    server: Option<WebSocketServerHandle>,
-    door: Option<(SocketAddr, tokio::task::JoinHandle<()>)>,
-    mcap: Option<McapWriterHandle<BufWriter<File>>>,
+    /// The server whose time this instance's frames keep (the first instance's), if one runs.
+    clock: Option<Arc<WebSocketServerHandle>>,
     serving: Serving,
     /// Physics time of the next thinned message and of the next time broadcast, us.
     next_thin_us: u64,
@@ -275,15 +282,91 @@ fn alarm_bits() -> String {
 }
 
 impl Foxglove {
-    /// The channels of `layout`'s instance, served to Foxglove clients on `server` and recorded
-    /// to a new MCAP file `mcap`, each when given.
+    /// The channels of each of `layouts`' instances (`/sitl/N/...`), served to Foxglove clients
+    /// on `server` and recorded to a new MCAP file `mcap`, each when given; and each instance's
+    /// channels to log on, in `layouts`' order (the first keeps the server's time).
     pub fn start(
-        layout: &Layout,
+        layouts: &[Layout],
         server: Option<(SocketAddr, &tokio::runtime::Handle)>,
         mcap: Option<&Path>,
         serving: Serving,
-    ) -> Result<Foxglove, DashboardError> {
+    ) -> Result<(Foxglove, Vec<VehicleChannels>), DashboardError> {
         let context = Context::new();
+        let channels = layouts
+            .iter()
+            .map(|layout| Self::channels(&context, layout, serving))
+            .collect::<Result<Vec<_>, _>>()?;
+        let shown = layouts
+            .iter()
+            .map(|l| l.instance.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        let (server, door) = match server {
+            Some((addr, runtime)) => {
+                let bind = |e: std::io::Error| DashboardError::Bind {
+                    what: "Foxglove WebSocket server",
+                    addr,
+                    reason: e.to_string(),
+                };
+                let listener = runtime
+                    .block_on(tokio::net::TcpListener::bind(addr))
+                    .map_err(bind)?;
+                let public = listener.local_addr().map_err(bind)?;
+                // the crate's server on a loopback port of its own, behind the door
+                let inner = context
+                    .websocket_server()
+                    .name(format!("sitl-observer instance(s) {shown}"))
+                    .capabilities([Capability::Time])
+                    .bind("127.0.0.1", 0)
+                    .tokio_runtime(runtime)
+                    .start_blocking()
+                    .map_err(|e| DashboardError::Bind {
+                        what: "Foxglove WebSocket server",
+                        addr,
+                        reason: e.to_string(),
+                    })?;
+                let to = SocketAddr::from(([127, 0, 0, 1], inner.port()));
+                let door = runtime.spawn(crate::subprotocol::serve(listener, to));
+                (Some(inner), Some((public, door)))
+            }
+            None => (None, None),
+        };
+        let mcap = match mcap {
+            Some(path) => Some(
+                context
+                    .mcap_writer_with_options(
+                        McapWriteOptions::new().compression(Some(McapCompression::Lz4)),
+                    )
+                    // a recording keeps every frame: the thinned twins are for live links
+                    .channel_filter_fn(|channel| !channel.topic().contains("/thin/"))
+                    .create_new_buffered_file(path)
+                    .map_err(|e| DashboardError::Mcap {
+                        path: path.to_owned(),
+                        reason: e.to_string(),
+                    })?,
+            ),
+            None => None,
+        };
+        let server = server.map(Arc::new);
+        let mut channels = channels;
+        if let Some(first) = channels.first_mut() {
+            first.clock = server.clone();
+        }
+        let foxglove = Foxglove {
+            _context: context,
+            server,
+            door,
+            mcap,
+        };
+        Ok((foxglove, channels))
+    }
+
+    /// The channels of `layout`'s instance in `context`.
+    fn channels(
+        context: &Arc<Context>,
+        layout: &Layout,
+        serving: Serving,
+    ) -> Result<VehicleChannels, DashboardError> {
         let base = format!("/sitl/{}", layout.instance);
         let channel = |topic: &str, schema: Schema| {
             context
@@ -339,61 +422,12 @@ impl Foxglove {
             schema("sitl_observer.AlarmEvent", event_properties()),
         )?;
         let gaps = channel("gaps", schema("sitl_observer.Gap", gap_properties()))?;
-        let (server, door) = match server {
-            Some((addr, runtime)) => {
-                let bind = |e: std::io::Error| DashboardError::Bind {
-                    what: "Foxglove WebSocket server",
-                    addr,
-                    reason: e.to_string(),
-                };
-                let listener = runtime
-                    .block_on(tokio::net::TcpListener::bind(addr))
-                    .map_err(bind)?;
-                let public = listener.local_addr().map_err(bind)?;
-                // the crate's server on a loopback port of its own, behind the door
-                let inner = context
-                    .websocket_server()
-                    .name(format!("sitl-observer instance {}", layout.instance))
-                    .capabilities([Capability::Time])
-                    .bind("127.0.0.1", 0)
-                    .tokio_runtime(runtime)
-                    .start_blocking()
-                    .map_err(|e| DashboardError::Bind {
-                        what: "Foxglove WebSocket server",
-                        addr,
-                        reason: e.to_string(),
-                    })?;
-                let to = SocketAddr::from(([127, 0, 0, 1], inner.port()));
-                let door = runtime.spawn(crate::subprotocol::serve(listener, to));
-                (Some(inner), Some((public, door)))
-            }
-            None => (None, None),
-        };
-        let mcap = match mcap {
-            Some(path) => Some(
-                context
-                    .mcap_writer_with_options(
-                        McapWriteOptions::new().compression(Some(McapCompression::Lz4)),
-                    )
-                    // a recording keeps every frame: the thinned twins are for live links
-                    .channel_filter_fn(|channel| !channel.topic().contains("/thin/"))
-                    .create_new_buffered_file(path)
-                    .map_err(|e| DashboardError::Mcap {
-                        path: path.to_owned(),
-                        reason: e.to_string(),
-                    })?,
-            ),
-            None => None,
-        };
-        Ok(Foxglove {
-            _context: context,
+        Ok(VehicleChannels {
             full,
             thin,
             alarms,
             gaps,
-            server,
-            door,
-            mcap,
+            clock: None,
             serving,
             next_thin_us: 0,
             next_time_us: 0,
@@ -406,6 +440,26 @@ impl Foxglove {
         self.door.as_ref().map(|(addr, _)| *addr)
     }
 
+    /// Stops the server and closes the MCAP file, so that it is complete.
+    pub fn finish(self) -> Result<(), DashboardError> {
+        if let Some((_, door)) = self.door {
+            door.abort();
+        }
+        // the channels, and the first one's clock with them, went with their feeds
+        if let Some(server) = self.server.and_then(Arc::into_inner) {
+            server.stop().wait_blocking();
+        }
+        if let Some(mcap) = self.mcap {
+            mcap.close().map_err(|e| DashboardError::Mcap {
+                path: "the MCAP recording".into(),
+                reason: e.to_string(),
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl VehicleChannels {
     /// The log time of a message of physics time `time_us`, ns.
     fn stamp(&self, time_us: u64) -> u64 {
         match self.serving.clock {
@@ -469,7 +523,7 @@ impl Foxglove {
                 let _ = write!(t, ",\"{class}\":{on}");
             }
         });
-        if let Some(server) = &self.server
+        if let Some(server) = &self.clock
             && (r.time_us >= self.next_time_us || r.time_us + 1_000_000 < self.next_time_us)
         {
             self.next_time_us = r.time_us + TIME_EVERY_US;
@@ -516,23 +570,6 @@ impl Foxglove {
             let meta = PartialMetadata::with_log_time(self.stamp(g.from_us));
             self.gaps.log_with_meta(self.text.as_bytes(), meta);
         }
-    }
-
-    /// Stops the server and closes the MCAP file, so that it is complete.
-    pub fn finish(self) -> Result<(), DashboardError> {
-        if let Some((_, door)) = self.door {
-            door.abort();
-        }
-        if let Some(server) = self.server {
-            server.stop().wait_blocking();
-        }
-        if let Some(mcap) = self.mcap {
-            mcap.close().map_err(|e| DashboardError::Mcap {
-                path: "the MCAP recording".into(),
-                reason: e.to_string(),
-            })?;
-        }
-        Ok(())
     }
 }
 

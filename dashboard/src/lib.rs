@@ -77,8 +77,8 @@ pub enum DashboardError {
 /// What a dashboard serves, and where.
 #[derive(Debug, Clone)]
 pub struct Options {
-    /// The instances shown, each with its channels (the page's overview lists them; Foxglove,
-    /// the MCAP recording and PlotJuggler take the first).
+    /// The instances shown, each with its channels (the page's overview lists them, Foxglove
+    /// and the MCAP recording carry them all; PlotJuggler, given only with one instance, the first).
     pub layouts: Vec<Layout>,
     /// iceoryx2 prefix of the setup.
     pub prefix: Option<String>,
@@ -124,7 +124,7 @@ pub struct Summary {
 /// The outputs the feed hands to.
 struct Sinks {
     hub: Arc<Hub>,
-    foxglove: Option<foxglove::Foxglove>,
+    foxglove: Option<foxglove::VehicleChannels>,
     plotjuggler: Option<plotjuggler::Sender>,
 }
 
@@ -184,15 +184,19 @@ pub fn run(
             reason: e.to_string(),
         })?;
     let server = runtime.spawn(serve);
-    let foxglove = match (options.foxglove, &options.mcap) {
-        (None, None) => None,
-        (addr, mcap) => Some(foxglove::Foxglove::start(
-            &first,
-            addr.map(|a| (a, runtime.handle())),
-            mcap.as_deref(),
-            options.foxglove_serving,
-        )?),
+    let (foxglove, mut channels) = match (options.foxglove, &options.mcap) {
+        (None, None) => (None, Vec::new()),
+        (addr, mcap) => {
+            let (foxglove, channels) = foxglove::Foxglove::start(
+                &options.layouts,
+                addr.map(|a| (a, runtime.handle())),
+                mcap.as_deref(),
+                options.foxglove_serving,
+            )?;
+            (Some(foxglove), channels.into_iter().map(Some).collect())
+        }
     };
+    channels.resize_with(options.layouts.len(), || None);
     let foxglove_addr = foxglove.as_ref().and_then(foxglove::Foxglove::address);
     let plotjuggler = match options.plotjuggler {
         Some((addr, rate)) => {
@@ -214,23 +218,25 @@ pub fn run(
         web,
         foxglove: foxglove_addr,
     });
+    let mut channels = channels.into_iter();
     let mut sinks = Sinks {
         hub: Arc::clone(&hubs[0]),
-        foxglove,
+        foxglove: channels.next().flatten(),
         plotjuggler,
     };
     let counts: Vec<Result<Counts, DashboardError>> = std::thread::scope(|scope| {
         let others: Vec<_> = options.layouts[1..]
             .iter()
             .zip(&hubs[1..])
-            .map(|(layout, hub)| {
+            .zip(channels.by_ref())
+            .map(|((layout, hub), foxglove)| {
                 let prefix = options.prefix.as_deref();
                 let tick = options.tick;
                 scope.spawn(move || {
                     let transport = Transport::new(prefix)?;
                     let mut sinks = Sinks {
                         hub: Arc::clone(hub),
-                        foxglove: None,
+                        foxglove,
                         plotjuggler: None,
                     };
                     feed::run(
@@ -258,7 +264,8 @@ pub fn run(
     });
     server.abort();
     let plotjuggler = sinks.plotjuggler.as_ref().map(|p| (p.sent, p.refused));
-    if let Some(f) = sinks.foxglove.take() {
+    drop(sinks.foxglove.take());
+    if let Some(f) = foxglove {
         f.finish()?;
     }
     runtime.shutdown_timeout(Duration::from_secs(1));

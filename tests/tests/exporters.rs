@@ -609,3 +609,81 @@ fn a_dashboard_starved_for_a_second_loses_nothing_and_its_recording_marks_a_long
     }
     assert_eq!(recorded.len() as u64 + lost, u64::from(frames), "{report}");
 }
+
+#[test]
+fn a_swarms_foxglove_server_and_mcap_carry_every_instances_channels() {
+    let setup = Setup::new("foxswarm");
+    let dir = tempfile::tempdir().unwrap();
+    let mcap = dir.path().join("swarm.mcap");
+    let dashboard = Service::launch(
+        &setup,
+        "dashboard",
+        &[
+            "--bind",
+            "127.0.0.1:0",
+            "--instances",
+            "0,1",
+            "--foxglove",
+            "127.0.0.1:0",
+            "--mcap",
+            mcap.to_str().unwrap(),
+        ],
+        "dashboard of SITL instances 0,1 at http://",
+        |_| {},
+    );
+    let (_client, advertised) = foxglove_client(&foxglove_address(&dashboard), "foxglove.sdk.v1");
+    for n in [0, 1] {
+        for topic in [
+            "residual",
+            "measurement",
+            "estimate",
+            "status",
+            "alarms",
+            "gaps",
+        ] {
+            for name in [
+                format!("/sitl/{n}/{topic}"),
+                format!("/sitl/{n}/thin/{topic}"),
+            ] {
+                let thin_of_events = name.contains("thin/") && matches!(topic, "alarms" | "gaps");
+                assert_eq!(
+                    advertised.contains_key(&name),
+                    !thin_of_events,
+                    "{name} in {:?}",
+                    advertised.keys()
+                );
+            }
+        }
+    }
+    // both vehicles at once, half a second each, one raising an alarm
+    std::thread::scope(|scope| {
+        for instance in [0u32, 1] {
+            let setup = &setup;
+            scope.spawn(move || {
+                let mut service = FakeService::of_instance(setup, instance);
+                service.fly(0.5, 0, fill);
+                if instance == 1 {
+                    service.event(Alarm::Gps, true);
+                }
+            });
+        }
+    });
+    std::thread::sleep(Duration::from_millis(300));
+    dashboard.stop();
+    let read = system_tests::python_mcap::read(&mcap).expect("the official reader opens it");
+    let topics = &read["topics"];
+    for n in [0, 1] {
+        assert_eq!(topics[format!("/sitl/{n}/residual")], 600, "{topics}");
+        assert_eq!(topics[format!("/sitl/{n}/status")], 600, "{topics}");
+    }
+    assert_eq!(topics["/sitl/1/alarms"], 1, "{topics}");
+    assert!(topics.get("/sitl/0/alarms").is_none(), "{topics}");
+    assert!(
+        !topics
+            .as_object()
+            .unwrap()
+            .keys()
+            .any(|t| t.contains("/thin/")),
+        "{topics}"
+    );
+}

@@ -23,8 +23,9 @@ pub struct Args {
     #[arg(long, default_value_t = 0, conflicts_with = "instances")]
     instance: u32,
     /// SITL instances to show, `0-7` or `0,2,5`: the page lists them all with their alarms and
-    /// shows one's plots at a time (`?instance=N`).
-    #[arg(long, value_name = "LIST", value_parser = wire::services::parse_instances, conflicts_with_all = ["foxglove", "mcap", "plotjuggler"])]
+    /// shows one's plots at a time (`?instance=N`); Foxglove and the MCAP recording carry them
+    /// all (`/sitl/N/...`).
+    #[arg(long, value_name = "LIST", value_parser = wire::services::parse_instances, conflicts_with = "plotjuggler")]
     instances: Option<wire::services::InstanceList>,
     /// The service's configuration: its measured channels and, from its `[detection]` table,
     /// each channel's alarm band (default: the shipped calibration of the built-in simulator).
