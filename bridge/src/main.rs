@@ -9,7 +9,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use observer::output::Output;
 use sitl_observer_bridge::address::MavAddress;
 use sitl_observer_bridge::follow::Follow;
 use sitl_observer_bridge::ground::{COMPONENT_ID, Ground};
@@ -36,25 +35,11 @@ struct Args {
     #[arg(long, value_name = "ID", default_value_t = 1)]
     system_id_base: u32,
     /// The channels whose residual is sent: `sensors`, `truth`, or names separated by commas.
-    #[arg(long, value_name = "CHANNELS", default_value = "sensors", value_parser = channels)]
-    channels: Channels,
+    #[arg(long, value_name = "CHANNELS", default_value = "sensors")]
+    channels: observer::output::OutputList,
     /// iceoryx2 prefix of the observer's setup.
     #[arg(long, value_name = "PREFIX")]
     iceoryx_prefix: Option<String>,
-}
-
-/// The channels sent.
-#[derive(Debug, Clone)]
-struct Channels(Vec<Output>);
-
-fn channels(text: &str) -> Result<Channels, String> {
-    if let Some(preset) = Output::preset(text) {
-        return Ok(Channels(preset.to_vec()));
-    }
-    text.split(',')
-        .map(|name| name.trim().parse::<Output>().map_err(|e| e.to_string()))
-        .collect::<Result<_, _>>()
-        .map(Channels)
 }
 
 /// How often the bridge looks for residuals and events.

@@ -299,6 +299,25 @@ impl FromStr for Output {
     }
 }
 
+/// Channels as a flag names them: a preset (`sensors`, `truth`), or channel names separated by
+/// commas (`gps_n,baro_alt`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OutputList(pub Vec<Output>);
+
+impl FromStr for OutputList {
+    type Err = UnknownOutput;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        if let Some(preset) = Output::preset(text) {
+            return Ok(OutputList(preset.to_vec()));
+        }
+        text.split(',')
+            .map(|name| name.trim().parse::<Output>())
+            .collect::<Result<_, _>>()
+            .map(OutputList)
+    }
+}
+
 /// What every channel reads for state `x` under input `u`: the nonlinear sensor model.
 pub fn outputs(params: &Params, x: &StateVector, u: &InputVector) -> OutputVector {
     let (m, kt) = (params.mass, params.linear_drag);
@@ -359,6 +378,16 @@ pub fn linearise_outputs_at_hover(params: &Params, psi0: f64) -> (OutputMatrix, 
 mod tests {
     use super::*;
     use crate::model::{hover_input, hover_state};
+
+    #[test]
+    fn a_list_of_channels_is_a_preset_or_names() {
+        assert_eq!("sensors".parse::<OutputList>().unwrap().0, Output::SENSORS);
+        assert_eq!(
+            "gps_n, baro_alt".parse::<OutputList>().unwrap().0,
+            [Output::GpsN, Output::BaroAlt]
+        );
+        assert_eq!("gps_n,nope".parse::<OutputList>().unwrap_err().0, "nope");
+    }
 
     #[test]
     fn names_round_trip_in_wire_order_and_presets_split_the_channels() {

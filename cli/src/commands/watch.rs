@@ -7,7 +7,6 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow};
 use dashboard::terminal::Watch;
-use observer::output::Output;
 use wire::Transport;
 
 use super::Shm;
@@ -26,28 +25,13 @@ pub struct Args {
     every: f64,
     /// The channels whose residual to print: `sensors`, `truth`, or names separated by commas
     /// (gps_n, baro_alt, accel_z, ..., as `[observer] measured` names them).
-    #[arg(long, value_name = "CHANNELS", default_value = "sensors", value_parser = channels)]
-    channels: Channels,
+    #[arg(long, value_name = "CHANNELS", default_value = "sensors")]
+    channels: observer::output::OutputList,
     /// Stop after printing this many lines, per instance (default: run until SIGINT or SIGTERM).
     #[arg(long, value_name = "N")]
     lines: Option<u64>,
     #[command(flatten)]
     shm: Shm,
-}
-
-/// The channels `watch` prints.
-#[derive(Debug, Clone)]
-struct Channels(Vec<Output>);
-
-/// `--channels`: a preset, or channel names separated by commas.
-fn channels(text: &str) -> Result<Channels, String> {
-    if let Some(preset) = Output::preset(text) {
-        return Ok(Channels(preset.to_vec()));
-    }
-    text.split(',')
-        .map(|name| name.trim().parse::<Output>().map_err(|e| e.to_string()))
-        .collect::<Result<_, _>>()
-        .map(Channels)
 }
 
 /// Runs `watch`.

@@ -112,6 +112,18 @@ enum FaultArg {
 }
 
 impl Args {
+    /// The wind the flags describe, checked.
+    fn wind(&self) -> Result<WindSpec> {
+        let wind = WindSpec {
+            speed: self.wind,
+            direction_deg: self.wind_dir,
+            turbulence: self.turbulence,
+            ..WindSpec::default()
+        };
+        wind.validate().map_err(|e| anyhow!("invalid wind: {e}"))?;
+        Ok(wind)
+    }
+
     /// The scenario the flags describe.
     fn scenario(&self) -> Result<Scenario> {
         let Some(kind) = self.fault else {
@@ -192,6 +204,38 @@ fn service_settings(vehicle: Vehicle<'_>, config: Option<&std::path::Path>) -> R
     Ok(settings)
 }
 
+/// Where a demo runs: the binary, its iceoryx2 setup, and a work directory of its own.
+struct Place {
+    exe: PathBuf,
+    /// The prefix the demo would take for itself (its work directory's name too).
+    own_prefix: String,
+    /// The setup's prefix: the user's (`--iceoryx-prefix`), else its own, so that a demo never
+    /// meets another one or a stale service.
+    prefix: String,
+    work: PathBuf,
+}
+
+impl Place {
+    /// The place of a demo with `args`, its work directory made.
+    fn of(args: &Args) -> Result<Place> {
+        let exe = std::env::current_exe().context("cannot find the sitl-observer binary")?;
+        let own_prefix = format!("demo{}_", std::process::id());
+        let prefix = args
+            .shm
+            .iceoryx_prefix
+            .clone()
+            .unwrap_or(own_prefix.clone());
+        let work = std::env::temp_dir().join(&own_prefix);
+        std::fs::create_dir_all(&work).context("cannot create the demo's work directory")?;
+        Ok(Place {
+            exe,
+            own_prefix,
+            prefix,
+            work,
+        })
+    }
+}
+
 /// Starts `serve` and waits until it listens; a recorder at real time drops (and counts) what the
 /// disk cannot take, as a flight's does, and one faster than real time waits for the disk.
 fn start_service(
@@ -229,27 +273,17 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let scenario = args.scenario()?;
     let plan = mission(&args.mission, args.seed)?;
-    let wind = WindSpec {
-        speed: args.wind,
-        direction_deg: args.wind_dir,
-        turbulence: args.turbulence,
-        ..WindSpec::default()
-    };
-    wind.validate().map_err(|e| anyhow!("invalid wind: {e}"))?;
+    let wind = args.wind()?;
     let name = match args.fault {
         Some(_) => "the fault given",
         None => args.scenario.as_str(),
     };
-    let exe = std::env::current_exe().context("cannot find the sitl-observer binary")?;
-    // a setup of its own, so that a demo never meets another one or a stale service
-    let own_prefix = format!("demo{}_", std::process::id());
-    let prefix = args
-        .shm
-        .iceoryx_prefix
-        .clone()
-        .unwrap_or(own_prefix.clone());
-    let work = std::env::temp_dir().join(&own_prefix);
-    std::fs::create_dir_all(&work).context("cannot create the demo's work directory")?;
+    let Place {
+        exe,
+        own_prefix,
+        prefix,
+        work,
+    } = Place::of(args)?;
     let airframe = super::vehicle(args.vehicle.as_deref())?;
     let vehicle = airframe.as_ref().map_or(Vehicle::Lab, Vehicle::Other);
     let settings = SimSettings {

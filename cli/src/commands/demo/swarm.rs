@@ -14,10 +14,11 @@ use recording::RunDir;
 use simulator::mission::{Mission, Plan};
 use simulator::scenario::Scenario;
 use simulator::simulation::{SimSettings, Simulation};
-use simulator::wind::WindSpec;
 use sitl_shim::link::{LOCKSTEP_SPIN_US, ShimLink};
 
-use super::{Args, Flown, describe, fly, mission, scenario, service_settings, start_service};
+use super::{
+    Args, Flown, Place, describe, fly, mission, scenario, service_settings, start_service,
+};
 
 /// How far east of the one before each vehicle's mission lies, m.
 const SPACING_M: f64 = 20.0;
@@ -64,23 +65,13 @@ fn members(args: &Args) -> Result<Vec<Member>> {
 /// Runs `demo --vehicles N`.
 pub(super) fn run(args: &Args) -> Result<()> {
     let members = members(args)?;
-    let wind = WindSpec {
-        speed: args.wind,
-        direction_deg: args.wind_dir,
-        turbulence: args.turbulence,
-        ..WindSpec::default()
-    };
-    wind.validate()
-        .map_err(|e| anyhow::anyhow!("invalid wind: {e}"))?;
-    let exe = std::env::current_exe().context("cannot find the sitl-observer binary")?;
-    let own_prefix = format!("demo{}_", std::process::id());
-    let prefix = args
-        .shm
-        .iceoryx_prefix
-        .clone()
-        .unwrap_or(own_prefix.clone());
-    let work = std::env::temp_dir().join(&own_prefix);
-    std::fs::create_dir_all(&work).context("cannot create the demo's work directory")?;
+    let wind = args.wind()?;
+    let Place {
+        exe,
+        own_prefix,
+        prefix,
+        work,
+    } = Place::of(args)?;
     let airframe = super::super::vehicle(args.vehicle.as_deref())?;
     let vehicle = airframe.as_ref().map_or(Vehicle::Lab, Vehicle::Other);
     let service_settings = service_settings(vehicle, args.config.as_deref())?;
