@@ -360,6 +360,28 @@ impl Service {
         self.child.signal(signal);
     }
 
+    /// Starts `sitl-observer dashboard` on a free loopback port with `extra` arguments, and waits
+    /// until it says where its page is ([`Service::url`]).
+    pub fn dashboard(setup: &Setup, extra: &[&str]) -> Service {
+        let args = [&["--bind", "127.0.0.1:0"], extra].concat();
+        Self::launch(
+            setup,
+            "dashboard",
+            &args,
+            "dashboard of SITL instance",
+            |_| {},
+        )
+    }
+
+    /// The port of a `dashboard`'s page.
+    pub fn port(&self) -> u16 {
+        let url = self.url();
+        url.trim_start_matches("http://127.0.0.1:")
+            .trim_end_matches('/')
+            .parse()
+            .unwrap_or_else(|_| panic!("no loopback port in {url}"))
+    }
+
     /// The address a `dashboard` said it serves its page at (its ready line ends `at URL`).
     pub fn url(&self) -> String {
         let url = self.ready.rsplit("at ").next().unwrap_or_default().trim();

@@ -85,19 +85,8 @@ fn stalled_viewer(port: u16) -> TcpStream {
 #[test]
 fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survives_a_restart() {
     let setup = Setup::new("dashweb");
-    let dashboard = Service::launch(
-        &setup,
-        "dashboard",
-        &["--bind", "127.0.0.1:0"],
-        "dashboard of SITL instance 0 at http://",
-        |_| {},
-    );
-    let url = dashboard.url();
-    let port: u16 = url
-        .trim_start_matches("http://127.0.0.1:")
-        .trim_end_matches('/')
-        .parse()
-        .unwrap();
+    let dashboard = Service::dashboard(&setup, &[]);
+    let (url, port) = (dashboard.url(), dashboard.port());
 
     // only its own paths, only GET, no cross-origin socket; the vendored licence is served
     assert_eq!(
@@ -308,19 +297,15 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
 #[test]
 fn a_swarms_page_lists_every_vehicle_with_its_alarms_and_shows_each_ones_plots() {
     let setup = Setup::new("dashswarm");
-    let dashboard = Service::launch(
-        &setup,
-        "dashboard",
-        &["--bind", "127.0.0.1:0", "--instances", "0,1"],
-        "dashboard of SITL instances 0,1 at http://",
-        |_| {},
+    let dashboard = Service::dashboard(&setup, &["--instances", "0,1"]);
+    assert!(
+        dashboard
+            .ready
+            .contains("dashboard of SITL instances 0,1 at http://"),
+        "{}",
+        dashboard.ready
     );
-    let url = dashboard.url();
-    let port: u16 = url
-        .trim_start_matches("http://127.0.0.1:")
-        .trim_end_matches('/')
-        .parse()
-        .unwrap();
+    let (url, port) = (dashboard.url(), dashboard.port());
     assert_eq!(
         request(port, "GET /live?instance=7 HTTP/1.1\r\n\r\n"),
         "HTTP/1.1 404 Not Found",

@@ -9,13 +9,7 @@ use system_tests::{Service, Setup, Sitl};
 fn the_last_process_of_a_setup_leaves_no_file_and_none_removes_one_in_use() {
     let setup = Setup::new("depart");
     let service = Service::start(&setup, &[]);
-    let dashboard = Service::launch(
-        &setup,
-        "dashboard",
-        &["--bind", "127.0.0.1:0"],
-        "dashboard of SITL instance 0 at http://",
-        |_| {},
-    );
+    let dashboard = Service::dashboard(&setup, &[]);
     let mut sitl = Sitl::open(&setup.0);
     let flight = turning_hover(0.5, 833, 0.0, 0.01);
     assert_eq!(sitl.fly(&flight).len(), flight.len());

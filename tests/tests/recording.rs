@@ -128,13 +128,7 @@ fn a_recorder_beside_a_dashboard_with_eight_viewers_keeps_every_frame() {
     let record = dir.path().join("run");
     // the recorder as a flight runs it: it never waits for the disk, it drops and counts
     let service = Service::start(&setup, &["--record", record.to_str().unwrap()]);
-    let dashboard = Service::launch(
-        &setup,
-        "dashboard",
-        &["--bind", "127.0.0.1:0"],
-        "dashboard of SITL instance 0 at http://",
-        |_| {},
-    );
+    let dashboard = Service::dashboard(&setup, &[]);
     let mut browser = Browser::launch();
     let url = dashboard.url();
     let pages: Vec<Page> = (0..8).map(|_| browser.open(&url, 1400, 1000)).collect();
