@@ -26,7 +26,8 @@ fn the_readme_s_commands_are_the_binary_s() {
     for command in &documented {
         let out = binary().args([command, "--help"]).output().unwrap();
         let help = String::from_utf8_lossy(&out.stdout);
-        assert!(out.status.success(), "{command} --help: {help}");
+        let error = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{command} --help: {help}{error}");
         assert!(
             help.contains(&format!("Usage: sitl-observer {command}")),
             "{command}: {help}"

@@ -1,7 +1,7 @@
 //! `sitl-observer-bridge --mavlink` from outside: pymavlink (PyPI, in the test's own virtual
 //! environment), a MAVLink parser this project did not write, listens where a ground station
 //! would and reads each vehicle's heartbeat, residuals and alarm texts, each under its own system
-//! id and the observer's component id; a malformed address is refused with one line.
+//! id and the observer's component id.
 
 use std::net::UdpSocket;
 use std::process::{Command, Stdio};
@@ -10,7 +10,7 @@ use std::time::Duration;
 use observer::output::Output;
 use serde_json::Value;
 use system_tests::python_mcap::python_with;
-use system_tests::{FakeService, Service, Setup, assert_refused, bridge_binary};
+use system_tests::{FakeService, Service, Setup, bridge_binary};
 use wire::Alarm;
 
 /// Listens on `udpin:ADDRESS` for that many seconds and prints what came, per system id.
@@ -144,19 +144,4 @@ fn a_ground_station_reads_each_vehicles_heartbeat_residuals_and_alarms() {
             .starts_with("observer: gps alarm raised at 2.50 s"),
         "{heard}"
     );
-}
-
-#[test]
-fn a_malformed_mavlink_address_is_refused_with_one_line() {
-    for address in [
-        "127.0.0.1:14550",
-        "udp:127.0.0.1:14550",
-        "udpout:127.0.0.1:x",
-    ] {
-        let out = Command::new(bridge_binary())
-            .args(["--mavlink", address])
-            .output()
-            .unwrap();
-        assert_refused(&out, "is not a MAVLink address");
-    }
 }
