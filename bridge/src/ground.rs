@@ -11,12 +11,15 @@ use mavlink::dialects::ardupilotmega::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavSeverity, MavState, MavType,
     NAMED_VALUE_FLOAT_DATA, STATUSTEXT_DATA,
 };
+use std::time::{Duration, Instant};
+
 use mavlink::{Connection, MavConnection, MavHeader};
 use observer::output::Output;
 use wire::{Alarm, AlarmEvent, Residual};
 
-use crate::BridgeError;
 use crate::address::MavAddress;
+use crate::follow::Followed;
+use crate::{BridgeError, Destination, SILENCE};
 
 /// The component id the observer uses unless told otherwise: MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPONENT_ID: u8 = 191;
@@ -128,6 +131,72 @@ impl Ground {
             text: said.as_str().into(),
         });
         self.send(system, &message);
+    }
+}
+
+/// The ground station as a destination of the bridge: each vehicle's heartbeat every second,
+/// its newest residual at the rate asked, and every alarm event as it comes.
+pub struct GroundStation {
+    ground: Ground,
+    /// Each followed vehicle's system id.
+    systems: Vec<u8>,
+    channels: Vec<Output>,
+    every: Duration,
+    next_values: Instant,
+    next_beat: Instant,
+    /// Each vehicle's newest residual since its last NAMED_VALUE_FLOATs.
+    fresh: Vec<Option<Residual>>,
+}
+
+impl GroundStation {
+    /// Sends to `ground` as `systems` (one per followed vehicle), `channels`' residuals `rate`
+    /// times a second.
+    pub fn new(ground: Ground, systems: Vec<u8>, channels: Vec<Output>, rate: f64) -> Self {
+        let now = Instant::now();
+        GroundStation {
+            ground,
+            fresh: vec![None; systems.len()],
+            systems,
+            channels,
+            every: Duration::from_secs_f64(1.0 / rate),
+            next_values: now,
+            next_beat: now,
+        }
+    }
+}
+
+impl Destination for GroundStation {
+    fn residual(&mut self, k: usize, residual: &Residual) {
+        self.fresh[k] = Some(*residual);
+    }
+
+    fn event(&mut self, k: usize, event: &AlarmEvent) {
+        self.ground.alarm(self.systems[k], event);
+    }
+
+    fn tick(&mut self, now: Instant, vehicles: &[Followed]) {
+        if now >= self.next_beat {
+            self.next_beat += Duration::from_secs(1);
+            for (v, &system) in vehicles.iter().zip(&self.systems) {
+                let live = v.heard.is_some_and(|h| now - h < SILENCE);
+                self.ground.heartbeat(system, live);
+            }
+        }
+        if now >= self.next_values {
+            self.next_values = (self.next_values + self.every).max(now);
+            for (fresh, &system) in self.fresh.iter_mut().zip(&self.systems) {
+                if let Some(residual) = fresh.take() {
+                    self.ground.residuals(system, &residual, &self.channels);
+                }
+            }
+        }
+    }
+
+    fn report(&self) -> String {
+        format!(
+            "MAVLink: {} messages sent, {} refused",
+            self.ground.sent, self.ground.failed
+        )
     }
 }
 

@@ -1,12 +1,40 @@
 //! `sitl-observer-bridge`: the host's residuals and alarm events beyond the host. It follows
 //! every listed instance on iceoryx2 as any subscriber does ([`follow`]): a bridge that falls
 //! behind loses residuals from its own queue, counted, and never slows the service or SITL. It
-//! sends them on to a ground station over MAVLink ([`ground`]: Mission Planner, QGroundControl,
-//! MAVProxy), at addresses as MAVProxy writes them ([`address`]).
+//! hands them to each destination asked for, one module each: a ground station over MAVLink
+//! ([`ground`]: Mission Planner, QGroundControl, MAVProxy, at addresses as MAVProxy writes them,
+//! [`address`]), and viewers on other machines over zenoh ([`publish`], with the streams' keys in
+//! [`session`] and their bytes in [`payload`]). On a viewer's machine, [`mirror`] takes those
+//! streams back onto that machine's iceoryx2, where `watch` and `dashboard` read them as they
+//! read a local service.
 
 pub mod address;
 pub mod follow;
 pub mod ground;
+pub mod mirror;
+pub mod payload;
+pub mod publish;
+pub mod session;
+
+use std::time::{Duration, Instant};
+
+use wire::{AlarmEvent, Residual};
+
+/// How long without a residual before a vehicle's observer is said to stand by.
+pub const SILENCE: Duration = Duration::from_secs(2);
+
+/// Where the bridge sends what it follows. Each call comes from the bridge's one thread, between
+/// two drains of the host's queues.
+pub trait Destination {
+    /// Each residual of followed vehicle `k`, in order.
+    fn residual(&mut self, k: usize, residual: &Residual);
+    /// Each alarm event of followed vehicle `k`, in order.
+    fn event(&mut self, k: usize, event: &AlarmEvent);
+    /// After each drain: what is due by `now` (a heartbeat, a rate's sample, a summary).
+    fn tick(&mut self, now: Instant, vehicles: &[follow::Followed]);
+    /// What it sent, for the line the bridge prints when it stops.
+    fn report(&self) -> String;
+}
 
 /// Why the bridge cannot run, or stopped.
 #[derive(Debug, thiserror::Error)]
@@ -17,6 +45,9 @@ pub enum BridgeError {
     /// Receiving from a service failed.
     #[error("cannot receive from the observer service: {0}")]
     Receive(String),
+    /// Publishing on the viewer's iceoryx2 failed.
+    #[error("cannot publish on this host's iceoryx2: {0}")]
+    Publish(String),
     /// The MAVLink connection cannot be made.
     #[error("cannot open the MAVLink connection {address}: {reason}")]
     Connect {
@@ -25,4 +56,7 @@ pub enum BridgeError {
         /// What the system said.
         reason: String,
     },
+    /// zenoh refused (an endpoint taken, a session that cannot open, a key not declared).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
 }

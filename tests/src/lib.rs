@@ -324,7 +324,7 @@ impl Service {
     }
 
     /// Starts `command`, its output piped, and waits until it logs a line containing `ready`.
-    fn started(mut command: Command, subcommand: &str, ready: &str) -> Service {
+    pub fn started(mut command: Command, subcommand: &str, ready: &str) -> Service {
         command.stdout(Stdio::piped()).stderr(Stdio::piped());
         let mut child = command.spawn().expect("the command starts");
         let stderr = child.stderr.take().unwrap();
@@ -574,8 +574,14 @@ impl FakeService {
     /// a shim that polls reports it), measurements `10 + k` and estimates 0.5; `fill` sets the
     /// residuals.
     pub fn fly(&mut self, seconds: f64, alarms: u64, fill: impl Fn(&mut Residual)) {
+        self.fly_at(1200.0, seconds, alarms, fill);
+    }
+
+    /// As [`fly`](Self::fly), publishing `hz` residuals a second of wall time (their physics
+    /// time still 1200 a second).
+    pub fn fly_at(&mut self, hz: f64, seconds: f64, alarms: u64, fill: impl Fn(&mut Residual)) {
         let start = std::time::Instant::now();
-        let frames = (seconds * 1200.0) as u32;
+        let frames = (seconds * hz) as u32;
         for k in 0..frames {
             self.frame += 1;
             let mut r = Residual::pending(self.instance, self.frame, self.time_us());
@@ -600,7 +606,7 @@ impl FakeService {
             fill(&mut r);
             self.residuals.send_copy(r).unwrap();
             if k % 12 == 11 {
-                let due = start + std::time::Duration::from_secs_f64(f64::from(k + 1) / 1200.0);
+                let due = start + std::time::Duration::from_secs_f64(f64::from(k + 1) / hz);
                 std::thread::sleep(due.saturating_duration_since(std::time::Instant::now()));
             }
         }

@@ -11,7 +11,7 @@ use anyhow::{Context, Result, bail};
 use dashboard::layout::Layout;
 use observer::output::Output;
 
-use super::Shm;
+use super::{Remote, Shm};
 
 /// Arguments of `dashboard`.
 #[derive(Debug, clap::Args)]
@@ -61,6 +61,8 @@ pub struct Args {
     max_viewers: usize,
     #[command(flatten)]
     shm: Shm,
+    #[command(flatten)]
+    remote: Remote,
 }
 
 /// Runs `dashboard`.
@@ -102,9 +104,10 @@ pub fn run(args: &Args) -> Result<()> {
             })
         })
         .collect();
+    let (prefix, mirror) = args.remote.setup(&args.shm, &instances)?;
     let options = dashboard::Options {
         layouts,
-        prefix: args.shm.iceoryx_prefix.clone(),
+        prefix,
         web: args.bind,
         foxglove: args.foxglove,
         mcap: args.mcap.clone(),
@@ -118,7 +121,9 @@ pub fn run(args: &Args) -> Result<()> {
         max_viewers: args.max_viewers,
     };
     let stop = super::stop_flag()?;
-    let summary = dashboard::run(options, &|| stop.load(Ordering::Relaxed), |at| {
+    // a mirror that stops (its endpoint refused, say) stops the dashboard with its error
+    let done = || stop.load(Ordering::Relaxed) || mirror.as_ref().is_some_and(|m| m.stopped());
+    let summary = dashboard::run(options, &done, |at| {
         let shown = match &args.instances {
             Some(_) => format!(
                 "instances {}",
@@ -130,7 +135,11 @@ pub fn run(args: &Args) -> Result<()> {
             ),
             None => format!("instance {}", args.instance),
         };
-        let mut line = format!("dashboard of SITL {shown} at http://{}/", at.web);
+        let from = match &args.remote.remote {
+            Some(endpoint) => format!(" (through the bridge at {endpoint})"),
+            None => String::new(),
+        };
+        let mut line = format!("dashboard of SITL {shown}{from} at http://{}/", at.web);
         if let Some(f) = at.foxglove {
             line += &format!(", Foxglove at ws://{f}");
         }
@@ -142,7 +151,11 @@ pub fn run(args: &Args) -> Result<()> {
         }
         tracing::info!("{line}");
     })
-    .context("the dashboard stopped")?;
+    .context("the dashboard stopped");
+    if let Some(mirror) = mirror {
+        mirror.finish()?;
+    }
+    let summary = summary?;
     let c = summary.counts;
     let mut report = format!(
         "dashboard: {} residuals, {} lost, {} rejected, {} reinitialised; {} viewers dropped for a stalled socket",

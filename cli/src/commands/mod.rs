@@ -39,6 +39,38 @@ pub struct Shm {
     pub iceoryx_prefix: Option<String>,
 }
 
+/// Options of the commands that can show a remote host's residuals (`watch`, `dashboard`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Remote {
+    /// Show the residuals of another machine, whose `sitl-observer bridge --zenoh-listen
+    /// ENDPOINT` listens at ENDPOINT (`tcp/HOST:7447`), rather than this machine's service.
+    #[arg(long, value_name = "ENDPOINT", conflicts_with = "iceoryx_prefix")]
+    pub remote: Option<String>,
+    /// With --remote: the host whose instances to show (its bridge's --host; default: the first
+    /// heard of each instance).
+    #[arg(long, value_name = "NAME", requires = "remote")]
+    pub remote_host: Option<String>,
+}
+
+impl Remote {
+    /// The iceoryx2 setup to read `instances` from: this machine's (`shm`'s), or with --remote a
+    /// mirror of the remote host's, on a setup of its own, while the mirror returned runs.
+    pub fn setup(
+        &self,
+        shm: &Shm,
+        instances: &[u32],
+    ) -> Result<(Option<String>, Option<bridge::Mirror>)> {
+        match &self.remote {
+            None => Ok((shm.iceoryx_prefix.clone(), None)),
+            Some(endpoint) => {
+                let mirror =
+                    bridge::Mirror::start(endpoint, self.remote_host.as_deref(), instances)?;
+                Ok((Some(mirror.prefix.clone()), Some(mirror)))
+            }
+        }
+    }
+}
+
 /// The simulated vehicle of a `--vehicle FILE` flag: the lab drone without one.
 pub fn vehicle(file: Option<&std::path::Path>) -> Result<Option<simulator::airframe::Airframe>> {
     file.map(|path| {

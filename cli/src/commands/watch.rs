@@ -9,7 +9,7 @@ use anyhow::{Context, Result, anyhow};
 use dashboard::terminal::Watch;
 use wire::Transport;
 
-use super::Shm;
+use super::{Remote, Shm};
 
 /// Arguments of `watch`.
 #[derive(Debug, clap::Args)]
@@ -32,6 +32,8 @@ pub struct Args {
     lines: Option<u64>,
     #[command(flatten)]
     shm: Shm,
+    #[command(flatten)]
+    remote: Remote,
 }
 
 /// Runs `watch`.
@@ -42,28 +44,35 @@ pub fn run(args: &Args) -> Result<()> {
             args.every
         ));
     }
-    // dropped after every port: the last process of the setup leaves no file behind
-    let _last_out = wire::departure::LastOut::new(args.shm.iceoryx_prefix.as_deref())?;
     let instances = args
         .instances
         .clone()
         .map_or_else(|| vec![args.instance], |list| list.0);
+    let (prefix, mirror) = args.remote.setup(&args.shm, &instances)?;
+    // dropped after every port: the last process of the setup leaves no file behind
+    let _last_out = wire::departure::LastOut::new(prefix.as_deref())?;
     let several = args.instances.is_some();
-    let prefix = args
-        .shm
-        .iceoryx_prefix
-        .as_ref()
-        .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
-    let serve = match several {
-        true => format!(
-            "--instances {}",
-            instances
-                .iter()
-                .map(u32::to_string)
-                .collect::<Vec<_>>()
-                .join(",")
+    let hint = match &args.remote.remote {
+        Some(endpoint) => format!(
+            "is `sitl-observer bridge --zenoh-listen` running on the remote host and listening at {endpoint}, with its service serving?"
         ),
-        false => format!("--instance {}", args.instance),
+        None => {
+            let prefix = prefix
+                .as_ref()
+                .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
+            let serve = match several {
+                true => format!(
+                    "--instances {}",
+                    instances
+                        .iter()
+                        .map(u32::to_string)
+                        .collect::<Vec<_>>()
+                        .join(",")
+                ),
+                false => format!("--instance {}", args.instance),
+            };
+            format!("is `sitl-observer serve {serve}{prefix}` running, and SITL publishing frames?")
+        }
     };
     let watches: Vec<Watch> = instances
         .iter()
@@ -73,25 +82,30 @@ pub fn run(args: &Args) -> Result<()> {
             channels: args.channels.0.clone(),
             every: Duration::from_secs_f64(args.every),
             lines: args.lines,
-            hint: format!(
-                "is `sitl-observer serve {serve}{prefix}` running, and SITL publishing frames?"
-            ),
+            hint: hint.clone(),
         })
         .collect();
     let stop = super::stop_flag()?;
+    // a mirror that stops (its endpoint refused, say) stops the watch with its error
+    let done = || stop.load(Ordering::Relaxed) || mirror.as_ref().is_some_and(|m| m.stopped());
     println!("{}", dashboard::terminal::header(&args.channels.0, several));
-    std::thread::scope(|scope| {
+    let watched = std::thread::scope(|scope| {
         let threads: Vec<_> = watches
             .iter()
             .map(|watch| {
-                let stop = &stop;
-                let prefix = args.shm.iceoryx_prefix.as_deref();
+                let (done, prefix) = (&done, prefix.as_deref());
                 scope.spawn(move || -> Result<()> {
                     let transport = Transport::new(prefix)?;
-                    dashboard::terminal::watch(&transport, watch, std::io::stdout(), &|| {
-                        stop.load(Ordering::Relaxed)
-                    })
-                    .with_context(|| format!("instance {}", watch.instance))?;
+                    let c = dashboard::terminal::watch(&transport, watch, std::io::stdout(), done)
+                        .with_context(|| format!("instance {}", watch.instance))?;
+                    tracing::info!(
+                        "instance {}: {} residuals, {} lost, {} rejected, {} reinitialised",
+                        watch.instance,
+                        c.frames,
+                        c.lost,
+                        c.rejected,
+                        c.reinitialised
+                    );
                     Ok(())
                 })
             })
@@ -100,5 +114,9 @@ pub fn run(args: &Args) -> Result<()> {
             t.join()
                 .unwrap_or_else(|_| Err(anyhow!("a watch thread panicked")))
         })
-    })
+    });
+    if let Some(mirror) = mirror {
+        mirror.finish()?;
+    }
+    watched
 }
