@@ -1,5 +1,5 @@
 //! The iceoryx2 side: every followed instance's residuals and alarm events, drained on the
-//! bridge's thread from one node and handed, each in order, to every destination; the residuals
+//! bridge's thread from one node and handed, each in order, to every [`Destination`]; the residuals
 //! the bridge's queue dropped are counted from the gaps in `frame_count`, and whether the
 //! instance's service still publishes is asked twice a second.
 
@@ -9,10 +9,23 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::ipc;
 use wire::{AlarmEvent, Alarms, Residual, Residuals, Transport};
 
-use crate::{BridgeError, Destination};
+use crate::BridgeError;
 
 /// How often the bridge asks whether each instance's service still publishes.
 const PRESENCE: Duration = Duration::from_millis(500);
+
+/// Where the bridge sends what it follows. Each call comes from the bridge's one thread, between
+/// two drains of the host's queues.
+pub trait Destination {
+    /// Each residual of followed vehicle `k`, in order.
+    fn residual(&mut self, k: usize, residual: &Residual);
+    /// Each alarm event of followed vehicle `k`, in order.
+    fn event(&mut self, k: usize, event: &AlarmEvent);
+    /// After each drain: what is due by `now` (a heartbeat, a rate's sample, a summary).
+    fn tick(&mut self, now: Instant, vehicles: &[Followed]);
+    /// What it sent, for the line the bridge prints when it stops.
+    fn report(&self) -> String;
+}
 
 /// The frames of one run of residuals, in order: what a subscriber never saw is a gap in
 /// `frame_count` between two residuals of the same link.

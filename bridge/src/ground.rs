@@ -18,8 +18,8 @@ use observer::output::Output;
 use wire::{Alarm, AlarmEvent, Residual};
 
 use crate::address::MavAddress;
-use crate::follow::Followed;
-use crate::{BridgeError, Destination, SILENCE};
+use crate::follow::{Destination, Followed};
+use crate::{BridgeError, SILENCE};
 
 /// The component id the observer uses unless told otherwise: MAV_COMP_ID_ONBOARD_COMPUTER.
 pub const COMPONENT_ID: u8 = 191;

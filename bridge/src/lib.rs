@@ -1,7 +1,8 @@
 //! `sitl-observer-bridge`: the host's residuals and alarm events beyond the host. It follows
 //! every listed instance on iceoryx2 as any subscriber does ([`follow`]): a bridge that falls
 //! behind loses residuals from its own queue, counted, and never slows the service or SITL. It
-//! hands them to each destination asked for, one module each: a ground station over MAVLink
+//! hands them to each destination asked for, one module each behind one trait
+//! ([`follow::Destination`]): a ground station over MAVLink
 //! ([`ground`]: Mission Planner, QGroundControl, MAVProxy, at addresses as MAVProxy writes them,
 //! [`address`]), and viewers on other machines over zenoh ([`publish`], with the streams' keys in
 //! [`session`] and their bytes in [`payload`]). On a viewer's machine, [`mirror`] takes those
@@ -16,25 +17,10 @@ pub mod payload;
 pub mod publish;
 pub mod session;
 
-use std::time::{Duration, Instant};
-
-use wire::{AlarmEvent, Residual};
+use std::time::Duration;
 
 /// How long without a residual before a vehicle's observer is said to stand by.
 pub const SILENCE: Duration = Duration::from_secs(2);
-
-/// Where the bridge sends what it follows. Each call comes from the bridge's one thread, between
-/// two drains of the host's queues.
-pub trait Destination {
-    /// Each residual of followed vehicle `k`, in order.
-    fn residual(&mut self, k: usize, residual: &Residual);
-    /// Each alarm event of followed vehicle `k`, in order.
-    fn event(&mut self, k: usize, event: &AlarmEvent);
-    /// After each drain: what is due by `now` (a heartbeat, a rate's sample, a summary).
-    fn tick(&mut self, now: Instant, vehicles: &[follow::Followed]);
-    /// What it sent, for the line the bridge prints when it stops.
-    fn report(&self) -> String;
-}
 
 /// Why the bridge cannot run, or stopped.
 #[derive(Debug, thiserror::Error)]

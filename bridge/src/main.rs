@@ -10,9 +10,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use sitl_observer_bridge::Destination;
 use sitl_observer_bridge::address::MavAddress;
-use sitl_observer_bridge::follow::Follow;
+use sitl_observer_bridge::follow::{Destination, Follow};
 use sitl_observer_bridge::ground::{COMPONENT_ID, Ground, GroundStation};
 use sitl_observer_bridge::mirror::Mirror;
 use sitl_observer_bridge::publish::Publish;

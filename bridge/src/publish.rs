@@ -15,10 +15,10 @@ use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Publisher;
 use zenoh::qos::{CongestionControl, Priority};
 
-use crate::follow::Followed;
+use crate::BridgeError;
+use crate::follow::{Destination, Followed};
 use crate::payload::{self, Summary};
 use crate::session::{self, Stream};
-use crate::{BridgeError, Destination};
 
 /// The summary stream's period (20 Hz).
 pub const SUMMARY_PERIOD: Duration = Duration::from_millis(50);

@@ -44,6 +44,8 @@ pub struct SitlSource<'a> {
 
 /// How often a second link's frames make the source ask whether the first publisher is gone.
 const RECHECK: Duration = Duration::from_secs(1);
+/// How long the followed link must have sent nothing before another link may take over.
+const QUIET: Duration = Duration::from_millis(100);
 
 impl<'a> SitlSource<'a> {
     /// Subscribes to the frames of `instance` and marks it as served, waiting as `wait` says.
@@ -98,12 +100,20 @@ impl<'a> SitlSource<'a> {
             .transport
             .publishers(Frames, self.instance)
             .unwrap_or(2);
-        if publishers <= 1 {
+        // the followed link still sending: whatever the count says (one taken while a publisher
+        // comes or goes can be one short), nobody has restarted
+        let quiet = self.last.is_none_or(|(_, heard)| at - heard >= QUIET);
+        if publishers <= 1 && quiet {
             // the one publisher left is the new link's: SITL restarted
+            tracing::info!(
+                "SITL instance {}: link {:016x} is gone, following link {link:016x}",
+                self.instance,
+                self.link.unwrap_or(0)
+            );
             (self.link, self.other) = (Some(link), None);
             return true;
         }
-        if !self.warned {
+        if !self.warned && publishers > 1 {
             self.warned = true;
             tracing::warn!(
                 "{publishers} SITL processes publish frames on instance {} (links {:016x} and \
