@@ -6,14 +6,14 @@
 //! alone on the machine; the table gives the latency from publish to read at both places (p50,
 //! p99), their difference (what the bridge adds), what the remote reader lost, and the bytes a
 //! second of each stream per vehicle (payloads, as the bridge counts them) and on the wire (what
-//! the mirror's process read from its socket).
+//! the loopback interface carried, headers and all).
 //!
 //! `cargo bench -p sitl-observer-bridge --bench remote -- [--vehicles N] [--seconds S] [--rounds R]`
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc;
+use std::sync::{Barrier, mpsc};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use wire::{Residual, Residuals, Transport};
@@ -25,6 +25,16 @@ fn wall_us() -> f64 {
         .expect("after 1970")
         .as_secs_f64()
         * 1e6
+}
+
+/// Bytes the loopback interface has carried so far (with their TCP/IP headers; on this machine
+/// only the bridge's link to the mirror uses it during a run).
+fn loopback_bytes() -> u64 {
+    std::fs::read_to_string("/sys/class/net/lo/statistics/rx_bytes")
+        .expect("the loopback interface's counters")
+        .trim()
+        .parse()
+        .expect("a number")
 }
 
 /// A child process and the lines of its stderr.
@@ -63,15 +73,6 @@ impl Peer {
         }
     }
 
-    /// Bytes its process has read so far (`rchar` of /proc/PID/io).
-    fn read_bytes(&self) -> u64 {
-        let io = std::fs::read_to_string(format!("/proc/{}/io", self.child.id())).unwrap();
-        io.lines()
-            .find_map(|l| l.strip_prefix("rchar: "))
-            .and_then(|n| n.parse().ok())
-            .unwrap()
-    }
-
     /// Stops it with SIGTERM; its report.
     fn stop(mut self) -> String {
         Command::new("kill")
@@ -85,13 +86,14 @@ impl Peer {
     }
 }
 
-/// Reads every residual of `instances` on `prefix` until `stop`, polling every 100 us; each
-/// one's lateness after its publish, us.
-fn read(prefix: &str, instances: u32, stop: &AtomicBool) -> Vec<f64> {
+/// Reads every residual of `instances` on `prefix` until `stop`, polling every 100 us, once it
+/// has told `ready` its subscribers stand; each one's lateness after its publish, us.
+fn read(prefix: &str, instances: u32, ready: &Barrier, stop: &AtomicBool) -> Vec<f64> {
     let transport = Transport::new(Some(prefix)).unwrap();
     let subscribers: Vec<_> = (0..instances)
         .map(|n| transport.subscriber(Residuals, n).unwrap())
         .collect();
+    ready.wait();
     let mut late = Vec::new();
     while !stop.load(Ordering::Relaxed) {
         for s in &subscribers {
@@ -167,10 +169,12 @@ fn run(vehicles: u32, seconds: f64, round: usize) -> Outcome {
     std::thread::sleep(Duration::from_millis(500));
     let stop = AtomicBool::new(false);
     let frames = (seconds * 1200.0) as u32;
+    let ready = Barrier::new(3);
     let (local, remote, wire) = std::thread::scope(|scope| {
-        let local = scope.spawn(|| read(&host, vehicles, &stop));
-        let remote = scope.spawn(|| read(&view, vehicles, &stop));
-        let read_before = mirror.read_bytes();
+        let local = scope.spawn(|| read(&host, vehicles, &ready, &stop));
+        let remote = scope.spawn(|| read(&view, vehicles, &ready, &stop));
+        ready.wait();
+        let read_before = loopback_bytes();
         let start = Instant::now();
         for k in 0..frames {
             for (n, p) in publishers.iter().enumerate() {
@@ -186,7 +190,7 @@ fn run(vehicles: u32, seconds: f64, round: usize) -> Outcome {
         }
         let elapsed = start.elapsed().as_secs_f64();
         std::thread::sleep(Duration::from_millis(500));
-        let wire = (mirror.read_bytes() - read_before) as f64 / elapsed / 1e3;
+        let wire = (loopback_bytes() - read_before) as f64 / elapsed / 1e3;
         stop.store(true, Ordering::Relaxed);
         (local.join().unwrap(), remote.join().unwrap(), wire)
     });

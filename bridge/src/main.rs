@@ -69,8 +69,9 @@ struct Args {
 /// it warns.
 const DEFAULT_LOG: &str = "info,zenoh=warn,zenoh_transport=warn,zenoh_link=warn,zenoh_link_tcp=warn,zenoh_link_udp=warn,zenoh_config=warn,zenoh_runtime=warn";
 
-/// How often the bridge looks for residuals and events.
-const POLL: Duration = Duration::from_millis(1);
+/// How often the bridge looks for residuals and events (a residual waits half of it, on average,
+/// before it goes on).
+const POLL: Duration = Duration::from_micros(250);
 
 /// A host name as zenoh's keys may hold it.
 fn host_name(given: Option<&str>) -> Result<String> {
