@@ -8,6 +8,7 @@
 
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::PathBuf;
 
 /// Why the instance could not be claimed.
@@ -55,11 +56,13 @@ impl InstanceClaim {
             reason,
         };
         std::fs::create_dir_all(root).map_err(io)?;
+        // closed to other users, as iceoryx2's own files are, whoever made the directory
         let mut file = OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
+            .mode(0o600)
             .open(&path)
             .map_err(io)?;
         match file.try_lock() {
