@@ -205,9 +205,8 @@ impl Mirror {
 
     /// A liveliness token's coming or going.
     fn token(&mut self, sample: &Sample) -> Result<(), BridgeError> {
-        let key = sample.key_expr().as_str().to_owned();
         let live = sample.kind() == SampleKind::Put;
-        let Some((host, instance, None)) = session::parse(&key) else {
+        let Some((host, instance, None)) = session::parse(sample.key_expr().as_str()) else {
             return Ok(());
         };
         let Some(instance) = instance else {
@@ -237,8 +236,8 @@ impl Mirror {
 
     /// A residual or an alarm event.
     fn data(&mut self, sample: &Sample) -> Result<(), BridgeError> {
-        let key = sample.key_expr().as_str().to_owned();
-        let Some((host, Some(instance), Some(stream))) = session::parse(&key) else {
+        let key = sample.key_expr().as_str();
+        let Some((host, Some(instance), Some(stream))) = session::parse(key) else {
             return Ok(());
         };
         let bytes = sample.payload().to_bytes();
@@ -251,7 +250,8 @@ impl Mirror {
             Ok(d) => d,
             Err(e) => {
                 self.report.refused += 1;
-                if self.said.insert(key.clone()) {
+                if !self.said.contains(key) {
+                    self.said.insert(key.to_owned());
                     tracing::warn!("refused a payload on {key}: {e} (further ones counted)");
                 }
                 return Ok(());

@@ -446,6 +446,15 @@ pub const MAX_INSTANCES: usize = 64;
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct InstanceList(pub Vec<u32>);
 
+/// `instances` as an `--instances` flag takes them: `0,1,2`.
+pub fn instance_list(instances: &[u32]) -> String {
+    instances
+        .iter()
+        .map(u32::to_string)
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 /// An `--instances` list: instances and ranges separated by commas (`0-7`, `0,2,5`, `0-3,6`),
 /// each once, at most [`MAX_INSTANCES`], in the order given.
 pub fn parse_instances(text: &str) -> Result<InstanceList, String> {

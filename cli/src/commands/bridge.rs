@@ -67,11 +67,7 @@ impl Mirror {
     /// listening at `endpoint`.
     pub fn start(endpoint: &str, host: Option<&str>, instances: &[u32]) -> Result<Mirror> {
         let prefix = format!("remote_{}", std::process::id());
-        let list = instances
-            .iter()
-            .map(u32::to_string)
-            .collect::<Vec<_>>()
-            .join(",");
+        let list = wire::services::instance_list(instances);
         let mut command = Command::new(bridge_binary()?);
         command
             .args(["--mirror", endpoint, "--instances", &list])

@@ -125,14 +125,7 @@ pub fn run(args: &Args) -> Result<()> {
     let done = || stop.load(Ordering::Relaxed) || mirror.as_ref().is_some_and(|m| m.stopped());
     let summary = dashboard::run(options, &done, |at| {
         let shown = match &args.instances {
-            Some(_) => format!(
-                "instances {}",
-                instances
-                    .iter()
-                    .map(u32::to_string)
-                    .collect::<Vec<_>>()
-                    .join(",")
-            ),
+            Some(_) => format!("instances {}", wire::services::instance_list(&instances)),
             None => format!("instance {}", args.instance),
         };
         let from = match &args.remote.remote {

@@ -146,7 +146,10 @@ pub fn run(args: &Args) -> Result<()> {
     }
     live.sort_unstable();
     if !live.is_empty() {
-        tracing::info!("waiting for frames of instance(s) {}", list(&live));
+        tracing::info!(
+            "waiting for frames of instance(s) {}",
+            wire::services::instance_list(&live)
+        );
     }
 
     let mut failed = Vec::new();
@@ -167,7 +170,7 @@ pub fn run(args: &Args) -> Result<()> {
             Err(anyhow!(
                 "{} of {all} instance(s) failed: {}",
                 failed.len(),
-                list(&failed.iter().map(|(n, _)| *n).collect::<Vec<_>>())
+                wire::services::instance_list(&failed.iter().map(|(n, _)| *n).collect::<Vec<_>>())
             ))
         }
     }
@@ -196,15 +199,6 @@ fn spawn(
             served
         })
         .context("cannot start a thread")
-}
-
-/// Instances as a list: `0,1,2`.
-fn list(instances: &[u32]) -> String {
-    instances
-        .iter()
-        .map(u32::to_string)
-        .collect::<Vec<_>>()
-        .join(",")
 }
 
 /// What a panic said, if it said it in text.

@@ -61,14 +61,7 @@ pub fn run(args: &Args) -> Result<()> {
                 .as_ref()
                 .map_or(String::new(), |p| format!(" --iceoryx-prefix {p}"));
             let serve = match several {
-                true => format!(
-                    "--instances {}",
-                    instances
-                        .iter()
-                        .map(u32::to_string)
-                        .collect::<Vec<_>>()
-                        .join(",")
-                ),
+                true => format!("--instances {}", wire::services::instance_list(&instances)),
                 false => format!("--instance {}", args.instance),
             };
             format!("is `sitl-observer serve {serve}{prefix}` running, and SITL publishing frames?")
