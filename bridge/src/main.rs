@@ -193,8 +193,8 @@ fn run(args: &Args) -> Result<()> {
         tracing::info!(
             "publishing instance(s) {} over zenoh as host {host}, listening on {} and connecting to {}",
             join(instances),
-            listen_or_none(&listen),
-            listen_or_none(&connect)
+            or_none(&listen),
+            or_none(&connect)
         );
     }
     let stop = stop_flag()?;
@@ -217,7 +217,8 @@ fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-fn listen_or_none(endpoints: &[Endpoint]) -> String {
+/// The endpoints, or `none`.
+fn or_none(endpoints: &[Endpoint]) -> String {
     match endpoints.is_empty() {
         true => "none".to_owned(),
         false => join(endpoints),

@@ -48,8 +48,6 @@ pub struct Publish {
     /// The host's liveliness token, held while the bridge runs.
     _host_token: LivelinessToken,
     next_summary: Instant,
-    /// A payload being written (no allocation per residual but zenoh's own).
-    buffer: Vec<u8>,
     /// Puts zenoh refused (said once).
     failed: u64,
     /// When it started, for the bandwidth of the report.
@@ -106,15 +104,16 @@ impl Publish {
             channels,
             _host_token: host_token,
             next_summary: Instant::now() + SUMMARY_PERIOD,
-            buffer: Vec::with_capacity(payload::RESIDUAL_BYTES),
             failed: 0,
             started: Instant::now(),
         })
     }
 
-    fn put(failed: &mut u64, publisher: &Publisher<'_>, bytes: &[u8], count: &mut u64) {
+    /// Puts `bytes` (handed to zenoh whole, not copied) and counts them.
+    fn put(failed: &mut u64, publisher: &Publisher<'_>, bytes: Vec<u8>, count: &mut u64) {
+        let len = bytes.len() as u64;
         match publisher.put(bytes).wait() {
-            Ok(()) => *count += bytes.len() as u64,
+            Ok(()) => *count += len,
             Err(e) => {
                 *failed += 1;
                 if *failed == 1 {
@@ -157,8 +156,9 @@ impl Publish {
 impl Destination for Publish {
     fn residual(&mut self, k: usize, residual: &Residual) {
         let v = &mut self.vehicles[k];
-        payload::encode_residual(residual, &mut self.buffer);
-        Self::put(&mut self.failed, &v.residual, &self.buffer, &mut v.bytes[0]);
+        let mut bytes = Vec::with_capacity(payload::RESIDUAL_BYTES);
+        payload::encode_residual(residual, &mut bytes);
+        Self::put(&mut self.failed, &v.residual, bytes, &mut v.bytes[0]);
         v.buckets.push(residual.time_us, &residual.r);
         v.alarms |= residual.alarms;
         v.latest = Some(*residual);
@@ -166,8 +166,9 @@ impl Destination for Publish {
 
     fn event(&mut self, k: usize, event: &AlarmEvent) {
         let v = &mut self.vehicles[k];
-        payload::encode_alarm(event, &mut self.buffer);
-        Self::put(&mut self.failed, &v.alarm, &self.buffer, &mut v.bytes[2]);
+        let mut bytes = Vec::with_capacity(payload::ALARM_BYTES);
+        payload::encode_alarm(event, &mut bytes);
+        Self::put(&mut self.failed, &v.alarm, bytes, &mut v.bytes[2]);
     }
 
     fn tick(&mut self, now: Instant, followed: &[Followed]) {
@@ -197,7 +198,7 @@ impl Destination for Publish {
         for (v, f) in self.vehicles.iter_mut().zip(followed) {
             if let Some(summary) = Self::summary(v, f, &self.channels) {
                 let json = serde_json::to_vec(&summary).expect("a summary serialises");
-                Self::put(&mut self.failed, &v.summary, &json, &mut v.bytes[1]);
+                Self::put(&mut self.failed, &v.summary, json, &mut v.bytes[1]);
             }
         }
     }

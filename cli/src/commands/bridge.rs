@@ -117,20 +117,24 @@ impl Mirror {
 
     /// Whether the mirror stopped (its error, if any, is [`Mirror::finish`]'s).
     pub fn stopped(&self) -> bool {
-        let mut child = self.child.lock().expect("not poisoned");
+        let mut child = self.child.lock().unwrap_or_else(|p| p.into_inner());
         child.try_wait().ok().flatten().is_some()
+    }
+
+    /// Asks the mirror to stop (SIGTERM, so that it leaves its setup clean) unless it has, and
+    /// reaps it.
+    fn stop(&self) -> std::io::Result<std::process::ExitStatus> {
+        let mut child = self.child.lock().unwrap_or_else(|p| p.into_inner());
+        if child.try_wait()?.is_none() {
+            // SAFETY: kill(2) on our own child's pid, which wait() below reaps
+            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
+        }
+        child.wait()
     }
 
     /// Stops the mirror; its error if it stopped on one.
     pub fn finish(mut self) -> Result<()> {
-        let status = {
-            let mut child = self.child.lock().expect("not poisoned");
-            if child.try_wait().ok().flatten().is_none() {
-                // SAFETY: kill(2) on our own child's pid, which wait() below reaps
-                unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-            }
-            child.wait().context("cannot wait for the mirror")?
-        };
+        let status = self.stop().context("cannot wait for the mirror")?;
         if let Some(forward) = self.forward.take() {
             let _ = forward.join();
         }
@@ -147,12 +151,7 @@ impl Mirror {
 
 impl Drop for Mirror {
     fn drop(&mut self) {
-        if let Ok(mut child) = self.child.lock()
-            && child.try_wait().ok().flatten().is_none()
-        {
-            // SAFETY: kill(2) on our own child's pid, which wait() below reaps
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
-            let _ = child.wait();
-        }
+        // a mirror already reaped (by finish) returns its status at once
+        let _ = self.stop();
     }
 }
