@@ -131,6 +131,19 @@ impl Ground {
             text: said.as_str().into(),
         });
         self.send(system, &message);
+        // the evidence on a line of its own: a STATUSTEXT holds 50 characters
+        let why = event.evidence();
+        if !why.is_empty() {
+            let text: String = format!("observer: {class} by {why}")
+                .chars()
+                .take(50)
+                .collect();
+            let message = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+                severity,
+                text: text.as_str().into(),
+            });
+            self.send(system, &message);
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! little-endian order (so a viewer of any byte order reads what the host published):
 //!
 //! - `SOR4` and the 608 bytes of a `Residual@4` (612 bytes in all);
-//! - `SOA1` and the 40 bytes of an `AlarmEvent@1` (44 bytes in all).
+//! - `SOA2` and the 72 bytes of an `AlarmEvent@2` (76 bytes in all).
 //!
 //! The summary stream is JSON ([`Summary`]), for thin links and for any zenoh client.
 
@@ -13,7 +13,7 @@ use wire::{AlarmEvent, Residual};
 /// The tag of a residual's payload.
 pub const RESIDUAL_TAG: [u8; 4] = *b"SOR4";
 /// The tag of an alarm event's payload.
-pub const ALARM_TAG: [u8; 4] = *b"SOA1";
+pub const ALARM_TAG: [u8; 4] = *b"SOA2";
 /// Bytes of a residual's payload.
 pub const RESIDUAL_BYTES: usize = 4 + size_of::<Residual>();
 /// Bytes of an alarm event's payload.
@@ -167,22 +167,32 @@ pub fn encode_alarm(e: &AlarmEvent, out: &mut Vec<u8>) {
         .u64(e.time_us)
         .u64(e.alarm)
         .u32(e.raised)
+        .u32(e.test)
+        .u64(e.alarms)
+        .u64(e.candidates)
+        .u32(e.signal)
         .u32(e.reserved)
-        .u64(e.alarms);
+        .f64s(&[e.statistic, e.threshold]);
 }
 
 /// The alarm event of a payload of [`encode_alarm`].
 pub fn decode_alarm(bytes: &[u8]) -> Result<AlarmEvent, PayloadError> {
     let mut f = fields(bytes, "an alarm event", ALARM_TAG, ALARM_BYTES)?;
-    Ok(AlarmEvent {
+    let mut e = AlarmEvent {
         instance: f.u32(),
         frame_count: f.u32(),
         time_us: f.u64(),
         alarm: f.u64(),
         raised: f.u32(),
-        reserved: f.u32(),
+        test: f.u32(),
         alarms: f.u64(),
-    })
+        candidates: f.u64(),
+        signal: f.u32(),
+        reserved: f.u32(),
+        ..AlarmEvent::default()
+    };
+    [e.statistic, e.threshold] = f.f64s();
+    Ok(e)
 }
 
 /// One vehicle's residuals over one period of the summary stream (50 ms at its 20 Hz): per
@@ -252,14 +262,21 @@ mod tests {
             instance: 2,
             frame_count: 99,
             time_us: 7,
-            alarm: 4,
+            alarm: 64,
             raised: 1,
+            test: 4,
+            alarms: 68,
+            candidates: 40,
+            signal: 12,
             reserved: 0,
-            alarms: 6,
+            statistic: 24.17,
+            threshold: 4.0,
         };
         let mut bytes = Vec::new();
         encode_alarm(&e, &mut bytes);
-        assert_eq!(bytes.len(), 44);
+        assert_eq!(bytes.len(), 76);
+        // the statistic sits at bytes 60..68
+        assert_eq!(&bytes[60..68], &24.17f64.to_le_bytes());
         assert_eq!(decode_alarm(&bytes), Ok(e));
     }
 
@@ -278,6 +295,6 @@ mod tests {
         let mut alarm = Vec::new();
         encode_alarm(&AlarmEvent::default(), &mut alarm);
         assert!(decode_residual(&alarm).is_err());
-        assert!(decode_alarm(&bytes[..44]).is_err());
+        assert!(decode_alarm(&bytes[..76]).is_err());
     }
 }

@@ -198,12 +198,14 @@ pub fn fly_with(
     };
     let settings = vehicle.service_settings(service);
     let scenario = Scenario {
-        fault: spec.fault.iter().map(|(_, f)| f.clone()).collect(),
+        fault: spec.faults().cloned().collect(),
     };
+    // a faulty flight ends 2 s after its last fault
     let stop_s = spec
-        .fault
-        .as_ref()
-        .map_or(f64::INFINITY, |(_, f)| f.start_s + FAULT_S + 2.0);
+        .faults()
+        .map(|f| f.end_s.unwrap_or(f.start_s + FAULT_S) + 2.0)
+        .reduce(f64::max)
+        .unwrap_or(f64::INFINITY);
     let simulation = Simulation::new(&sim, Mission::new(spec.plan.clone()), scenario);
     fly_through(
         Pipeline::new(&settings)?,
@@ -244,6 +246,7 @@ pub fn fly(
             outcome.fault_free_s += frame_s;
         }
     })?;
-    outcome.flown_through = last_time >= onset + DETECTION_WINDOW_S;
+    let last_onset = spec.faults().map(|f| f.start_s).reduce(f64::max);
+    outcome.flown_through = last_time >= last_onset.unwrap_or(onset) + DETECTION_WINDOW_S;
     Ok(outcome)
 }

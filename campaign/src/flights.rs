@@ -124,6 +124,66 @@ pub const CASES: [Case; 13] = {
     ]
 };
 
+/// The case that stands for each class in two-fault flights, and the delay its single-fault goal
+/// (DETECTION.md) allows, s: a GPS glitch of 5 m, a baro drift of 0.5 m/s, an accelerometer bias
+/// of 0.5 m/s^2, gyro noise of 30 deg/s, a motor at 70 %.
+pub const REPRESENTATIVES: [(usize, f64); 5] =
+    [(1, 0.4), (4, 3.0), (6, 1.0), (10, 0.25), (12, 0.3)];
+
+/// The second fault's onset after the first's, s: the first still acts (it lasts until the
+/// second ends).
+pub const SECOND_AFTER_S: (f64, f64) = (2.0, 10.0);
+
+/// How much later than its single-fault goal the second fault may be named, s.
+pub const SECOND_MARGIN_S: f64 = 0.5;
+
+/// A two-fault case: [`REPRESENTATIVES`]' `first`, then, [`SECOND_AFTER_S`] later, `second`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Pair {
+    /// The first fault's representative, a [`REPRESENTATIVES`] index.
+    pub first: usize,
+    /// The second's.
+    pub second: usize,
+}
+
+impl Pair {
+    /// The first fault's case ([`CASES`]).
+    pub fn first_case(self) -> Case {
+        CASES[REPRESENTATIVES[self.first].0]
+    }
+
+    /// The second fault's case.
+    pub fn second_case(self) -> Case {
+        CASES[REPRESENTATIVES[self.second].0]
+    }
+
+    /// The latest delay from the second's onset that names it in time, s.
+    pub fn second_goal_s(self) -> f64 {
+        REPRESENTATIVES[self.second].1 + SECOND_MARGIN_S
+    }
+}
+
+/// Every ordered pair of two of the five classes.
+pub const PAIRS: [Pair; 20] = {
+    let mut pairs = [Pair {
+        first: 0,
+        second: 0,
+    }; 20];
+    let (mut first, mut k) = (0, 0);
+    while first < 5 {
+        let mut second = 0;
+        while second < 5 {
+            if second != first {
+                pairs[k] = Pair { first, second };
+                k += 1;
+            }
+            second += 1;
+        }
+        first += 1;
+    }
+    pairs
+};
+
 /// One flight of a campaign, drawn from its seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FlightSpec {
@@ -135,6 +195,8 @@ pub struct FlightSpec {
     pub wind: WindSpec,
     /// The fault and the case it stands for (none: a fault-free flight, flown to its landing).
     pub fault: Option<(usize, Fault)>,
+    /// In a two-fault flight, the second fault and its pair's [`PAIRS`] index.
+    pub second: Option<(usize, Fault)>,
 }
 
 impl FlightSpec {
@@ -146,6 +208,7 @@ impl FlightSpec {
             plan: Plan::random(seed),
             wind: draw_wind(&mut rng),
             fault: None,
+            second: None,
         }
     }
 
@@ -154,9 +217,50 @@ impl FlightSpec {
     pub fn faulty(seed: u64, case: usize) -> FlightSpec {
         let mut rng = StdRng::seed_from_u64(seed ^ 0xfa17_u64.rotate_left(40));
         let wind = draw_wind(&mut rng);
-        let c = CASES[case];
         let start_s = rng.random_range(ONSET_S.0..ONSET_S.1);
-        let direction = unit_vector(&mut rng);
+        let fault = draw_fault(&mut rng, CASES[case], start_s);
+        let mut plan = Plan::random(seed);
+        let legs = plan.waypoint.clone();
+        plan.waypoint
+            .splice(0..0, legs[..legs.len() - 1].iter().cloned());
+        FlightSpec {
+            seed,
+            plan,
+            wind,
+            fault: Some((case, fault)),
+            second: None,
+        }
+    }
+
+    /// A flight with pair `pair`'s two faults ([`PAIRS`]): the first as [`FlightSpec::faulty`]
+    /// draws it, lasting until the second ends, and the second drawn [`SECOND_AFTER_S`] after it.
+    pub fn two_faults(seed: u64, pair: usize) -> FlightSpec {
+        let p = PAIRS[pair];
+        let mut spec = FlightSpec::faulty(seed, REPRESENTATIVES[p.first].0);
+        let mut rng = StdRng::seed_from_u64(seed ^ 0x2fa1_u64.rotate_left(40));
+        let first = &mut spec.fault.as_mut().expect("faulty").1;
+        let start_s = first.start_s + rng.random_range(SECOND_AFTER_S.0..SECOND_AFTER_S.1);
+        let second = draw_fault(&mut rng, p.second_case(), start_s);
+        first.end_s = second.end_s;
+        // the mission flies its waypoints three times, so that it is in the air to the end
+        let legs = Plan::random(seed).waypoint;
+        spec.plan
+            .waypoint
+            .splice(0..0, legs[..legs.len() - 1].iter().cloned());
+        spec.second = Some((pair, second));
+        spec
+    }
+
+    /// The faults, in their order.
+    pub fn faults(&self) -> impl Iterator<Item = &Fault> {
+        self.fault.iter().chain(&self.second).map(|(_, f)| f)
+    }
+}
+
+/// Case `c`'s fault from `start_s`, for [`FAULT_S`], its direction (and motor) drawn from `rng`.
+fn draw_fault(rng: &mut StdRng, c: Case, start_s: f64) -> Fault {
+    {
+        let direction = unit_vector(rng);
         let value = match c.kind {
             FaultKind::GpsGlitch | FaultKind::AccelBias => direction.map(|d| d * c.size),
             FaultKind::BaroDrift => [
@@ -171,48 +275,63 @@ impl FlightSpec {
             FaultKind::GyroNoise => [c.size, 0.0, 0.0],
             FaultKind::Motor => [c.size, f64::from(1u8 << rng.random_range(0..4u8)), 0.0],
         };
-        let mut plan = Plan::random(seed);
-        let legs = plan.waypoint.clone();
-        plan.waypoint
-            .splice(0..0, legs[..legs.len() - 1].iter().cloned());
-        FlightSpec {
-            seed,
-            plan,
-            wind,
-            fault: Some((
-                case,
-                Fault {
-                    kind: c.kind,
-                    value,
-                    start_s,
-                    ramp_s: 0.0,
-                    end_s: Some(start_s + FAULT_S),
-                },
-            )),
+        Fault {
+            kind: c.kind,
+            value,
+            start_s,
+            ramp_s: 0.0,
+            end_s: Some(start_s + FAULT_S),
         }
     }
 }
 
-/// The seeds of a campaign's flights ([`campaign`]'s).
-pub fn campaign_seeds(seed: u64, fault_free: usize, per_case: usize) -> impl Iterator<Item = u64> {
-    let cases = (0..CASES.len() as u64).flat_map(move |case| {
-        let base = seed + 1_000_000 * (case + 1);
-        base..base + per_case as u64
-    });
-    (seed..seed + fault_free as u64).chain(cases)
+/// How many flights of each kind a campaign flies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Counts {
+    /// Fault-free flights.
+    pub fault_free: usize,
+    /// Flights per case of [`CASES`].
+    pub per_case: usize,
+    /// Flights per pair of [`PAIRS`].
+    pub per_pair: usize,
 }
 
-/// A campaign's flights: `fault_free` fault-free ones from seed `seed` on, then `per_case` per
-/// case of [`CASES`], each case's seeds from `seed + 1 000 000 (case + 1)` on.
-pub fn campaign(seed: u64, fault_free: usize, per_case: usize) -> Vec<FlightSpec> {
-    let mut specs: Vec<FlightSpec> = (0..fault_free as u64)
-        .map(|i| FlightSpec::fault_free(seed + i))
-        .collect();
-    for case in 0..CASES.len() {
-        let base = seed + 1_000_000 * (case as u64 + 1);
-        specs.extend((0..per_case as u64).map(|i| FlightSpec::faulty(base + i, case)));
+impl Counts {
+    /// Each kind's seeds from `seed`: the fault-free flights' from it on, case `k`'s from
+    /// `seed + 1 000 000 (k + 1)` on, and pair `p`'s after the cases', from
+    /// `seed + 1 000 000 (14 + p)` on.
+    fn seeds(self, seed: u64) -> impl Iterator<Item = (Option<usize>, Option<usize>, u64)> {
+        let block = move |k: usize, n: usize| {
+            let base = seed + 1_000_000 * (k as u64 + 1);
+            base..base + n as u64
+        };
+        let cases = (0..CASES.len())
+            .flat_map(move |k| block(k, self.per_case).map(move |s| (Some(k), None, s)));
+        let pairs = (0..PAIRS.len()).flat_map(move |p| {
+            block(CASES.len() + p, self.per_pair).map(move |s| (None, Some(p), s))
+        });
+        (seed..seed + self.fault_free as u64)
+            .map(|s| (None, None, s))
+            .chain(cases)
+            .chain(pairs)
     }
-    specs
+}
+
+/// The seeds of a campaign's flights ([`campaign`]'s).
+pub fn campaign_seeds(seed: u64, counts: Counts) -> impl Iterator<Item = u64> {
+    counts.seeds(seed).map(|(_, _, s)| s)
+}
+
+/// A campaign's flights, from seed `seed` on ([`Counts::seeds`]).
+pub fn campaign(seed: u64, counts: Counts) -> Vec<FlightSpec> {
+    counts
+        .seeds(seed)
+        .map(|(case, pair, s)| match (case, pair) {
+            (Some(k), _) => FlightSpec::faulty(s, k),
+            (_, Some(p)) => FlightSpec::two_faults(s, p),
+            _ => FlightSpec::fault_free(s),
+        })
+        .collect()
 }
 
 fn draw_wind(rng: &mut StdRng) -> WindSpec {

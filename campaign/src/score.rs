@@ -10,7 +10,7 @@ use wire::Alarm;
 use observer::detection::settings::Promise;
 use observer::model_fit::Misfit;
 
-use crate::flights::{CASES, Case, FAULT_S, FlightSpec, SeedRange};
+use crate::flights::{CASES, Case, FAULT_S, FlightSpec, PAIRS, Pair, SeedRange};
 use crate::verdict::AlarmLog;
 
 /// An alarm raised later than this after onset counts as a missed detection, s.
@@ -65,6 +65,35 @@ pub struct CaseScore {
     pub stood: usize,
     /// `stood / flights`.
     pub stood_rate: f64,
+    /// Flights in which, while the fault acted, an alarm of another class than the first's
+    /// rose: a second alarm that no second fault caused.
+    pub other_alarms: usize,
+}
+
+/// One two-fault case's score: how the second fault was named beside the first.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairScore {
+    /// The two faults, in their order.
+    pub pair: Pair,
+    /// The first fault's case.
+    pub first: Case,
+    /// The second's.
+    pub second: Case,
+    /// Flights flown through the second's detection window.
+    pub flights: usize,
+    /// Flights whose first alarm after the first onset named the first fault's class.
+    pub first_named: usize,
+    /// Flights in which an alarm of the second's class rose within [`Pair::second_goal_s`] of
+    /// its onset.
+    pub second_named: usize,
+    /// `second_named / flights`.
+    pub second_rate: f64,
+    /// Delays from the second's onset to its class's alarm, over the flights that named it
+    /// within [`DETECTION_WINDOW_S`].
+    pub delay_s: Option<Delays>,
+    /// The class of the first alarm raised within [`DETECTION_WINDOW_S`] of the second's onset,
+    /// per class name, and `missed`.
+    pub named: BTreeMap<&'static str, usize>,
 }
 
 /// False alarms in fault-free flight, of one class or all.
@@ -115,6 +144,8 @@ pub struct Scores {
     pub false_alarms: FalseAlarms,
     /// False alarms per class name.
     pub false_alarms_by_class: BTreeMap<&'static str, FalseAlarms>,
+    /// Per two-fault case, in [`PAIRS`] order.
+    pub pairs: Vec<PairScore>,
 }
 
 /// A campaign's result.
@@ -126,6 +157,8 @@ pub struct Report {
     pub flights: usize,
     /// Fault-free flights (flown to their landing).
     pub fault_free_flights: usize,
+    /// Two-fault flights.
+    pub pair_flights: usize,
     /// Hours of fault-free flight the tests ran in (fault-free flights, and faulty ones before
     /// their onset).
     pub fault_free_hours: f64,
@@ -227,6 +260,7 @@ pub fn score(
                 isolation_rate: 0.0,
                 stood: 0,
                 stood_rate: 0.0,
+                other_alarms: 0,
             };
             (Vec::new(), score)
         })
@@ -245,7 +279,7 @@ pub fn score(
             continue;
         };
         let case = *case;
-        if !o.flown_through {
+        if !o.flown_through || o.spec.second.is_some() {
             continue;
         }
         let (delays, s) = &mut cases[case];
@@ -263,22 +297,30 @@ pub fn score(
                 if a.class == s.case.class && a.stood_until(end) {
                     s.stood += 1;
                 }
+                let acting = a.raised_s..end;
+                if alarms(o)
+                    .intervals()
+                    .iter()
+                    .any(|b| b.class != a.class && acting.contains(&b.raised_s))
+                {
+                    s.other_alarms += 1;
+                }
             }
             None => *s.named.get_mut("missed").expect("listed") += 1,
         }
     }
+    let pairs = PAIRS
+        .iter()
+        .enumerate()
+        .map(|(p, pair)| score_pair(p, *pair, outcomes.iter().map(|o| (o, alarms(o)))))
+        .collect();
     let cases = cases
         .into_iter()
         .map(|(mut delays, mut s)| {
             s.detection_rate = s.detected as f64 / s.flights.max(1) as f64;
             s.isolation_rate = s.named[s.case.class.name()] as f64 / s.detected.max(1) as f64;
             s.stood_rate = s.stood as f64 / s.flights.max(1) as f64;
-            delays.sort_by(f64::total_cmp);
-            s.delay_s = (!delays.is_empty()).then(|| Delays {
-                median: quantile(&delays, 0.5),
-                p95: quantile(&delays, 0.95),
-                max: delays[delays.len() - 1],
-            });
+            s.delay_s = delays_of(std::mem::take(&mut delays));
             s
         })
         .collect();
@@ -292,7 +334,76 @@ pub fn score(
                 (c.name(), rate(count, c.name()))
             })
             .collect(),
+        pairs,
     }
+}
+
+fn delays_of(mut delays: Vec<f64>) -> Option<Delays> {
+    delays.sort_by(f64::total_cmp);
+    (!delays.is_empty()).then(|| Delays {
+        median: quantile(&delays, 0.5),
+        p95: quantile(&delays, 0.95),
+        max: delays[delays.len() - 1],
+    })
+}
+
+/// Pair `p`'s score over the flights of `outcomes` (each with the alarms scored) that fly it.
+fn score_pair<'a>(
+    p: usize,
+    pair: Pair,
+    outcomes: impl Iterator<Item = (&'a FlightOutcome, &'a AlarmLog)>,
+) -> PairScore {
+    let (first, second) = (pair.first_case(), pair.second_case());
+    let mut score = PairScore {
+        pair,
+        first,
+        second,
+        flights: 0,
+        first_named: 0,
+        second_named: 0,
+        second_rate: 0.0,
+        delay_s: None,
+        named: Alarm::ALL
+            .iter()
+            .map(|c| (c.name(), 0))
+            .chain([("missed", 0)])
+            .collect(),
+    };
+    let mut delays = Vec::new();
+    for (o, log) in outcomes {
+        let (Some((_, one)), Some((q, two))) = (&o.spec.fault, &o.spec.second) else {
+            continue;
+        };
+        if *q != p || !o.flown_through {
+            continue;
+        }
+        score.flights += 1;
+        let after = |t: f64| log.intervals().iter().filter(move |a| a.raised_s >= t);
+        if after(one.start_s)
+            .next()
+            .is_some_and(|a| a.class == first.class && a.raised_s < two.start_s)
+        {
+            score.first_named += 1;
+        }
+        let window = two.start_s..=two.start_s + DETECTION_WINDOW_S;
+        let named = after(two.start_s).find(|a| window.contains(&a.raised_s));
+        *score
+            .named
+            .get_mut(named.map_or("missed", |a| a.class.name()))
+            .expect("every class") += 1;
+        if let Some(a) =
+            after(two.start_s).find(|a| a.class == second.class && window.contains(&a.raised_s))
+        {
+            let delay = a.raised_s - two.start_s;
+            delays.push(delay);
+            if delay <= pair.second_goal_s() {
+                score.second_named += 1;
+            }
+        }
+    }
+    score.second_rate = score.second_named as f64 / score.flights.max(1) as f64;
+    score.delay_s = delays_of(delays);
+    score
 }
 
 /// The report of a campaign's outcomes on the flights of `range`, the detector's false alarms
@@ -302,6 +413,7 @@ pub fn report(outcomes: &[FlightOutcome], range: SeedRange, promise: Option<&Pro
         range,
         flights: outcomes.len(),
         fault_free_flights: outcomes.iter().filter(|o| o.spec.fault.is_none()).count(),
+        pair_flights: outcomes.iter().filter(|o| o.spec.second.is_some()).count(),
         fault_free_hours: outcomes.iter().map(|o| o.fault_free_s).sum::<f64>() / 3600.0,
         not_flown_through: outcomes
             .iter()

@@ -4,7 +4,7 @@
 //! The simulation is deterministic, so the result is the same at every run.
 
 use campaign::flight::fly;
-use campaign::flights::{CASES, FlightSpec};
+use campaign::flights::{CASES, FlightSpec, PAIRS, SECOND_AFTER_S};
 use campaign::run::fly_all;
 use campaign::score::report;
 use service::settings::{SIMULATOR_CALIBRATION, Settings};
@@ -92,4 +92,71 @@ fn the_goal_faults_are_raised_in_time_and_named_and_fault_free_flights_are_quiet
         assert!(json["detector"]["cases"][0].get(key).is_some(), "{key}");
     }
     assert!(json["gate"]["false_alarms"]["interval_95"][1].is_number());
+}
+
+#[test]
+fn a_second_fault_in_another_class_is_named_beside_the_first() {
+    let settings = Settings::from_toml_str(SIMULATOR_CALIBRATION).unwrap();
+    let pair = |first: usize, second: usize| {
+        PAIRS
+            .iter()
+            .position(|p| (p.first, p.second) == (first, second))
+            .unwrap()
+    };
+    // REPRESENTATIVES' order: gps, baro, accel, gyro, motor
+    let named = [pair(0, 3), pair(1, 0), pair(2, 1), pair(4, 0), pair(3, 0)];
+    let undecided = pair(3, 4);
+    let specs: Vec<FlightSpec> = named
+        .iter()
+        .chain([&undecided])
+        .map(|&p| FlightSpec::two_faults(8_000 + p as u64, p))
+        .collect();
+    for s in &specs {
+        let (first, second) = (&s.fault.as_ref().unwrap().1, &s.second.as_ref().unwrap().1);
+        let after = second.start_s - first.start_s;
+        assert!(
+            (SECOND_AFTER_S.0..SECOND_AFTER_S.1).contains(&after),
+            "{after}"
+        );
+        assert_eq!(
+            first.end_s, second.end_s,
+            "the first acts until the second ends"
+        );
+    }
+    let outcomes = fly_all(
+        &specs,
+        0,
+        |spec| fly(spec, campaign::flight::Vehicle::Lab, &settings),
+        |_| {},
+    )
+    .unwrap();
+    let second_alarm = |o: &campaign::score::FlightOutcome| {
+        let onset = o.spec.second.as_ref().unwrap().1.start_s;
+        o.detector
+            .intervals()
+            .iter()
+            .find(|a| a.raised_s >= onset)
+            .map(|a| (a.class, a.raised_s - onset))
+    };
+    for (o, &p) in outcomes.iter().zip(&named) {
+        let want = PAIRS[p].second_case().class;
+        let (class, delay) = second_alarm(o).expect("a second alarm");
+        assert_eq!(class, want, "pair {:?}: {:?}", PAIRS[p], o.detector);
+        assert!(
+            delay <= PAIRS[p].second_goal_s(),
+            "pair {:?}: {delay} s",
+            PAIRS[p]
+        );
+        // the first still stood when the second rose
+        assert!(o.detector.intervals()[0].class == PAIRS[p].first_case().class);
+    }
+    // a motor beside gyro noise: the rates are the gyro's, so the accelerometer's step along the
+    // thrust is a bias or a lost thrust
+    let last = outcomes.last().unwrap();
+    assert_eq!(
+        second_alarm(last).map(|(c, _)| c),
+        Some(Alarm::Unexplained),
+        "{:?}",
+        last.detector
+    );
 }

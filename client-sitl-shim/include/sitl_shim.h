@@ -266,6 +266,43 @@ typedef uint32_t SitlAlarm;
 #endif // __cplusplus
 
 /**
+ * The test whose response opened an alarm's decision (`AlarmEvent::test`).
+ */
+enum SitlAlarmTest
+#if defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+  : uint32_t
+#endif // defined(__cplusplus) || __STDC_VERSION__ >= 202311L
+ {
+  /**
+   * None: a clear, or an alarm no test raised (the model-fit check's `unexplained`).
+   */
+  SITL_ALARM_TEST_NONE = 0,
+  /**
+   * The step test on a residual's departure from its baseline, in sigmas.
+   */
+  SITL_ALARM_TEST_JUMP = 1,
+  /**
+   * Page's CUSUM of the departure's block means.
+   */
+  SITL_ALARM_TEST_CUSUM = 2,
+  /**
+   * The variance test on the frame-to-frame step, as a variance ratio.
+   */
+  SITL_ALARM_TEST_VARIANCE = 3,
+  /**
+   * A single frame-to-frame step, in sigmas.
+   */
+  SITL_ALARM_TEST_ONSET = 4,
+};
+#ifndef __cplusplus
+#if __STDC_VERSION__ >= 202311L
+typedef enum SitlAlarmTest SitlAlarmTest;
+#else
+typedef uint32_t SitlAlarmTest;
+#endif // __STDC_VERSION__ >= 202311L
+#endif // __cplusplus
+
+/**
  * An open shim: the ports of one SITL instance. Opaque to C.
  */
 typedef struct SitlShim SitlShim;
@@ -488,7 +525,8 @@ typedef struct SitlResidual {
 /**
  * A raise or a clear of an alarm, published on the instance's alarm service
  * (`sitl/N/alarms`; `sitl_shim_poll_alarm` in C) in the frame where it is decided, so
- * that a dashboard need not scan every residual.
+ * that a dashboard need not scan every residual. A raise carries its evidence: which test of
+ * which residual opened the decision, its statistic and its threshold.
  */
 typedef struct SitlAlarmEvent {
   /**
@@ -512,13 +550,38 @@ typedef struct SitlAlarmEvent {
    */
   uint32_t raised;
   /**
-   * Zero.
+   * The test that opened the raise's decision: a `SITL_ALARM_TEST_*` value
+   * (`SITL_ALARM_TEST_NONE` for a clear).
    */
-  uint32_t reserved;
+  uint32_t test;
   /**
    * The alarms standing after it (the residual's `alarms`).
    */
   uint64_t alarms;
+  /**
+   * For an `unexplained` alarm raised beside another, the `SITL_ALARM_*` bits of the classes
+   * it could not tell apart; zero otherwise.
+   */
+  uint64_t candidates;
+  /**
+   * The residual the test responded on: 0-15 the sensor channels in the order of
+   * `SitlResidual.y` (gps_n ... ahrs_yaw), 16-18 the GPS fix steps (n, e, d), 19 the
+   * barometer's disagreement with the GPS height; `UINT32_MAX` with no test.
+   */
+  uint32_t signal;
+  /**
+   * Zero.
+   */
+  uint32_t reserved;
+  /**
+   * The test's statistic at that frame (sigmas, a CUSUM sum or a variance ratio; NaN with no
+   * test).
+   */
+  double statistic;
+  /**
+   * Its threshold, in the same unit (NaN with no test).
+   */
+  double threshold;
 } SitlAlarmEvent;
 
 /**
@@ -675,8 +738,9 @@ SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, r) == 360, "SitlResidual.r at 360
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, sequence) == 592, "SitlResidual.sequence at 592");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, round_trip_ns) == 600, "SitlResidual.round_trip_ns at 600");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlResidual, alarms) == 24, "SitlResidual.alarms at 24");
-SITL_SHIM_STATIC_ASSERT(sizeof(SitlAlarmEvent) == 40, "SitlAlarmEvent is 40 bytes");
+SITL_SHIM_STATIC_ASSERT(sizeof(SitlAlarmEvent) == 72, "SitlAlarmEvent is 72 bytes");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlAlarmEvent, alarms) == 32, "SitlAlarmEvent.alarms at 32");
+SITL_SHIM_STATIC_ASSERT(offsetof(SitlAlarmEvent, statistic) == 56, "SitlAlarmEvent.statistic at 56");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimOptions, timeout_us) == 16, "SitlShimOptions.timeout_us at 16");
 SITL_SHIM_STATIC_ASSERT(offsetof(SitlShimStats, published) == 8, "SitlShimStats.published at 8");
 

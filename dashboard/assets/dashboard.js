@@ -243,7 +243,7 @@ function onTick(m) {
   }
   for (const e of m.seq > state.helloSeq ? m.events : []) {
     if (e.raised) {
-      state.alarms.push({ class: e.class, raised_s: e.t, cleared_s: null, frame: e.frame });
+      state.alarms.push({ class: e.class, raised_s: e.t, cleared_s: null, frame: e.frame, why: e.why });
     } else {
       const open = [...state.alarms].reverse().find((a) => a.class === e.class && a.cleared_s === null);
       if (open) open.cleared_s = e.t;
@@ -304,7 +304,8 @@ function renderAlarmLog() {
   for (const a of [...state.alarms].reverse().slice(0, 50)) {
     const tr = document.createElement("tr");
     tr.className = a.cleared_s === null ? "alarm" : "";
-    tr.innerHTML = `<td>${a.class}</td><td>${a.raised_s.toFixed(3)}</td><td>${a.cleared_s === null ? "standing" : a.cleared_s.toFixed(3)}</td>`;
+    tr.innerHTML = `<td>${a.class}</td><td>${a.raised_s.toFixed(3)}</td><td>${a.cleared_s === null ? "standing" : a.cleared_s.toFixed(3)}</td><td class="why"></td>`;
+    tr.querySelector(".why").textContent = a.why ?? "";
     body.appendChild(tr);
   }
   state.dirty = true;

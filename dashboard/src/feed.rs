@@ -53,7 +53,7 @@ pub struct Counts {
 }
 
 /// One alarm in the log.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AlarmRecord {
     /// The class.
     pub class: &'static str,
@@ -63,6 +63,8 @@ pub struct AlarmRecord {
     pub cleared_s: Option<f64>,
     /// The frame of the raise.
     pub frame: u32,
+    /// Why it rose ([`wire::AlarmEvent::evidence`]).
+    pub why: String,
 }
 
 /// What one tick shows: the bucket of residuals it closed (if any) and the state at its end.

@@ -241,6 +241,20 @@ fn event_properties() -> Map<String, Value> {
             "the alarms standing after it, by name (gps+baro; - for none)".into(),
         ),
     );
+    p.insert(
+        "candidates".into(),
+        property(
+            "integer",
+            "for an unexplained alarm raised beside another, the bits of the classes it could not tell apart".into(),
+        ),
+    );
+    p.insert(
+        "why".into(),
+        property(
+            "string",
+            "the test that opened the raise, its residual, statistic and threshold (onset of accel_z at 24.17 (threshold 4.00)), and the candidates".into(),
+        ),
+    );
     p
 }
 
@@ -538,7 +552,7 @@ impl VehicleChannels {
             let class = Alarm::in_bits(e.alarm).next().map_or("", Alarm::name);
             let _ = write!(
                 self.text,
-                "{{\"time_s\":{},\"instance\":{},\"frame\":{},\"raised\":{},\"alarm\":{},\"class\":\"{class}\",\"alarms\":{},\"standing\":\"{}\"}}",
+                "{{\"time_s\":{},\"instance\":{},\"frame\":{},\"raised\":{},\"alarm\":{},\"class\":\"{class}\",\"alarms\":{},\"standing\":\"{}\",\"candidates\":{},\"why\":\"{}\"}}",
                 e.time_us as f64 * 1e-6,
                 e.instance,
                 e.frame_count,
@@ -546,6 +560,8 @@ impl VehicleChannels {
                 e.alarm,
                 e.alarms,
                 Alarm::names(e.alarms),
+                e.candidates,
+                e.evidence(),
             );
             let meta = PartialMetadata::with_log_time(self.stamp(e.time_us));
             self.alarms.log_with_meta(self.text.as_bytes(), meta);

@@ -135,8 +135,9 @@ pub fn watch(
 
 /// An alarm event as `watch` prints it, between the residual lines.
 fn alarm_line(event: &AlarmEvent) -> String {
+    let why = event.evidence();
     format!(
-        "{:>10} {:>11.3} alarm {} {}",
+        "{:>10} {:>11.3} alarm {} {}{}",
         event.frame_count,
         event.time_us as f64 * 1e-6,
         Alarm::names(event.alarm),
@@ -144,6 +145,11 @@ fn alarm_line(event: &AlarmEvent) -> String {
             "raised"
         } else {
             "cleared"
+        },
+        if why.is_empty() {
+            String::new()
+        } else {
+            format!(" ({why})")
         }
     )
 }

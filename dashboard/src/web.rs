@@ -147,6 +147,7 @@ struct EventView<'a> {
     raised: bool,
     t: f64,
     frame: u32,
+    why: String,
 }
 
 impl Hub {
@@ -200,6 +201,7 @@ impl Hub {
                     raised_s: t,
                     cleared_s: None,
                     frame: e.frame_count,
+                    why: e.evidence(),
                 });
             } else if let Some(open) = log
                 .iter_mut()
@@ -249,6 +251,7 @@ impl Hub {
                     raised: e.raised == 1,
                     t: e.time_us as f64 * 1e-6,
                     frame: e.frame_count,
+                    why: e.evidence(),
                 })
                 .collect(),
         };

@@ -5,7 +5,7 @@
 //! within its window and name its class, and the calibration must refuse bad flights.
 
 use observer::detection::calibration::{Calibration, CalibrationError};
-use observer::detection::detector::{Detector, Sample};
+use observer::detection::detector::{Decision, Detector, Sample};
 use observer::detection::gate::Gate;
 use observer::detection::settings::DetectionSettings;
 use observer::output::Sensor::{Accel, Ahrs, Baro, Gps, Gyro, Truth};
@@ -49,6 +49,9 @@ enum Injected {
     AhrsOffset,
     /// The model itself wrong: the GPS, barometer and accelerometer residuals shift together.
     Broken,
+    /// The barometer's residual shifted by an estimate a glitch pulled (no barometer fault: its
+    /// measurement and the GPS height agree).
+    PulledHeight,
 }
 
 /// The fault-free residual level of a sensor channel.
@@ -84,9 +87,19 @@ fn sampled_flight(
     fault: Injected,
     window: (f64, f64),
     imu_every: u64,
+    each: impl FnMut(u64, &[f64; N_OUTPUTS], &[f64; N_OUTPUTS]),
+) {
+    faulty_flight(seed, seconds, &[(fault, window)], imu_every, each)
+}
+
+/// [`sampled_flight`] with each of `faults` over its window (s).
+fn faulty_flight(
+    seed: u64,
+    seconds: f64,
+    faults: &[(Injected, (f64, f64))],
+    imu_every: u64,
     mut each: impl FnMut(u64, &[f64; N_OUTPUTS], &[f64; N_OUTPUTS]),
 ) {
-    let (onset, end) = window;
     // the IMU's noise a stream of its own: how often it is read changes nothing else
     let (mut noise, mut imu_noise) = (Normal::new(seed), Normal::new(seed ^ 0x5eed_0000));
     let frames = (seconds * RATE) as u64;
@@ -106,8 +119,13 @@ fn sampled_flight(
     for k in 0..frames {
         let read = k % imu_every == 0;
         let t = k as f64 / RATE;
-        let active = (onset..end).contains(&t);
-        let since = (t - onset).max(0.0);
+        // the time since `fault`'s onset, while it acts
+        let acting = |fault: Injected| {
+            faults
+                .iter()
+                .find(|(f, (onset, end))| *f == fault && (*onset..*end).contains(&t))
+                .map(|(_, (onset, _))| t - onset)
+        };
         let mut y = [f64::NAN; N_OUTPUTS];
         let mut r = [f64::NAN; N_OUTPUTS];
         if k % FIX_EVERY == 0 {
@@ -116,7 +134,7 @@ fn sampled_flight(
                 gps_p[i] = start[i] + p[i] + 0.15 * noise.next();
                 gps_v[i] = v[i] + 0.05 * noise.next();
             }
-            glitched = active && fault == Injected::GpsGlitch;
+            glitched = acting(Injected::GpsGlitch).is_some();
             if glitched {
                 gps_p[0] += 5.0;
             }
@@ -124,13 +142,8 @@ fn sampled_flight(
         y[..3].copy_from_slice(&gps_p);
         y[3..6].copy_from_slice(&gps_v);
         let d = start[2] + position(t)[2];
-        y[Output::BaroAlt.index()] = -d
-            + 0.1 * noise.next()
-            + if active && fault == Injected::BaroDrift {
-                0.5 * since
-            } else {
-                0.0
-            };
+        y[Output::BaroAlt.index()] =
+            -d + 0.1 * noise.next() + acting(Injected::BaroDrift).map_or(0.0, |since| 0.5 * since);
         for (i, o) in Output::SENSORS.iter().enumerate() {
             let on_imu = !matches!(o.sensor(), Baro | Gps);
             if on_imu && !read {
@@ -144,14 +157,17 @@ fn sampled_flight(
             correlated[i] = 0.97 * correlated[i] + (1.0f64 - 0.97 * 0.97).sqrt() * stream.next();
             r[i] = sigma(*o) * correlated[i];
             if on_imu {
-                if active && fault == Injected::GyroNoise && o.sensor() == Gyro {
+                if acting(Injected::GyroNoise).is_some() && o.sensor() == Gyro {
                     r[i] += 0.05 * imu_noise.next();
                 }
                 imu[i] = r[i];
                 y[i] = r[i];
             }
         }
-        if active {
+        for (fault, _) in faults {
+            let Some(since) = acting(*fault) else {
+                continue;
+            };
             match fault {
                 // the observer's estimate follows the glitch half-way
                 Injected::GpsGlitch if glitched => r[0] -= 2.5,
@@ -162,6 +178,7 @@ fn sampled_flight(
                     r[Output::AccelZ.index()] += 0.7;
                 }
                 Injected::AhrsOffset => r[Output::AhrsRoll.index()] += 0.05,
+                Injected::PulledHeight => r[Output::BaroAlt.index()] += (since / 0.5).min(1.0),
                 Injected::Broken => {
                     r[Output::GpsVn.index()] += 1.5;
                     r[Output::BaroAlt.index()] += 2.0;
@@ -400,6 +417,92 @@ fn a_warm_up_whose_gps_steps_disagree_with_their_velocity_leaves_the_gps_step_te
     assert_eq!(raised, vec![]);
 }
 
+/// Each raise of a flight with `faults`: when, the class, its candidates, and the evidence.
+fn raises(
+    settings: &DetectionSettings,
+    seed: u64,
+    faults: &[(Injected, (f64, f64))],
+) -> Vec<(f64, Alarm, u64, Decision)> {
+    let mut detector = Detector::new(settings, Output::SENSORS).unwrap();
+    let mut out = Vec::new();
+    faulty_flight(seed, 40.0, faults, 1, |t, y, r| {
+        let d = detector.update(taken(t, t == 0, y, r));
+        if let Some(c) = d.raised {
+            out.push((t as f64 * 1e-6, c, d.candidates, d));
+        }
+    });
+    out
+}
+
+#[test]
+fn a_second_fault_beside_a_standing_alarm_is_tested_and_named() {
+    let s = calibrated();
+    let (first_at, second_at) = (20.0, 26.0);
+    for (first, second, class, within) in [
+        (Injected::GpsGlitch, Injected::GyroNoise, Alarm::Gyro, 0.25),
+        (Injected::GyroNoise, Injected::GpsGlitch, Alarm::Gps, 0.3),
+        (Injected::BaroDrift, Injected::AccelBias, Alarm::Accel, 0.5),
+        (Injected::AccelBias, Injected::BaroDrift, Alarm::Baro, 5.0),
+        (Injected::Motor, Injected::GpsGlitch, Alarm::Gps, 0.3),
+    ] {
+        let faults = [(first, (first_at, 40.0)), (second, (second_at, 40.0))];
+        let raised = raises(&s, 23, &faults);
+        let (t, named, _, d) = raised
+            .iter()
+            .find(|(t, ..)| *t >= second_at)
+            .unwrap_or_else(|| panic!("{first:?} then {second:?}: no second alarm: {raised:?}"));
+        assert_eq!(*named, class, "{first:?} then {second:?}: {raised:?}");
+        assert!(
+            *t < second_at + within,
+            "{first:?} then {second:?}: at {t} s"
+        );
+        assert_ne!(
+            d.alarms & !class.bit(),
+            0,
+            "{first:?} then {second:?}: the first still stands"
+        );
+        let e = d.evidence.expect("a raise says what opened it");
+        assert!(e.statistic >= e.threshold, "{e:?}");
+        // the first fault's alarm came first, before the second's onset
+        assert!(raised[0].0 < second_at, "{raised:?}");
+    }
+}
+
+#[test]
+fn a_standing_alarms_consequences_raise_no_second() {
+    // a glitch whose pulled estimate shifts the barometer's residual: the shift is the
+    // glitch's, not a barometer's fault (its measurement and the GPS height agree)
+    let s = calibrated();
+    let faults = [
+        (Injected::GpsGlitch, (20.0, 40.0)),
+        (Injected::PulledHeight, (20.5, 40.0)),
+    ];
+    let raised = raises(&s, 24, &faults);
+    assert!(
+        matches!(raised.as_slice(), [(_, Alarm::Gps, ..)]),
+        "{raised:?}"
+    );
+}
+
+#[test]
+fn unexplained_names_both_candidates_when_a_standing_alarm_hides_what_tells_them_apart() {
+    // a noisy gyro hides the rates' response to a lost thrust: the accelerometer's step along
+    // the thrust alone may be the motor or the accelerometer
+    let s = calibrated();
+    let faults = [
+        (Injected::GyroNoise, (20.0, 40.0)),
+        (Injected::Motor, (26.0, 40.0)),
+    ];
+    let raised = raises(&s, 25, &faults);
+    let second = raised.iter().find(|(t, ..)| *t >= 26.0);
+    let Some((t, class, candidates, _)) = second else {
+        panic!("no second alarm: {raised:?}");
+    };
+    assert_eq!(*class, Alarm::Unexplained, "{raised:?}");
+    assert_eq!(*candidates, Alarm::Accel.bit() | Alarm::Actuator.bit());
+    assert!(*t < 26.3, "at {t} s");
+}
+
 #[test]
 fn an_alarm_clears_after_its_release_and_the_bits_say_the_class() {
     let s = calibrated();
@@ -410,7 +513,7 @@ fn an_alarm_clears_after_its_release_and_the_bits_say_the_class() {
         if d.raised.is_some() {
             rose = Some((t, d.alarms));
         }
-        if d.cleared.is_some() {
+        if d.cleared != 0 {
             cleared = Some(t);
         }
     });

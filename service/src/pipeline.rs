@@ -56,23 +56,33 @@ impl Processed {
         }
     }
 
-    /// The frame's alarm events: the clear first, then the raise (none, one or two).
+    /// The frame's alarm events: the clears first, then the raise.
     pub fn events(&self) -> impl Iterator<Item = AlarmEvent> + use<> {
-        let residual = self.residual;
+        let (residual, decision) = (self.residual, self.decision);
         let event = move |class: Alarm, raised: bool| AlarmEvent {
-            instance: residual.instance,
-            frame_count: residual.frame_count,
-            time_us: residual.time_us,
-            alarm: class.bit(),
-            raised: u32::from(raised),
-            reserved: 0,
             alarms: residual.alarms,
+            ..AlarmEvent::bare(
+                residual.instance,
+                residual.frame_count,
+                residual.time_us,
+                class.bit(),
+                raised,
+            )
         };
-        self.decision
-            .cleared
-            .map(|c| event(c, false))
-            .into_iter()
-            .chain(self.decision.raised.map(|c| event(c, true)))
+        let raise = decision.raised.map(move |c| {
+            let mut e = event(c, true);
+            e.candidates = decision.candidates;
+            if let Some(f) = decision.evidence {
+                // TESTS' order is the wire's, after its `none`
+                e.test = f.test as u32 + 1;
+                e.signal = f.signal.index();
+                (e.statistic, e.threshold) = (f.statistic, f.threshold);
+            }
+            e
+        });
+        Alarm::in_bits(decision.cleared)
+            .map(move |c| event(c, false))
+            .chain(raise)
     }
 }
 
@@ -356,6 +366,9 @@ fn masked(y: &OutputVector, mask: &[bool; N_OUTPUTS]) -> [f64; N_OUTPUTS] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use observer::detection::detector::Firing;
+    use observer::detection::signal::Signal;
+    use observer::output::Output;
 
     #[test]
     fn a_frame_that_moves_the_alarm_gives_its_clear_then_its_raise() {
@@ -382,5 +395,30 @@ mod tests {
                 .all(|e| e.instance == 2 && e.frame_count == 7 && e.alarms == r.alarms)
         );
         assert_eq!(processed(Decision::default()).events().count(), 0);
+        // two clears at once, and a raise with its evidence and candidates
+        let evidence = Firing {
+            signal: Signal::Sensor(Output::AccelZ),
+            test: 3,
+            statistic: 24.5,
+            threshold: 4.0,
+        };
+        let both = processed(Decision {
+            alarms: Alarm::Unexplained.bit(),
+            raised: Some(Alarm::Unexplained),
+            candidates: Alarm::Accel.bit() | Alarm::Actuator.bit(),
+            evidence: Some(evidence),
+            cleared: Alarm::Gps.bit() | Alarm::Baro.bit(),
+        });
+        let e: Vec<AlarmEvent> = both.events().collect();
+        assert_eq!(e.len(), 3);
+        assert!(e[..2].iter().all(|e| e.raised == 0 && e.test == 0));
+        let raise = e[2];
+        assert_eq!(raise.test, wire::AlarmTest::Onset as u32);
+        assert_eq!(wire::SIGNAL_NAMES[raise.signal as usize], "accel_z");
+        assert_eq!((raise.statistic, raise.threshold), (24.5, 4.0));
+        assert_eq!(
+            raise.evidence(),
+            "onset of accel_z at 24.50 (threshold 4.00), accel or actuator"
+        );
     }
 }

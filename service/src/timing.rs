@@ -78,7 +78,7 @@ impl Timing {
         if let Some(c) = decision.raised {
             self.alarms_raised[c.index()] += 1;
         }
-        if let Some(c) = decision.cleared {
+        for c in Alarm::in_bits(decision.cleared) {
             self.alarms_cleared[c.index()] += 1;
         }
     }

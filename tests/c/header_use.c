@@ -58,6 +58,11 @@ static int codes_and_counts(void) {
     for (uint32_t i = 0; i < SitlAlarm_COUNT; i++) {
         CHECK((uint32_t)alarms[i] == 1u << i);
     }
+    const SitlAlarmTest tests[] = {SITL_ALARM_TEST_NONE, SITL_ALARM_TEST_JUMP, SITL_ALARM_TEST_CUSUM,
+                                   SITL_ALARM_TEST_VARIANCE, SITL_ALARM_TEST_ONSET};
+    for (uint32_t i = 0; i < sizeof tests / sizeof tests[0]; i++) {
+        CHECK((uint32_t)tests[i] == i);
+    }
     return 0;
 }
 
@@ -107,7 +112,11 @@ int main(int argc, char **argv) {
     }
     CHECK(rc == SITL_SHIM_OK);
     CHECK(event.alarm == SITL_ALARM_BARO && event.raised == 1 && event.alarms == SITL_ALARM_BARO);
-    printf("alarm baro raised at frame %u, %.3f s\n", event.frame_count, event.time_us * 1e-6);
+    /* the evidence: the onset test of the barometer's channel (6 in SitlResidual.y's order) */
+    CHECK(event.test == SITL_ALARM_TEST_ONSET && event.signal == 6 && event.candidates == 0);
+    CHECK(event.statistic > event.threshold && event.threshold > 0.0);
+    printf("alarm baro raised at frame %u, %.3f s, onset %.2f over %.2f\n", event.frame_count,
+           event.time_us * 1e-6, event.statistic, event.threshold);
     CHECK(sitl_shim_poll_alarm(shim, &event) == SITL_SHIM_NO_DATA);
     sitl_shim_close(shim);
     return 0;

@@ -612,18 +612,23 @@ impl FakeService {
         }
     }
 
-    /// Publishes the raise or the clear of `alarm` at the last frame.
+    /// Publishes the raise or the clear of `alarm` at the last frame; a raise with the evidence
+    /// of an onset of the barometer's channel, 9.5 sigmas over a threshold of 4.
     pub fn event(&mut self, alarm: wire::Alarm, raised: bool) {
-        self.alarms
-            .send_copy(wire::AlarmEvent {
-                instance: self.instance,
-                frame_count: self.frame,
-                time_us: self.time_us(),
-                alarm: alarm.bit(),
-                raised: u32::from(raised),
-                reserved: 0,
-                alarms: if raised { alarm.bit() } else { 0 },
-            })
-            .unwrap();
+        let mut event = wire::AlarmEvent {
+            alarms: if raised { alarm.bit() } else { 0 },
+            ..wire::AlarmEvent::bare(
+                self.instance,
+                self.frame,
+                self.time_us(),
+                alarm.bit(),
+                raised,
+            )
+        };
+        if raised {
+            (event.test, event.signal) = (wire::AlarmTest::Onset as u32, 6);
+            (event.statistic, event.threshold) = (9.5, 4.0);
+        }
+        self.alarms.send_copy(event).unwrap();
     }
 }

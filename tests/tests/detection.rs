@@ -127,6 +127,17 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
             .iter()
             .all(|e| e.alarms == u64::from(e.raised) * gps)
     );
+    // the raise says why: a test of a GPS residual past its threshold; a clear says nothing
+    for e in &received {
+        let why = e.evidence();
+        if e.raised == 1 {
+            assert!(why.contains("of gps_"), "{why}");
+            assert!(e.statistic >= e.threshold && e.threshold > 0.0, "{e:?}");
+            assert!(log.contains(&why), "{why} not in {log}");
+        } else {
+            assert_eq!(why, "", "{e:?}");
+        }
+    }
 
     // logged with its time, and counted in the report
     assert!(log.contains("fault detection on"), "{log}");
@@ -300,6 +311,22 @@ fn evaluate_runs_a_campaign_as_tables_or_one_json_object_and_needs_a_calibration
         let [low, high] = [0, 1].map(|k| json[side]["false_alarms"]["interval_95"][k].as_f64());
         assert!(low.unwrap() <= high.unwrap(), "{side}");
     }
+    // two-fault flights: one per ordered pair of the five classes
+    let pairs: serde_json::Value = serde_json::from_str(&run_ok(&[
+        "evaluate",
+        "--flights",
+        "0",
+        "--fault-free",
+        "0",
+        "--pairs",
+        "1",
+        "--json",
+    ]))
+    .unwrap();
+    assert_eq!(pairs["pair_flights"], 20);
+    let scored = pairs["detector"]["pairs"].as_array().unwrap();
+    assert_eq!(scored.len(), 20);
+    assert!(scored.iter().all(|p| p["flights"] == 1), "{scored:?}");
     let tables = run_ok(&["evaluate", "--flights", "1", "--fault-free", "1"]);
     assert!(tables.contains("| gps-glitch | 15 m | 1 |"), "{tables}");
     assert!(

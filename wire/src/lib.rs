@@ -31,5 +31,7 @@ pub mod sys;
 pub use error::TransportError;
 pub use frame::{Frame, FrameStamp};
 pub use gap::Gap;
-pub use residual::{Alarm, AlarmEvent, RejectReason, Residual, Status};
+pub use residual::{
+    Alarm, AlarmEvent, AlarmTest, NO_SIGNAL, RejectReason, Residual, SIGNAL_NAMES, Status,
+};
 pub use services::{Alarms, Frames, Residuals, Topic, Transport};

@@ -211,12 +211,86 @@ impl std::fmt::Display for Alarm {
     }
 }
 
+/// The test whose response opened an alarm's decision (`AlarmEvent::test`).
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AlarmTest {
+    /// None: a clear, or an alarm no test raised (the model-fit check's `unexplained`).
+    None = 0,
+    /// The step test on a residual's departure from its baseline, in sigmas.
+    Jump = 1,
+    /// Page's CUSUM of the departure's block means.
+    Cusum = 2,
+    /// The variance test on the frame-to-frame step, as a variance ratio.
+    Variance = 3,
+    /// A single frame-to-frame step, in sigmas.
+    Onset = 4,
+}
+
+impl AlarmTest {
+    /// Every test, in value order.
+    /// cbindgen:ignore
+    pub const ALL: [AlarmTest; 5] = [
+        AlarmTest::None,
+        AlarmTest::Jump,
+        AlarmTest::Cusum,
+        AlarmTest::Variance,
+        AlarmTest::Onset,
+    ];
+
+    /// Lowercase name, as logs and dashboards write it.
+    pub const fn name(self) -> &'static str {
+        match self {
+            AlarmTest::None => "none",
+            AlarmTest::Jump => "jump",
+            AlarmTest::Cusum => "cusum",
+            AlarmTest::Variance => "variance",
+            AlarmTest::Onset => "onset",
+        }
+    }
+
+    /// The test of value `value`, if any.
+    pub fn from_u32(value: u32) -> Option<AlarmTest> {
+        AlarmTest::ALL.get(value as usize).copied()
+    }
+}
+
+/// The residuals an alarm's test can fire on, by `AlarmEvent::signal`: the 16 sensor channels
+/// in the order of `Residual::y`, then the structured residuals.
+/// cbindgen:ignore
+pub const SIGNAL_NAMES: [&str; 20] = [
+    "gps_n",
+    "gps_e",
+    "gps_d",
+    "gps_vn",
+    "gps_ve",
+    "gps_vd",
+    "baro_alt",
+    "gyro_x",
+    "gyro_y",
+    "gyro_z",
+    "accel_x",
+    "accel_y",
+    "accel_z",
+    "ahrs_roll",
+    "ahrs_pitch",
+    "ahrs_yaw",
+    "gps_step_n",
+    "gps_step_e",
+    "gps_step_d",
+    "baro_gps",
+];
+
+/// `AlarmEvent::signal` when no test raised the alarm.
+pub const NO_SIGNAL: u32 = u32::MAX;
+
 /// A raise or a clear of an alarm, published on the instance's alarm service
 /// (`sitl/N/alarms`; `sitl_shim_poll_alarm` in C) in the frame where it is decided, so
-/// that a dashboard need not scan every residual.
+/// that a dashboard need not scan every residual. A raise carries its evidence: which test of
+/// which residual opened the decision, its statistic and its threshold.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("sitl_observer::AlarmEvent@1")]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("sitl_observer::AlarmEvent@2")]
 pub struct AlarmEvent {
     /// SITL instance.
     pub instance: u32,
@@ -228,10 +302,80 @@ pub struct AlarmEvent {
     pub alarm: u64,
     /// 1: raised; 0: cleared.
     pub raised: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// The test that opened the raise's decision: a `SITL_ALARM_TEST_*` value
+    /// (`SITL_ALARM_TEST_NONE` for a clear).
+    pub test: u32,
     /// The alarms standing after it (the residual's `alarms`).
     pub alarms: u64,
+    /// For an `unexplained` alarm raised beside another, the `SITL_ALARM_*` bits of the classes
+    /// it could not tell apart; zero otherwise.
+    pub candidates: u64,
+    /// The residual the test responded on: 0-15 the sensor channels in the order of
+    /// `SitlResidual.y` (gps_n ... ahrs_yaw), 16-18 the GPS fix steps (n, e, d), 19 the
+    /// barometer's disagreement with the GPS height; `UINT32_MAX` with no test.
+    pub signal: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// The test's statistic at that frame (sigmas, a CUSUM sum or a variance ratio; NaN with no
+    /// test).
+    pub statistic: f64,
+    /// Its threshold, in the same unit (NaN with no test).
+    pub threshold: f64,
+}
+
+impl AlarmEvent {
+    /// An event with no evidence: a clear, or a raise no test made.
+    pub fn bare(
+        instance: u32,
+        frame_count: u32,
+        time_us: u64,
+        alarm: u64,
+        raised: bool,
+    ) -> AlarmEvent {
+        AlarmEvent {
+            instance,
+            frame_count,
+            time_us,
+            alarm,
+            raised: u32::from(raised),
+            test: AlarmTest::None as u32,
+            alarms: 0,
+            candidates: 0,
+            signal: NO_SIGNAL,
+            reserved: 0,
+            statistic: f64::NAN,
+            threshold: f64::NAN,
+        }
+    }
+
+    /// Its evidence in words: `onset of accel_z at 24.2 (threshold 4.0)`, plus `, accel or
+    /// actuator` for the candidates; empty with none.
+    pub fn evidence(&self) -> String {
+        let test = AlarmTest::from_u32(self.test).filter(|t| *t != AlarmTest::None);
+        let mut text = match (test, SIGNAL_NAMES.get(self.signal as usize)) {
+            (Some(t), Some(signal)) => format!(
+                "{} of {signal} at {:.2} (threshold {:.2})",
+                t.name(),
+                self.statistic,
+                self.threshold
+            ),
+            _ => String::new(),
+        };
+        if self.candidates != 0 {
+            let names: Vec<&str> = Alarm::in_bits(self.candidates).map(Alarm::name).collect();
+            if !text.is_empty() {
+                text.push_str(", ");
+            }
+            text.push_str(&names.join(" or "));
+        }
+        text
+    }
+}
+
+impl Default for AlarmEvent {
+    fn default() -> AlarmEvent {
+        AlarmEvent::bare(0, 0, 0, 0, false)
+    }
 }
 
 /// The residual of one frame. `xhat` holds the 12 states in the order `n e d vn ve vd p q r roll
@@ -354,15 +498,31 @@ mod tests {
 
     #[test]
     fn alarm_event_layout_is_pinned() {
-        assert_eq!(size_of::<AlarmEvent>(), 40);
+        assert_eq!(size_of::<AlarmEvent>(), 72);
         assert_eq!(offset_of!(AlarmEvent, time_us), 8);
         assert_eq!(offset_of!(AlarmEvent, alarm), 16);
         assert_eq!(offset_of!(AlarmEvent, raised), 24);
+        assert_eq!(offset_of!(AlarmEvent, test), 28);
         assert_eq!(offset_of!(AlarmEvent, alarms), 32);
+        assert_eq!(offset_of!(AlarmEvent, candidates), 40);
+        assert_eq!(offset_of!(AlarmEvent, signal), 48);
+        assert_eq!(offset_of!(AlarmEvent, statistic), 56);
+        assert_eq!(offset_of!(AlarmEvent, threshold), 64);
         assert_eq!(
             // SAFETY: reading the name the derive wrote; the layout it stands for is pinned above
             unsafe { <AlarmEvent as iceoryx2::prelude::ZeroCopySend>::type_name() },
-            "sitl_observer::AlarmEvent@1"
+            "sitl_observer::AlarmEvent@2"
+        );
+        for (i, t) in AlarmTest::ALL.into_iter().enumerate() {
+            assert_eq!(AlarmTest::from_u32(i as u32), Some(t));
+        }
+        let mut e = AlarmEvent::bare(0, 1, 2, Alarm::Unexplained.bit(), true);
+        assert_eq!(e.evidence(), "");
+        (e.test, e.signal, e.statistic, e.threshold) = (AlarmTest::Onset as u32, 12, 24.17, 4.0);
+        e.candidates = Alarm::Accel.bit() | Alarm::Actuator.bit();
+        assert_eq!(
+            e.evidence(),
+            "onset of accel_z at 24.17 (threshold 4.00), accel or actuator"
         );
         let bits: Vec<u64> = Alarm::ALL.iter().map(|a| a.bit()).collect();
         assert_eq!(bits, (0..7).map(|i| 1u64 << i).collect::<Vec<_>>());

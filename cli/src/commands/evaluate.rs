@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use campaign::flight::{Vehicle, fly};
-use campaign::flights::{FlightSpec, SeedRange, campaign, campaign_seeds};
+use campaign::flights::{Counts, FlightSpec, SeedRange, campaign, campaign_seeds};
 use campaign::run::fly_all;
 use campaign::score::report;
 use campaign::tables::markdown;
@@ -22,6 +22,10 @@ pub struct Args {
     /// Fault-free flights (random missions of 1 to 5 minutes, flown to their landing).
     #[arg(long, default_value_t = 200)]
     fault_free: usize,
+    /// Two-fault flights per ordered pair of two of the five classes (20 pairs): the second
+    /// fault 2-10 s after the first, while the first acts.
+    #[arg(long, default_value_t = 0)]
+    pairs: usize,
     /// Seed of the first flight; each flight's seed follows from it.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -51,7 +55,12 @@ pub fn run(args: &Args) -> Result<()> {
             "the configuration has no calibrated [detection] table: run `sitl-observer calibrate` first"
         );
     }
-    let range = SeedRange::of_all(campaign_seeds(args.seed, args.fault_free, args.flights))
+    let counts = Counts {
+        fault_free: args.fault_free,
+        per_case: args.flights,
+        per_pair: args.pairs,
+    };
+    let range = SeedRange::of_all(campaign_seeds(args.seed, counts))
         .map_err(|(a, b)| {
             anyhow::anyhow!(
                 "the campaign from seed {} reaches from {} into {}: keep a campaign's flights in one seed range",
@@ -68,7 +77,7 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     eprintln!("flights from {}", range.describe());
-    let specs = campaign(args.seed, args.fault_free, args.flights);
+    let specs = campaign(args.seed, counts);
     let started = Instant::now();
     let total = specs.len();
     let airframe = super::vehicle(args.vehicle.as_deref())?;

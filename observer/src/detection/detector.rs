@@ -17,19 +17,25 @@
 //! Isolation uses the structure of the residuals (structured residuals, Gertler 1998): which
 //! sensor's residuals respond in the first `decide_s` of an alarm (three times that when only the
 //! accelerometer's do, so that a motor's torque can show in the rates), and by which test, gives
-//! the class by the table of [`Alarm`]. The class holds until every test has been quiet for
-//! `release_s`: what follows the first frames (the estimate pulled by a faulty sensor, which then
-//! disagrees with the others) is the same fault's consequence. One fault at a time is assumed.
-//! A GPS alarm also holds while the fixes stay off the position their own velocity carries from
-//! the last fix trusted ([`GlitchHold`]): the observer follows a glitch, the carried position
-//! does not.
+//! the class by the table of [`Alarm`].
+//!
+//! A standing alarm takes as its own what its class's signature explains (`owns`: its sensors'
+//! residuals) and the level of every other observer residual (`CONSEQUENCES`: the estimate it
+//! pulls moves them all). A test outside those that rises (quiet for `release_s` before) and
+//! goes `SECOND_MARGIN` times past its threshold opens a second decision over what rose outside the
+//! standing alarms; when what they hide would have named another class, the alarm is
+//! `unexplained` with both candidates. Each class clears once `release_s` has passed with no
+//! evidence but the other standing alarms'. A GPS alarm also holds while the fixes stay off the
+//! position their own velocity carries from the last fix trusted ([`GlitchHold`]): the observer
+//! follows a glitch, the carried position does not; meanwhile the barometer is compared with
+//! that carried height.
 
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
 use super::change::{Cusum, Jump, Variance, settled};
 use super::hold::GlitchHold;
 use super::settings::{ChannelCalibration, DetectionError, DetectionSettings};
-use super::signal::{Parity, ParityValues, Signal};
+use super::signal::{Parity, ParityValues, SIGNALS, Signal};
 use wire::Alarm;
 
 /// One frame's outcome, as the detector takes it.
@@ -71,15 +77,6 @@ impl Evidence {
     /// Whether any test stands.
     pub fn any(self) -> bool {
         self.jump || self.shift || self.noise || self.onset
-    }
-
-    fn or(self, other: Evidence) -> Evidence {
-        Evidence {
-            jump: self.jump || other.jump,
-            shift: self.shift || other.shift,
-            noise: self.noise || other.noise,
-            onset: self.onset || other.onset,
-        }
     }
 }
 
@@ -140,6 +137,11 @@ struct Monitor {
     measurement: f64,
     since_sample: u32,
     statistics: Statistics,
+    /// Samples left of a baseline being learnt afresh (none tested meanwhile), how many were
+    /// taken, and the baseline it replaces until [`Monitor::restore`].
+    relearning: u32,
+    relearnt: u32,
+    saved_baseline: f64,
 }
 
 impl Monitor {
@@ -186,7 +188,35 @@ impl Monitor {
             measurement: f64::NAN,
             since_sample: 1,
             statistics: Statistics::default(),
+            relearning: 0,
+            relearnt: 0,
+            saved_baseline: f64::NAN,
         }
+    }
+
+    /// Learns the baseline afresh from the next `samples` samples, testing none of them (what the
+    /// residual measures changed: a GPS alarm's carried height replaced the fixes'), and keeps
+    /// the one it had for [`Monitor::restore`].
+    fn relearn(&mut self, samples: u32) {
+        if self.relearning == 0 && self.relearnt == 0 {
+            self.saved_baseline = self.baseline;
+        }
+        (self.relearning, self.relearnt) = (samples, 0);
+        self.cusum.reset();
+        self.jump.reset();
+        (self.shift, self.recent) = (false, 0.0);
+    }
+
+    /// Takes back the baseline [`Monitor::relearn`] replaced.
+    fn restore(&mut self) {
+        if self.saved_baseline.is_finite() {
+            self.baseline = self.saved_baseline;
+        }
+        (self.relearning, self.relearnt, self.saved_baseline) = (0, 0, f64::NAN);
+        self.cusum.reset();
+        (self.shift, self.recent) = (false, 0.0);
+        // what it measures changes back: no step across
+        self.resume();
     }
 
     /// Forgets the last sample, not the baseline nor the tests' sums: the next is no step from it
@@ -198,6 +228,7 @@ impl Monitor {
     }
 
     fn reset(&mut self) {
+        (self.relearning, self.relearnt, self.saved_baseline) = (0, 0, f64::NAN);
         self.baseline = f64::NAN;
         self.previous = f64::NAN;
         (self.block_n, self.block_sum) = (0, 0.0);
@@ -236,6 +267,19 @@ impl Monitor {
     /// Takes one sample, the residual `r` of the measurement `y` (NaN for a structured
     /// residual); `adapt`: whether the baseline may follow it (when no test flags it).
     fn update(&mut self, r: f64, y: f64, adapt: bool) -> Evidence {
+        if self.relearning > 0 {
+            self.relearning -= 1;
+            self.relearnt += 1;
+            let first = self.relearnt == 1;
+            self.baseline = if first {
+                r
+            } else {
+                self.baseline + (r - self.baseline) / f64::from(self.relearnt)
+            };
+            self.previous = r;
+            self.take_measurement(y);
+            return Evidence::default();
+        }
         if self.baseline.is_nan() {
             self.baseline = if self.baseline_weight == 0.0 {
                 self.calibration.mean
@@ -323,18 +367,34 @@ pub const GAP_SETTLE_S: f64 = 0.25;
 /// accelerometer's).
 const ACCEL_WAIT: u32 = 3;
 
+/// How far beyond its threshold, as a multiple of it, each test ([`TESTS`]) must respond to open a
+/// decision beside a standing alarm: the first fault's consequences lift every statistic a
+/// little, and the rates' steps most (the vehicle flies harder on a lost motor: their variance
+/// reached twice its threshold in development flights, where 30 deg/s of gyro noise takes it to
+/// five times).
+const SECOND_MARGIN: [f64; 4] = [1.25, 1.25, 3.0, 1.25];
+
+/// Fixes over which the barometer's disagreement with the carried GPS height learns its baseline
+/// once a GPS alarm rises.
+const RELEARN_FIXES: u32 = 5;
+
 /// Nominal GPS fixes per second, for the windows of the structured residuals.
 const GPS_FIXES_PER_S: f64 = 5.0;
 
 /// What the detector decided at one frame.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Decision {
     /// The alarms standing after this frame, one bit per class ([`Alarm::bit`]).
     pub alarms: u64,
     /// The class raised at this frame.
     pub raised: Option<Alarm>,
-    /// The class cleared at this frame.
-    pub cleared: Option<Alarm>,
+    /// For an `unexplained` alarm raised beside another, the classes it could not tell apart
+    /// (their bits); zero otherwise.
+    pub candidates: u64,
+    /// The test whose response opened the raised alarm's decision.
+    pub evidence: Option<Firing>,
+    /// The classes cleared at this frame (their bits).
+    pub cleared: u64,
 }
 
 impl Decision {
@@ -343,106 +403,167 @@ impl Decision {
         Decision {
             alarms: now.map_or(0, Alarm::bit),
             raised: now.filter(|_| before != now),
-            cleared: before.filter(|_| before != now),
+            cleared: before.filter(|_| before != now).map_or(0, Alarm::bit),
+            ..Decision::default()
         }
     }
 }
 
-/// Evidence gathered per sensor over an alarm's first frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-struct Signature {
-    gps: Evidence,
-    gps_step: Evidence,
-    baro: Evidence,
-    baro_gps: Evidence,
-    gyro: Evidence,
-    accel: Evidence,
-    ahrs: Evidence,
+/// Which test of which residual responded, with its statistic and threshold (in the units of
+/// [`Statistics::tested`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Firing {
+    /// The residual.
+    pub signal: Signal,
+    /// The test, a [`TESTS`] index.
+    pub test: usize,
+    /// Its statistic at that frame.
+    pub statistic: f64,
+    /// Its threshold.
+    pub threshold: f64,
 }
+
+/// The sensor groups a signature gathers evidence by: a signal's group ([`group`]) indexes it.
+const GPS: usize = 0;
+const GPS_STEP: usize = 1;
+const BARO: usize = 2;
+const BARO_GPS: usize = 3;
+const GYRO: usize = 4;
+/// The accelerometer across the body (x, y) and along its thrust (z): a lost thrust moves z alone.
+const ACCEL_XY: usize = 5;
+const ACCEL_Z: usize = 6;
+const AHRS: usize = 7;
+const GROUPS: usize = 8;
+
+/// The group of a signal.
+fn group(signal: Signal) -> usize {
+    match signal {
+        Signal::GpsStep(_) => GPS_STEP,
+        Signal::BaroGps => BARO_GPS,
+        Signal::Sensor(output) => match output.sensor() {
+            Sensor::Gps => GPS,
+            Sensor::Baro => BARO,
+            Sensor::Gyro => GYRO,
+            Sensor::Accel if output == Output::AccelZ => ACCEL_Z,
+            Sensor::Accel => ACCEL_XY,
+            Sensor::Ahrs | Sensor::Truth => AHRS,
+        },
+    }
+}
+
+/// Evidence of each sensor group, as [`Evidence::bits`].
+type Groups = [u8; GROUPS];
+
+const ALL_TESTS: u8 = 0b1111;
+/// The tests on a residual's level (the jump and the CUSUM), as [`Evidence::bits`].
+const LEVEL: u8 = 0b0011;
+/// The onset test, as [`Evidence::bits`].
+const ONSET: u8 = 0b1000;
+
+/// The groups whose every test a standing class takes as its own: its sensors' residuals.
+const fn owns(class: Alarm) -> Groups {
+    let mut g = [0; GROUPS];
+    match class {
+        Alarm::Gps => (g[GPS], g[GPS_STEP]) = (ALL_TESTS, ALL_TESTS),
+        Alarm::Baro => (g[BARO], g[BARO_GPS]) = (ALL_TESTS, ALL_TESTS),
+        Alarm::Gyro => (g[GYRO], g[AHRS]) = (ALL_TESTS, ALL_TESTS),
+        Alarm::Accel => (g[ACCEL_XY], g[ACCEL_Z]) = (ALL_TESTS, ALL_TESTS),
+        Alarm::Attitude => g[AHRS] = ALL_TESTS,
+        // a lost thrust's torque and force move the rates' and the accelerometer's levels and
+        // steps the rates at onset; it adds no noise, nor later steps to the accelerometer
+        Alarm::Actuator => {
+            (g[GYRO], g[AHRS]) = (LEVEL | ONSET, ALL_TESTS);
+            (g[ACCEL_XY], g[ACCEL_Z]) = (LEVEL, LEVEL);
+        }
+        Alarm::Unexplained => g = [ALL_TESTS; GROUPS],
+    }
+    g
+}
+
+/// What a standing fault moves beyond its own sensors, and so opens no second decision: the
+/// level of the observer's residuals, which its estimate, pulled by the faulty sensor or
+/// by the unmodelled torque, moves everywhere. Their frame-to-frame steps (the onset and
+/// the noise tests) follow the sensors alone, and the structured residuals compare two sensors
+/// without the estimate: those open a second decision.
+const CONSEQUENCES: Groups = {
+    let mut g = [LEVEL; GROUPS];
+    (g[GPS_STEP], g[BARO_GPS]) = (0, 0);
+    g
+};
+
+impl Evidence {
+    /// The tests standing as bits, in [`TESTS`] order.
+    fn bits(self) -> u8 {
+        u8::from(self.jump)
+            | u8::from(self.shift) << 1
+            | u8::from(self.noise) << 2
+            | u8::from(self.onset) << 3
+    }
+
+    fn from_bits(bits: u8) -> Evidence {
+        Evidence {
+            jump: bits & 1 != 0,
+            shift: bits & 2 != 0,
+            noise: bits & 4 != 0,
+            onset: bits & 8 != 0,
+        }
+    }
+}
+
+/// Evidence gathered per sensor group over an alarm's first frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Signature(Groups);
 
 impl Signature {
     fn add(&mut self, signal: Signal, e: Evidence) {
-        let slot = match signal {
-            Signal::GpsStep(_) => &mut self.gps_step,
-            Signal::BaroGps => &mut self.baro_gps,
-            Signal::Sensor(output) => match output.sensor() {
-                Sensor::Gps => &mut self.gps,
-                Sensor::Baro => &mut self.baro,
-                Sensor::Gyro => &mut self.gyro,
-                Sensor::Accel => &mut self.accel,
-                Sensor::Ahrs | Sensor::Truth => &mut self.ahrs,
-            },
-        };
-        *slot = slot.or(e);
+        self.0[group(signal)] |= e.bits();
     }
 
-    fn groups(&mut self) -> [&mut Evidence; 7] {
-        [
-            &mut self.gps,
-            &mut self.gps_step,
-            &mut self.baro,
-            &mut self.baro_gps,
-            &mut self.gyro,
-            &mut self.accel,
-            &mut self.ahrs,
-        ]
+    fn get(&self, group: usize) -> Evidence {
+        Evidence::from_bits(self.0[group])
     }
 
     /// Both signatures' evidence together.
-    fn or(mut self, other: Signature) -> Signature {
-        let mut other = other;
-        for (mine, theirs) in self.groups().into_iter().zip(other.groups()) {
-            *mine = mine.or(*theirs);
-        }
-        self
+    fn or(self, other: Signature) -> Signature {
+        Signature(std::array::from_fn(|g| self.0[g] | other.0[g]))
     }
 
     /// This signature with the noise flags of `now`.
-    fn with_noise_of(mut self, now: &Signature) -> Signature {
-        let mut now = *now;
-        for (mine, theirs) in self.groups().into_iter().zip(now.groups()) {
-            mine.noise = theirs.noise;
-        }
-        self
+    fn with_noise_of(self, now: &Signature) -> Signature {
+        const NOISE: u8 = 0b0100;
+        Signature(std::array::from_fn(|g| {
+            self.0[g] & !NOISE | now.0[g] & NOISE
+        }))
     }
 
     fn any(&self) -> bool {
-        [
-            self.gps,
-            self.gps_step,
-            self.baro,
-            self.baro_gps,
-            self.gyro,
-            self.accel,
-            self.ahrs,
-        ]
-        .iter()
-        .any(|e| e.any())
+        self.0.iter().any(|b| *b != 0)
     }
 
     /// The class this signature points to (the table of [`Alarm`]).
     fn class(&self) -> Alarm {
+        let any = |g: usize| self.0[g] != 0;
         // the sensors that measure the vehicle (the AHRS follows them): one fault moves one, or
         // two for a motor (the rates and the thrust); three at once fit no sensor's signature
         let sensors = [
-            self.gps.any() || self.gps_step.any(),
-            self.baro.any() || self.baro_gps.any(),
-            self.gyro.any(),
-            self.accel.any(),
+            any(GPS) || any(GPS_STEP),
+            any(BARO) || any(BARO_GPS),
+            any(GYRO),
+            any(ACCEL_XY) || any(ACCEL_Z),
         ];
         if sensors.iter().filter(|s| **s).count() >= 3 {
             Alarm::Unexplained
-        } else if self.gps_step.any() {
+        } else if any(GPS_STEP) {
             Alarm::Gps
-        } else if self.gyro.noise && !self.accel.any() {
+        } else if self.get(GYRO).noise && !any(ACCEL_XY) && !any(ACCEL_Z) {
             Alarm::Gyro
-        } else if self.gyro.any() {
+        } else if any(GYRO) {
             Alarm::Actuator
-        } else if self.accel.any() {
+        } else if any(ACCEL_XY) || any(ACCEL_Z) {
             Alarm::Accel
-        } else if self.baro.any() || self.baro_gps.any() {
+        } else if any(BARO) || any(BARO_GPS) {
             Alarm::Baro
-        } else if self.gps.any() {
+        } else if any(GPS) {
             Alarm::Gps
         } else {
             Alarm::Attitude
@@ -476,17 +597,47 @@ impl Statistics {
     }
 }
 
-/// Where the detector stands.
+impl Monitor {
+    /// The test of `evidence` furthest beyond its threshold, by its ratio to it.
+    fn firing(&self, evidence: Evidence) -> Firing {
+        let bits = evidence.bits();
+        let tested = self.statistics.tested();
+        let (test, _) = (0..TESTS.len())
+            .filter(|t| bits & (1 << t) != 0)
+            .map(|t| (t, tested[t] / self.calibration.threshold(t)))
+            .fold((0, f64::NEG_INFINITY), |best, this| {
+                if this.1 > best.1 { this } else { best }
+            });
+        Firing {
+            signal: self.signal,
+            test,
+            statistic: tested[test],
+            threshold: self.calibration.threshold(test),
+        }
+    }
+}
+
+/// A decision being gathered: a test responded that no standing alarm explains.
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Phase {
-    /// Frames left before the tests run after a (re)initialisation.
-    WarmingUp(u32),
-    /// No alarm.
-    Quiet,
-    /// A test stands; the signature is gathered until the class is decided.
-    Deciding { frames: u32, signature: Signature },
-    /// An alarm stands; `quiet` frames in a row without evidence.
-    Alarm { class: Alarm, quiet: u32 },
+struct Window {
+    /// Frames gathered.
+    frames: u32,
+    /// What no standing alarm explains.
+    signature: Signature,
+    /// What rose meanwhile in the groups the standing alarms take as their own: had they been
+    /// seen, the class might have been another.
+    hidden: Signature,
+    /// The test that opened it.
+    opened_by: Firing,
+}
+
+/// A standing alarm.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Standing {
+    /// Frames in a row without evidence it explains.
+    quiet: u32,
+    /// The groups it takes as its own.
+    owns: Groups,
 }
 
 /// The detector of one vehicle. Built once (allocates); [`Detector::update`] never allocates.
@@ -495,7 +646,16 @@ pub struct Detector {
     monitors: Vec<Monitor>,
     parity: Parity,
     parity_values: Option<ParityValues>,
-    phase: Phase,
+    /// Frames left before the tests run after a (re)initialisation (0: they run).
+    warming: u32,
+    /// The alarms standing, by [`Alarm::index`].
+    standing: [Option<Standing>; Alarm::COUNT],
+    /// The decision being gathered, if any.
+    window: Option<Window>,
+    /// Per group and test ([`TESTS`]), frames since it last responded (saturating).
+    since: [[u32; 4]; GROUPS],
+    /// Per group, the tests that have risen ([`Detector::risen`]).
+    rising: Groups,
     warmup: u32,
     decide: u32,
     release: u32,
@@ -543,7 +703,11 @@ impl Detector {
             monitors,
             parity: Parity::new(settings.gps_lag_s),
             parity_values: None,
-            phase: Phase::WarmingUp(warmup),
+            warming: warmup,
+            standing: [None; Alarm::COUNT],
+            window: None,
+            since: [[u32::MAX; 4]; GROUPS],
+            rising: [0; GROUPS],
             warmup,
             decide: settings.frames(settings.decide_s),
             release: settings.frames(settings.release_s),
@@ -572,15 +736,19 @@ impl Detector {
     /// Whether the tests run with no alarm standing nor being decided (nor warming up); a
     /// detector that tests nothing is always quiet.
     pub fn quiet(&self) -> bool {
-        self.monitors.is_empty() || self.phase == Phase::Quiet
+        self.monitors.is_empty() || (self.running() && self.alarms() == 0 && self.window.is_none())
     }
 
-    /// The alarm standing, if any.
-    pub fn alarm(&self) -> Option<Alarm> {
-        match self.phase {
-            Phase::Alarm { class, .. } => Some(class),
-            _ => None,
-        }
+    /// The alarms standing, one bit per class.
+    pub fn alarms(&self) -> u64 {
+        Alarm::ALL
+            .into_iter()
+            .filter(|c| self.standing[c.index()].is_some())
+            .fold(0, |bits, c| bits | c.bit())
+    }
+
+    fn running(&self) -> bool {
+        self.warming == 0
     }
 
     /// Takes one frame's outcome and decides.
@@ -593,21 +761,21 @@ impl Detector {
             y,
             r,
         } = sample;
-        let standing = self.alarm();
+        let before = self.alarms();
         if self.misfit {
             // the model does not fit the vehicle: what the residuals show names no sensor
-            self.phase = Phase::Alarm {
-                class: Alarm::Unexplained,
-                quiet: 0,
-            };
-            return self.decision(standing);
+            let owns = owns(Alarm::Unexplained);
+            self.standing = [None; Alarm::COUNT];
+            self.standing[Alarm::Unexplained.index()] = Some(Standing { quiet: 0, owns });
+            self.window = None;
+            return self.decision(before, None);
         }
         if restarted {
             self.restart();
         }
         self.parity_values = None;
         if !tested || self.monitors.is_empty() {
-            return self.decision(standing);
+            return self.decision(before, None);
         }
         if resumed {
             self.settling = self.settle;
@@ -617,90 +785,260 @@ impl Detector {
         }
         if self.settling > 0 {
             self.settling -= 1;
-            return self.decision(standing);
+            return self.decision(before, None);
         }
-        let parity = self.parity.update(time_us, y);
+        let mut parity = self.parity.update(time_us, y);
+        self.hold.take(parity.fix, parity.gps_step);
+        if self.standing[Alarm::Gps.index()].is_some() {
+            // a standing glitch explains its own height in the barometer's disagreement with
+            // the GPS: what is left is the barometer's
+            if let Some(offset) = self.hold.mean_offset() {
+                parity.baro_gps -= offset[2];
+            }
+        }
         self.parity_values = Some(parity);
         let value = |signal: Signal| match signal {
             Signal::Sensor(o) => (r[o.index()], y[o.index()]),
             Signal::GpsStep(axis) => (parity.gps_step[axis], f64::NAN),
             Signal::BaroGps => (parity.baro_gps, f64::NAN),
         };
-        if let Phase::WarmingUp(left) = self.phase {
+        if !self.running() {
             for m in &mut self.monitors {
                 let (v, measured) = value(m.signal);
                 if v.is_finite() {
                     m.warm(v, measured);
                 }
             }
-            self.phase = if left > 1 {
-                Phase::WarmingUp(left - 1)
-            } else {
+            self.warming -= 1;
+            if self.running() {
                 // the blocks start afresh
                 self.monitors.iter_mut().for_each(|m| m.block_n = 0);
-                Phase::Quiet
-            };
-            return self.decision(standing);
+            }
+            return self.decision(before, None);
         }
-        let adapt = matches!(self.phase, Phase::Quiet);
-        let mut signature = Signature::default();
-        for m in &mut self.monitors {
+        let standing = self.alarms();
+        let owned = self.owned_except(0);
+        let adapt = standing == 0 && self.window.is_none();
+        // each residual's evidence, and each group's
+        let mut evidence = [0u8; SIGNALS];
+        let mut now = Signature::default();
+        for (m, bits) in self.monitors.iter_mut().zip(&mut evidence) {
             let (v, measured) = value(m.signal);
             if v.is_finite() {
-                signature.add(m.signal, m.update(v, measured, adapt));
+                let e = m.update(v, measured, adapt);
+                now.add(m.signal, e);
+                *bits = e.bits();
             }
         }
-        self.hold.take(parity.fix, parity.gps_step);
-        // a GPS alarm stands while the fixes stay off the position their velocity carries
-        let held = |class: Alarm| class == Alarm::Gps && self.hold.holds(time_us);
-        self.phase = match self.phase {
-            Phase::Quiet if signature.any() => self.decided(1, signature, signature),
-            Phase::Deciding {
-                frames,
-                signature: gathered,
-            } => self.decided(frames + 1, gathered.or(signature), signature),
-            Phase::Alarm { class, quiet } if !signature.any() && !held(class) => {
-                if quiet + 1 >= self.release {
-                    Phase::Quiet
-                } else {
-                    Phase::Alarm {
-                        class,
-                        quiet: quiet + 1,
-                    }
-                }
-            }
-            Phase::Alarm { class, .. } => Phase::Alarm { class, quiet: 0 },
-            other => other,
+        let (risen, rising) = self.risen(&now, parity.fix);
+        // beside standing alarms, what is theirs is left to them, and what their estimate moves
+        // everywhere opens no decision: only what rose elsewhere counts
+        let mask = |s: &Signature, keep: &dyn Fn(usize) -> u8| {
+            Signature(std::array::from_fn(|g| s.0[g] & keep(g)))
         };
-        if self.phase == Phase::Quiet {
+        let consequences = if standing == 0 {
+            [0; GROUPS]
+        } else {
+            CONSEQUENCES
+        };
+        let (fresh, hidden, triggers, now_new) = if standing == 0 {
+            (now, Signature::default(), now, now)
+        } else {
+            (
+                mask(&risen, &|g| !owned[g]),
+                mask(&risen, &|g| owned[g]),
+                mask(&rising, &|g| !owned[g] & !consequences[g]),
+                mask(&now, &|g| !owned[g]),
+            )
+        };
+        let window = match self.window {
+            Some(w) => Some(Window {
+                frames: w.frames + 1,
+                signature: w.signature.or(fresh),
+                hidden: w.hidden.or(hidden),
+                ..w
+            }),
+            None => self
+                .monitors
+                .iter()
+                .zip(evidence)
+                .find_map(|(m, bits)| {
+                    let opening = bits & triggers.0[group(m.signal)];
+                    let firing = (opening != 0).then(|| m.firing(Evidence::from_bits(opening)))?;
+                    // beside a standing fault, a second one must stand out
+                    let margin = if standing == 0 {
+                        1.0
+                    } else {
+                        SECOND_MARGIN[firing.test]
+                    };
+                    (firing.statistic >= margin * firing.threshold).then_some(firing)
+                })
+                .map(|opened_by| {
+                    let mut signature = fresh;
+                    signature.add(opened_by.signal, Evidence::from_bits(1 << opened_by.test));
+                    Window {
+                        frames: 1,
+                        signature,
+                        hidden,
+                        opened_by,
+                    }
+                }),
+        };
+        let mut raised = None;
+        self.window = window.and_then(|w| match self.decided(w, now_new) {
+            Ok(class) => {
+                raised = class.map(|c| self.raise(c, &w, standing));
+                None
+            }
+            Err(open) => Some(open),
+        });
+        self.release_quiet(now, time_us, raised.map(|(c, _, _)| c));
+        self.follow_gps_alarm(standing);
+        if self.alarms() == 0 && self.window.is_none() {
             self.hold.trust(parity.fix, time_us);
         }
-        self.decision(standing)
+        self.decision(
+            before,
+            raised.map(|(_, candidates, firing)| (candidates, firing)),
+        )
     }
 
-    /// The phase after `frames` frames of gathering `signature`, `now` the last frame's:
-    /// decided after `decide_s`, or at once when the signature is conclusive (a GPS step names
-    /// the GPS whatever follows). Jumps, shifts and onsets count from any frame of the window;
-    /// added noise only if it still stands at its end, so that a burst of a few frames confirms
-    /// nothing; a window left with no evidence raises no alarm.
-    fn decided(&self, frames: u32, signature: Signature, now: Signature) -> Phase {
-        if frames < self.decide && !signature.gps_step.any() {
-            return Phase::Deciding { frames, signature };
+    /// The tests of `now` that rose at this frame (quiet for a release before it), and those
+    /// that have risen: each responds without a break since it rose (a structured residual's
+    /// tests are sampled at a fix, `fix`, and hold in between). Counts every test's quiet
+    /// frames.
+    fn risen(&mut self, now: &Signature, fix: bool) -> (Signature, Signature) {
+        let release = self.release;
+        let mut rose = Signature::default();
+        for g in 0..GROUPS {
+            let sampled = fix || !matches!(g, GPS_STEP | BARO_GPS);
+            for t in 0..TESTS.len() {
+                let (bit, since) = (1 << t, &mut self.since[g][t]);
+                let fired = now.0[g] & bit != 0;
+                if fired && *since >= release {
+                    rose.0[g] |= bit;
+                    self.rising[g] |= bit;
+                } else if !fired && sampled {
+                    self.rising[g] &= !bit;
+                }
+                *since = if fired { 0 } else { since.saturating_add(1) };
+            }
+        }
+        (rose, Signature(self.rising))
+    }
+
+    /// While a GPS alarm stands, the barometer's disagreement with the GPS height is taken
+    /// against the carried height, whose error (the trusted fix's noise) is a constant of its
+    /// own: its baseline is learnt afresh over [`RELEARN_FIXES`] once the alarm rises, and the
+    /// one before is taken back when it clears. `before`: the alarms standing before the frame.
+    fn follow_gps_alarm(&mut self, before: u64) {
+        let gps = Alarm::Gps.bit();
+        let (was, is) = (before & gps != 0, self.alarms() & gps != 0);
+        if was == is {
+            return;
+        }
+        for m in self
+            .monitors
+            .iter_mut()
+            .filter(|m| m.signal == Signal::BaroGps)
+        {
+            if is {
+                m.relearn(RELEARN_FIXES);
+            } else {
+                m.restore();
+            }
+        }
+    }
+
+    /// The groups the standing alarms other than `except` (bits) take as their own.
+    fn owned_except(&self, except: u64) -> Groups {
+        let mut owned = [0; GROUPS];
+        for c in Alarm::ALL.into_iter().filter(|c| except & c.bit() == 0) {
+            if let Some(s) = self.standing[c.index()] {
+                (0..GROUPS).for_each(|g| owned[g] |= s.owns[g]);
+            }
+        }
+        owned
+    }
+
+    /// Stands `class`, decided from window `w` beside the alarms `standing`: or `unexplained`
+    /// with both candidates, when what the standing alarms hide would have named another.
+    /// Returns the class stood, its candidates' bits and the test that opened the window.
+    fn raise(&mut self, class: Alarm, w: &Window, standing: u64) -> (Alarm, u64, Firing) {
+        let seen = w.signature.or(w.hidden).class();
+        // the rates' response is what tells a lost thrust from an accelerometer's bias: with
+        // the gyro's level taken by a standing alarm, a step of the accelerometer along the
+        // thrust alone may be either
+        let blind_to_torque = self.owned_except(0)[GYRO] & LEVEL != 0;
+        let along_thrust = !w.signature.get(ACCEL_XY).any();
+        let other = if class == Alarm::Accel && blind_to_torque && along_thrust {
+            Some(Alarm::Actuator)
+        } else {
+            Some(seen).filter(|&s| s != class && standing & s.bit() == 0 && s != Alarm::Unexplained)
+        };
+        let (named, candidates, owns) = if let Some(seen) = other.filter(|_| standing != 0) {
+            let (a, b) = (owns(class), owns(seen));
+            (
+                Alarm::Unexplained,
+                class.bit() | seen.bit(),
+                std::array::from_fn(|g| a[g] | b[g]),
+            )
+        } else {
+            (class, 0, owns(class))
+        };
+        let slot = &mut self.standing[named.index()];
+        match slot {
+            Some(s) => {
+                s.quiet = 0;
+                (0..GROUPS).for_each(|g| s.owns[g] |= owns[g]);
+            }
+            None => *slot = Some(Standing { quiet: 0, owns }),
+        }
+        (named, candidates, w.opened_by)
+    }
+
+    /// Counts each standing alarm's quiet frames (a frame with evidence no other standing alarm
+    /// takes as its own is not quiet; nor, for a GPS alarm, one whose fixes stay off the carried
+    /// position) and clears those quiet for a release. `raised`, just stood, is left alone.
+    fn release_quiet(&mut self, now: Signature, time_us: u64, raised: Option<Alarm>) {
+        let held = self.hold.holds(time_us);
+        for c in Alarm::ALL {
+            if Some(c) == raised || self.standing[c.index()].is_none() {
+                continue;
+            }
+            let others = self.owned_except(c.bit());
+            let evident = (0..GROUPS).any(|g| now.0[g] & !others[g] != 0);
+            let release = self.release;
+            if let Some(s) = &mut self.standing[c.index()] {
+                if evident || (c == Alarm::Gps && held) {
+                    s.quiet = 0;
+                } else {
+                    s.quiet += 1;
+                }
+                if s.quiet >= release {
+                    self.standing[c.index()] = None;
+                }
+            }
+        }
+    }
+
+    /// The class window `w` decides after `decide_s`, or at once when its signature is
+    /// conclusive (a GPS step names the GPS whatever follows); none when it ends with no
+    /// evidence; the window still open, `now` the last frame's signature. Jumps, shifts and
+    /// onsets count from any frame of the window; added noise only if it still stands at its
+    /// end, so that a burst of a few frames confirms nothing.
+    fn decided(&self, w: Window, now: Signature) -> Result<Option<Alarm>, Window> {
+        let signature = w.signature;
+        if w.frames < self.decide && !signature.get(GPS_STEP).any() {
+            return Err(w);
         }
         // the accelerometer alone waits for the gyro: a motor's lost thrust moves the
         // accelerometer at once and the rates a few tens of milliseconds later
-        if frames < ACCEL_WAIT * self.decide && signature.class() == Alarm::Accel {
-            return Phase::Deciding { frames, signature };
+        if w.frames < ACCEL_WAIT * self.decide && signature.class() == Alarm::Accel {
+            return Err(w);
         }
         let confirmed = signature.with_noise_of(&now);
-        if confirmed.any() {
-            Phase::Alarm {
-                class: confirmed.class(),
-                quiet: 0,
-            }
-        } else {
-            Phase::Quiet
-        }
+        Ok(confirmed.any().then(|| confirmed.class()))
     }
 
     /// Stands an `unexplained` alarm from the next frame on, for as long as the detector lives,
@@ -715,10 +1053,21 @@ impl Detector {
         self.parity.reset();
         self.hold.reset();
         self.settling = 0;
-        self.phase = Phase::WarmingUp(self.warmup);
+        self.standing = [None; Alarm::COUNT];
+        self.window = None;
+        (self.since, self.rising) = ([[u32::MAX; 4]; GROUPS], [0; GROUPS]);
+        self.warming = self.warmup;
     }
 
-    fn decision(&self, before: Option<Alarm>) -> Decision {
-        Decision::between(before, self.alarm())
+    fn decision(&self, before: u64, raised: Option<(u64, Firing)>) -> Decision {
+        let alarms = self.alarms();
+        let new = alarms & !before;
+        Decision {
+            alarms,
+            raised: Alarm::in_bits(new).next(),
+            candidates: raised.map_or(0, |(c, _)| c),
+            evidence: raised.map(|(_, f)| f),
+            cleared: before & !alarms,
+        }
     }
 }

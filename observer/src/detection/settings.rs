@@ -33,6 +33,11 @@ pub struct ChannelCalibration {
 }
 
 impl ChannelCalibration {
+    /// Test `test`'s threshold, in [`super::detector::TESTS`] order.
+    pub fn threshold(&self, test: usize) -> f64 {
+        [self.jump, self.cusum, self.variance, self.onset][test]
+    }
+
     /// The band `[low, high]` of the residual outside which the step test raises at once: its
     /// threshold in departures' sigmas around the calibrated mean (what dashboards draw).
     pub fn alarm_band(&self) -> [f64; 2] {

@@ -57,6 +57,15 @@ impl Signal {
         }
     }
 
+    /// Its position in [`Signal::ALL`], as an alarm event's `signal` says it
+    /// ([`wire::SIGNAL_NAMES`]).
+    pub fn index(self) -> u32 {
+        Signal::ALL
+            .iter()
+            .position(|s| *s == self)
+            .expect("every signal") as u32
+    }
+
     /// The residual of that name.
     pub fn named(name: &str) -> Option<Signal> {
         Signal::ALL.into_iter().find(|r| r.name() == name)
@@ -229,6 +238,11 @@ mod tests {
     fn names_round_trip_and_availability_follows_the_measured_channels() {
         for r in Signal::ALL {
             assert_eq!(Signal::named(r.name()), Some(r));
+            // the C side names a residual by its index in the wire's list
+            assert_eq!(wire::SIGNAL_NAMES[r.index() as usize], r.name());
+        }
+        for (i, test) in crate::detection::detector::TESTS.iter().enumerate() {
+            assert_eq!(wire::AlarmTest::ALL[i + 1].name(), *test);
         }
         assert_eq!(Signal::named("n"), None);
         assert!(Signal::BaroGps.available(Output::SENSORS));

@@ -164,19 +164,14 @@ impl McapReader {
                 let time_us = r.u64().map_err(bad)?;
                 let instance = r.u32().map_err(bad)?;
                 let frame_count = r.u32().map_err(bad)?;
-                let raised = u32::from(r.u8().map_err(bad)?);
+                let raised = r.u8().map_err(bad)?;
                 let alarm = r.u64().map_err(bad)?;
                 let alarms = r.u64().map_err(bad)?;
                 // the names, for people: the bits say the same
                 r.string().and_then(|_| r.string()).map_err(bad)?;
                 return Ok(Some(Recorded::Event(AlarmEvent {
-                    instance,
-                    frame_count,
-                    time_us,
-                    alarm,
-                    raised,
-                    reserved: 0,
                     alarms,
+                    ..AlarmEvent::bare(instance, frame_count, time_us, alarm, raised != 0)
                 })));
             }
             Topic::Gaps => {

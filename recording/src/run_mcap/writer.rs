@@ -203,14 +203,10 @@ impl McapRun {
         })?;
         let changed = self.alarms ^ r.alarms;
         for class in Alarm::in_bits(changed) {
+            let raised = r.alarms & class.bit() != 0;
             let event = AlarmEvent {
-                instance: r.instance,
-                frame_count: r.frame_count,
-                time_us: t,
-                alarm: class.bit(),
-                raised: u32::from(r.alarms & class.bit() != 0),
-                reserved: 0,
                 alarms: r.alarms,
+                ..AlarmEvent::bare(r.instance, r.frame_count, t, class.bit(), raised)
             };
             self.event(&event)?;
         }

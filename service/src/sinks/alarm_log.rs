@@ -7,7 +7,8 @@ use wire::Alarm;
 use crate::answer::Answer;
 use crate::sinks::Sink;
 
-/// Logs the alarm events of every answer: `alarm raised: gps at 60.026 s (frame 72060)`.
+/// Logs the alarm events of every answer: `alarm raised: gps at 60.026 s (frame 72060), jump of
+/// gps_step_n at 9.10 (threshold 4.00)`.
 #[derive(Debug, Default)]
 pub struct AlarmLog;
 
@@ -19,7 +20,9 @@ impl Sink for AlarmLog {
                 .map_or("unknown", Alarm::name);
             let (t, frame) = (event.time_us as f64 * 1e-6, event.frame_count);
             if event.raised == 1 {
-                tracing::warn!("alarm raised: {class} at {t:.3} s (frame {frame})");
+                let why = event.evidence();
+                let sep = if why.is_empty() { "" } else { ", " };
+                tracing::warn!("alarm raised: {class} at {t:.3} s (frame {frame}){sep}{why}");
             } else {
                 tracing::info!("alarm cleared: {class} at {t:.3} s (frame {frame})");
             }
