@@ -4,8 +4,8 @@
 //! active while the vehicle's residuals arrive, standby otherwise), each channel's residual as a
 //! NAMED_VALUE_FLOAT named as the channel (`gps_n`, `ahrs_pitch`: at most 10 characters, as the
 //! message allows) at the rate asked, and a STATUSTEXT for each alarm's raise (a warning) and
-//! clear (information) with the text the ArduPilot adapter sends
-//! (`observer: gps alarm raised at 60.03 s`).
+//! clear (information) with the text the ArduPilot adapter sends (`observer: gps alarm raised
+//! at 60.03 s`), a raise's followed by its evidence (`observer: gps jump gps_step_n 9.1/4.0`).
 
 use mavlink::dialects::ardupilotmega::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavSeverity, MavState, MavType,
@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::{Connection, MavConnection, MavHeader};
 use observer::output::Output;
-use wire::{Alarm, AlarmEvent, Residual};
+use wire::{Alarm, AlarmEvent, AlarmTest, Residual, SIGNAL_NAMES};
 
 use crate::address::MavAddress;
 use crate::follow::{Destination, Followed};
@@ -131,13 +131,20 @@ impl Ground {
             text: said.as_str().into(),
         });
         self.send(system, &message);
-        // the evidence on a line of its own: a STATUSTEXT holds 50 characters
-        let why = event.evidence();
-        if !why.is_empty() {
-            let text: String = format!("observer: {class} by {why}")
-                .chars()
-                .take(50)
-                .collect();
+        // the evidence on a line of its own, short: a STATUSTEXT holds 50 characters
+        let test = AlarmTest::from_u32(event.test).filter(|t| *t != AlarmTest::None);
+        if let (Some(test), Some(signal)) = (test, SIGNAL_NAMES.get(event.signal as usize)) {
+            let mut text = format!(
+                "observer: {class} {} {signal} {:.1}/{:.1}",
+                test.name(),
+                event.statistic,
+                event.threshold
+            );
+            for (k, c) in Alarm::in_bits(event.candidates).enumerate() {
+                text += if k == 0 { " " } else { "|" };
+                text += c.name();
+            }
+            let text: String = text.chars().take(50).collect();
             let message = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity,
                 text: text.as_str().into(),

@@ -120,7 +120,7 @@ fn a_malformed_payload_is_refused_once_per_key_and_the_others_pass() {
     );
     assert!(
         refusals[1]
-            .contains("on sitl-observer/lab/0/alarm: 8 bytes, where an alarm event takes 44"),
+            .contains("on sitl-observer/lab/0/alarm: 8 bytes, where an alarm event takes 76"),
         "{refusals:?}"
     );
     assert!(!said.iter().any(|l| l.contains("panicked")), "{said:?}");

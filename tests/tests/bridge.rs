@@ -132,9 +132,14 @@ fn a_ground_station_reads_each_vehicles_heartbeat_residuals_and_alarms() {
         let pitch = &heard["values"][system]["ahrs_pitch"][0];
         assert!((pitch.as_f64().unwrap() - 0.015).abs() < 1e-6, "{heard}");
     }
-    // the alarm's raise, once, from vehicle 1 (system 2), as a warning (MAV_SEVERITY 4)
+    // the alarm's raise, once, from vehicle 1 (system 2), as a warning (MAV_SEVERITY 4), then
+    // its evidence (the fake service's onset of the barometer, 9.5 over 4)
     let texts = heard["texts"].as_array().unwrap();
-    assert_eq!(texts.len(), 1, "{heard}");
+    assert_eq!(texts.len(), 2, "{heard}");
+    assert_eq!(
+        texts[1][2], "observer: gps onset baro_alt 9.5/4.0",
+        "{heard}"
+    );
     assert_eq!(texts[0][0], 2);
     assert_eq!(texts[0][1], 4);
     assert!(

@@ -32,6 +32,6 @@ pub use error::TransportError;
 pub use frame::{Frame, FrameStamp};
 pub use gap::Gap;
 pub use residual::{
-    Alarm, AlarmEvent, AlarmTest, NO_SIGNAL, RejectReason, Residual, SIGNAL_NAMES, Status,
+    Alarm, AlarmEvent, AlarmTest, Evidence, NO_SIGNAL, RejectReason, Residual, SIGNAL_NAMES, Status,
 };
 pub use services::{Alarms, Frames, Residuals, Topic, Transport};

@@ -348,27 +348,55 @@ impl AlarmEvent {
         }
     }
 
-    /// Its evidence in words: `onset of accel_z at 24.2 (threshold 4.0)`, plus `, accel or
+    /// Its evidence in words: `onset of accel_z at 24.17 (threshold 4.00)`, plus `, accel or
     /// actuator` for the candidates; empty with none.
     pub fn evidence(&self) -> String {
-        let test = AlarmTest::from_u32(self.test).filter(|t| *t != AlarmTest::None);
-        let mut text = match (test, SIGNAL_NAMES.get(self.signal as usize)) {
-            (Some(t), Some(signal)) => format!(
-                "{} of {signal} at {:.2} (threshold {:.2})",
-                t.name(),
-                self.statistic,
-                self.threshold
-            ),
-            _ => String::new(),
-        };
-        if self.candidates != 0 {
-            let names: Vec<&str> = Alarm::in_bits(self.candidates).map(Alarm::name).collect();
-            if !text.is_empty() {
-                text.push_str(", ");
-            }
-            text.push_str(&names.join(" or "));
+        self.evidence_after("").to_string()
+    }
+
+    /// [`AlarmEvent::evidence`] after `prefix`, written where it is formatted (no allocation);
+    /// nothing at all, the prefix neither, when there is none.
+    pub fn evidence_after(&self, prefix: &'static str) -> Evidence<'_> {
+        Evidence {
+            event: self,
+            prefix,
         }
-        text
+    }
+
+    /// The test and the residual it fired on, if the event has them.
+    fn firing(&self) -> Option<(AlarmTest, &'static str)> {
+        let test = AlarmTest::from_u32(self.test).filter(|t| *t != AlarmTest::None)?;
+        Some((test, SIGNAL_NAMES.get(self.signal as usize)?))
+    }
+}
+
+/// An alarm event's evidence, as [`AlarmEvent::evidence_after`] writes it.
+#[derive(Debug, Clone, Copy)]
+pub struct Evidence<'a> {
+    event: &'a AlarmEvent,
+    prefix: &'static str,
+}
+
+impl std::fmt::Display for Evidence<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let e = self.event;
+        let firing = e.firing();
+        if firing.is_none() && e.candidates == 0 {
+            return Ok(());
+        }
+        f.write_str(self.prefix)?;
+        if let Some((test, signal)) = firing {
+            let (name, s, t) = (test.name(), e.statistic, e.threshold);
+            write!(f, "{name} of {signal} at {s:.2} (threshold {t:.2})")?;
+            if e.candidates != 0 {
+                f.write_str(", ")?;
+            }
+        }
+        for (k, class) in Alarm::in_bits(e.candidates).enumerate() {
+            f.write_str(if k > 0 { " or " } else { "" })?;
+            f.write_str(class.name())?;
+        }
+        Ok(())
     }
 }
 

@@ -20,9 +20,8 @@ impl Sink for AlarmLog {
                 .map_or("unknown", Alarm::name);
             let (t, frame) = (event.time_us as f64 * 1e-6, event.frame_count);
             if event.raised == 1 {
-                let why = event.evidence();
-                let sep = if why.is_empty() { "" } else { ", " };
-                tracing::warn!("alarm raised: {class} at {t:.3} s (frame {frame}){sep}{why}");
+                let why = event.evidence_after(", ");
+                tracing::warn!("alarm raised: {class} at {t:.3} s (frame {frame}){why}");
             } else {
                 tracing::info!("alarm cleared: {class} at {t:.3} s (frame {frame})");
             }
