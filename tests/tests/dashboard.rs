@@ -216,8 +216,11 @@ fn the_page_shows_the_residuals_alarms_and_liveness_to_eight_viewers_and_survive
     service.fly(1.0, 0, fill(None));
     wait_text(&mut browser, &page, "alarm-log", &format!("{cleared_s:.3}"));
     let log = browser.text(&page, "alarm-log");
+    // with why it rose: the fake service's evidence, an onset of the barometer
     assert!(
-        log.contains(&format!("gps{raised_s:.3}{cleared_s:.3}")),
+        log.contains(&format!(
+            "gps{raised_s:.3}{cleared_s:.3}onset of baro_alt at 9.50 (threshold 4.00)"
+        )),
         "the alarm log reads {log:?}"
     );
     wait_text(&mut browser, &page, "alarms", "alarms -");
