@@ -836,18 +836,13 @@ impl Detector {
         let mask = |s: &Signature, keep: &dyn Fn(usize) -> u8| {
             Signature(std::array::from_fn(|g| s.0[g] & keep(g)))
         };
-        let consequences = if standing == 0 {
-            [0; GROUPS]
-        } else {
-            CONSEQUENCES
-        };
         let (fresh, hidden, triggers, now_new) = if standing == 0 {
             (now, Signature::default(), now, now)
         } else {
             (
                 mask(&risen, &|g| !owned[g]),
                 mask(&risen, &|g| owned[g]),
-                mask(&rising, &|g| !owned[g] & !consequences[g]),
+                mask(&rising, &|g| !owned[g] & !CONSEQUENCES[g]),
                 mask(&now, &|g| !owned[g]),
             )
         };
