@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use observer::output::Output;
-use wire::{Frame, Residual};
+use wire::{AlarmEvent, Frame, Residual};
 
 use crate::error::RecordingError;
 use crate::files::{COMMIT_BYTES, RunFiles};
@@ -87,6 +87,8 @@ pub fn recover(from: &Path, to: &Path) -> Result<Read, RecordingError> {
         move |source: McapError| RecordingError::Mcap { path, source }
     };
     let mut out: Option<McapRun> = None;
+    // a frame waits for the item after it: its raise, which the reader gives after the frame
+    let mut pending: Option<Box<(Frame, Residual)>> = None;
     let (read, _) = read_all(from, |reader, item| {
         if out.is_none() {
             let info = run_info(reader.run_metadata()).ok_or_else(|| RecordingError::Mcap {
@@ -98,14 +100,35 @@ pub fn recover(from: &Path, to: &Path) -> Result<Read, RecordingError> {
             out = Some(McapRun::create(to, &info).map_err(failed(to))?);
         }
         let run = out.as_mut().expect("created above");
+        // the events follow from the residuals' alarms, as the writer derives them; a raise
+        // gives its frame's its evidence (a clear of the same frame may come before it)
+        let of_pending = |e: &AlarmEvent| {
+            pending
+                .as_ref()
+                .is_some_and(|p| p.1.frame_count == e.frame_count)
+        };
         match item {
-            Recorded::Frame(pair) => run.write(&pair.0, &pair.1),
-            Recorded::Gap(g) => run.gap(&g),
-            // the events follow from the residuals' alarms, as the writer derives them
-            Recorded::Event(_) => Ok(()),
+            Recorded::Event(e) if of_pending(&e) && e.raised == 1 => {
+                let p = pending.take().expect("pending");
+                run.write(&p.0, &p.1, Some(&e)).map_err(failed(to))?;
+            }
+            Recorded::Event(e) if of_pending(&e) => {}
+            other => {
+                if let Some(p) = pending.take() {
+                    run.write(&p.0, &p.1, None).map_err(failed(to))?;
+                }
+                match other {
+                    Recorded::Frame(pair) => pending = Some(pair),
+                    Recorded::Gap(g) => run.gap(&g).map_err(failed(to))?,
+                    Recorded::Event(_) => {}
+                }
+            }
         }
-        .map_err(failed(to))
+        Ok(())
     })?;
+    if let (Some(run), Some(p)) = (out.as_mut(), pending.take()) {
+        run.write(&p.0, &p.1, None).map_err(failed(to))?;
+    }
     let summary = [
         ("frames", read.frames.to_string()),
         ("recovered_from", from.display().to_string()),

@@ -154,6 +154,29 @@ fn serve_raises_publishes_logs_counts_and_records_an_alarm_that_replay_reproduce
         "{report}"
     );
 
+    // the recording holds the events as they were published, the raise with its evidence
+    let events_of = |file: &Path| -> Vec<(u32, u32, String)> {
+        recording::run_mcap::McapReader::open(file)
+            .unwrap()
+            .filter_map(|item| match item.unwrap() {
+                recording::run_mcap::Recorded::Event(e) => {
+                    Some((e.frame_count, e.raised, e.evidence()))
+                }
+                _ => None,
+            })
+            .collect()
+    };
+    let published: Vec<(u32, u32, String)> = received
+        .iter()
+        .map(|e| (e.frame_count, e.raised, e.evidence()))
+        .collect();
+    assert_eq!(events_of(&record.join("run.mcap")), published);
+    // and `recover`, which writes a file again, keeps them
+    let copy = dir.path().join("copy.mcap");
+    std::fs::copy(record.join("run.mcap"), &copy).unwrap();
+    run_ok(&["recover", copy.to_str().unwrap()]);
+    assert_eq!(events_of(&copy), published);
+
     // the recording carries them (exported as residuals.csv), and the replay reproduces the run
     // with them
     let exported = system_tests::assert_replay_reproduces(&record);

@@ -84,7 +84,7 @@ fn library_reason(e: &mcap::McapError) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use wire::{Alarm, Frame, Gap, Residual, Status};
+    use wire::{Alarm, AlarmEvent, Frame, Gap, Residual, Status};
 
     #[test]
     fn frames_residuals_gaps_and_alarms_read_back_bit_for_bit() {
@@ -131,7 +131,10 @@ mod tests {
                 };
                 run.gap(&gap).unwrap();
             }
-            run.write(&f, &r).unwrap();
+            // the raise, as the service published it, with its evidence
+            let mut raise = AlarmEvent::bare(3, k, f.time_us, Alarm::Baro.bit(), true);
+            (raise.test, raise.signal, raise.statistic, raise.threshold) = (2, 19, 31.5, 12.0);
+            run.write(&f, &r, (k == 20).then_some(&raise)).unwrap();
             written.push((f, r));
         }
         run.finish(&[("frames", "50".to_owned())]).unwrap();
@@ -185,6 +188,14 @@ mod tests {
             })
             .collect();
         assert_eq!(events, [(20, 1), (30, 0)], "a raise and a clear");
+        let why: Vec<String> = items
+            .iter()
+            .filter_map(|i| match i {
+                Recorded::Event(e) => Some(e.evidence()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(why, ["cusum of baro_gps at 31.50 (threshold 12.00)", ""]);
         assert_eq!(
             items
                 .iter()

@@ -169,10 +169,16 @@ impl McapReader {
                 let alarms = r.u64().map_err(bad)?;
                 // the names, for people: the bits say the same
                 r.string().and_then(|_| r.string()).map_err(bad)?;
-                return Ok(Some(Recorded::Event(AlarmEvent {
+                let mut e = AlarmEvent {
                     alarms,
                     ..AlarmEvent::bare(instance, frame_count, time_us, alarm, raised != 0)
-                })));
+                };
+                (e.test, e.signal) = (r.u32().map_err(bad)?, r.u32().map_err(bad)?);
+                e.candidates = r.u64().map_err(bad)?;
+                (e.statistic, e.threshold) = (r.f64().map_err(bad)?, r.f64().map_err(bad)?);
+                // the evidence in words, for people
+                r.string().map_err(bad)?;
+                return Ok(Some(Recorded::Event(e)));
             }
             Topic::Gaps => {
                 return Ok(Some(Recorded::Gap(Gap {

@@ -168,8 +168,14 @@ impl McapRun {
         })
     }
 
-    /// Writes one frame, its residual, and the alarm events its alarms differ from the last by.
-    pub fn write(&mut self, frame: &Frame, r: &Residual) -> Result<(), McapError> {
+    /// Writes one frame, its residual, and the alarm events its alarms differ from the last by;
+    /// `raise`, the frame's raise as the service published it, gives that event its evidence.
+    pub fn write(
+        &mut self,
+        frame: &Frame,
+        r: &Residual,
+        raise: Option<&AlarmEvent>,
+    ) -> Result<(), McapError> {
         let t = r.time_us;
         let (c, measured, out) = (&self.channels, &self.measured, &mut self.writer);
         let head = |w: &mut CdrWriter<'_>| {
@@ -204,9 +210,11 @@ impl McapRun {
         let changed = self.alarms ^ r.alarms;
         for class in Alarm::in_bits(changed) {
             let raised = r.alarms & class.bit() != 0;
+            let bare = AlarmEvent::bare(r.instance, r.frame_count, t, class.bit(), raised);
+            let told = raise.filter(|e| raised && e.alarm == class.bit());
             let event = AlarmEvent {
                 alarms: r.alarms,
-                ..AlarmEvent::bare(r.instance, r.frame_count, t, class.bit(), raised)
+                ..told.copied().unwrap_or(bare)
             };
             self.event(&event)?;
         }
@@ -224,6 +232,12 @@ impl McapRun {
             w.u64(e.alarms);
             w.string(Alarm::in_bits(e.alarm).next().map_or("", Alarm::name));
             w.string(&Alarm::names(e.alarms));
+            w.u32(e.test);
+            w.u32(e.signal);
+            w.u64(e.candidates);
+            w.f64(e.statistic);
+            w.f64(e.threshold);
+            w.string(&e.evidence());
         })
     }
 

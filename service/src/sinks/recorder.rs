@@ -14,7 +14,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use recording::run_mcap::{McapError, McapRun, RunInfo};
-use wire::{Frame, Gap, Residual};
+use wire::{AlarmEvent, Frame, Gap, Residual};
 
 use crate::answer::Answer;
 use crate::sinks::Sink;
@@ -78,8 +78,8 @@ pub struct RecordSummary {
     reason = "boxed, a frame would cost an allocation"
 )]
 enum Item {
-    /// A frame, its residual, and the gap before it if frames were dropped.
-    Frame(Frame, Residual, Option<Gap>),
+    /// A frame, its residual, the gap before it if frames were dropped, and its alarm raise.
+    Frame(Frame, Residual, Option<Gap>, Option<AlarmEvent>),
     /// The run's end, after a last gap if frames were dropped there.
     End(Option<Gap>),
 }
@@ -132,15 +132,19 @@ impl Recorder {
         })
     }
 
-    /// Queues one frame and its residual. A frame the queue has no room for is dropped, counted,
-    /// and marked as a gap before the next one queued; or, with [`WhenFull::Wait`], waited for.
-    pub fn push(&mut self, frame: &Frame, residual: &Residual) {
+    /// Queues one frame, its residual and the alarm it raised (with its evidence). A frame the
+    /// queue has no room for is dropped, counted, and marked as a gap before the next one queued;
+    /// or, with [`WhenFull::Wait`], waited for.
+    pub fn push(&mut self, frame: &Frame, residual: &Residual, raise: Option<AlarmEvent>) {
         let gap = self.gap.map(|g| Gap {
             before_frame: frame.frame_count,
             to_us: frame.time_us,
             ..g
         });
-        let sent = match self.queue.try_send(Item::Frame(*frame, *residual, gap)) {
+        let sent = match self
+            .queue
+            .try_send(Item::Frame(*frame, *residual, gap, raise))
+        {
             Err(TrySendError::Full(item)) if self.when_full == WhenFull::Wait => {
                 self.stalls += 1;
                 self.queue
@@ -211,9 +215,9 @@ fn write_all(rx: &Receiver<Item>, mut run: McapRun, file: &str) -> WriterEnd {
             Err(TryRecvError::Disconnected) => Item::End(None),
         };
         let result = match item {
-            Item::Frame(frame, residual, gap) => gap
+            Item::Frame(frame, residual, gap, raise) => gap
                 .map_or(Ok(()), |g| run.gap(&g))
-                .and_then(|()| run.write(&frame, &residual))
+                .and_then(|()| run.write(&frame, &residual, raise.as_ref()))
                 .map(|()| written += 1),
             Item::End(gap) => {
                 let summary = [("frames", written.to_string())];
@@ -239,7 +243,8 @@ fn write_all(rx: &Receiver<Item>, mut run: McapRun, file: &str) -> WriterEnd {
 
 impl Sink for Recorder {
     fn take(&mut self, answer: &Answer<'_>) -> std::io::Result<()> {
-        self.push(answer.frame, &answer.processed.residual);
+        let raise = answer.processed.events().find(|e| e.raised == 1);
+        self.push(answer.frame, &answer.processed.residual, raise);
         Ok(())
     }
 }
@@ -275,7 +280,7 @@ mod tests {
         let mut recorder = Recorder::with_queue(&path, &info(), WhenFull::Drop, 4).unwrap();
         for k in 1..=5000 {
             let (f, r) = frame(k);
-            recorder.push(&f, &r);
+            recorder.push(&f, &r, None);
         }
         let summary = recorder.finish().unwrap();
         assert!(summary.dropped > 0 && summary.gaps > 0, "{summary:?}");
@@ -308,7 +313,7 @@ mod tests {
         let mut recorder = Recorder::with_queue(&path, &info(), WhenFull::Wait, 4).unwrap();
         for k in 1..=5000 {
             let (f, r) = frame(k);
-            recorder.push(&f, &r);
+            recorder.push(&f, &r, None);
         }
         let summary = recorder.finish().unwrap();
         assert_eq!((summary.written, summary.dropped), (5000, 0));
