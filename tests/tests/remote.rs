@@ -7,7 +7,7 @@
 use std::net::TcpListener;
 use std::process::Command;
 use std::sync::Barrier;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use observer::output::Output;
@@ -222,6 +222,8 @@ fn a_remote_reader_that_stops_reading_delays_neither_the_bridge_nor_another_read
     let (slow, fast) = (mirror(&stalled), mirror(&live));
     // the live reader's residuals, and how late each came after the host published it
     let stop = AtomicBool::new(false);
+    // the last frame the live reader saw
+    let last_seen = AtomicU32::new(0);
     const HZ: f64 = 10_000.0;
     let (received, worst) = std::thread::scope(|scope| {
         let reader = scope.spawn(|| {
@@ -236,6 +238,7 @@ fn a_remote_reader_that_stops_reading_delays_neither_the_bridge_nor_another_read
                     let due = start + Duration::from_secs_f64(f64::from(r.frame_count - 1) / HZ);
                     worst = worst.max(now.saturating_duration_since(due));
                     received += 1;
+                    last_seen.store(r.frame_count, Ordering::Relaxed);
                 }
                 std::thread::sleep(Duration::from_millis(1));
             }
@@ -245,7 +248,13 @@ fn a_remote_reader_that_stops_reading_delays_neither_the_bridge_nor_another_read
         // one reader stops reading: its link fills within a second at this rate (6 MB/s)
         slow.signal(libc::SIGSTOP);
         service.fly_at(HZ, 5.0, 0, fill);
-        std::thread::sleep(Duration::from_millis(300));
+        // the last residual through the live mirror (on a loaded machine it trails by more than
+        // a few hundred milliseconds), then a little more for the reader's queue
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while last_seen.load(Ordering::Relaxed) < service.frame && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_millis(100));
         stop.store(true, Ordering::Relaxed);
         reader.join().unwrap()
     });
