@@ -224,7 +224,10 @@ fn a_remote_reader_that_stops_reading_delays_neither_the_bridge_nor_another_read
     let stop = AtomicBool::new(false);
     // the last frame the live reader saw
     let last_seen = AtomicU32::new(0);
-    const HZ: f64 = 10_000.0;
+    // fast enough to fill a stopped reader's link within seconds, slow enough that the bridge
+    // keeps up on two cores shared with the rest of the suite (at 10 kHz it lost 384 frames
+    // from its own queue in one full run, starved, not delayed by the stopped reader)
+    const HZ: f64 = 5_000.0;
     let (received, worst) = std::thread::scope(|scope| {
         let reader = scope.spawn(|| {
             let transport = Transport::new(Some(&live.0)).unwrap();
@@ -245,9 +248,9 @@ fn a_remote_reader_that_stops_reading_delays_neither_the_bridge_nor_another_read
             (received, worst)
         });
         service.fly_at(HZ, 0.5, 0, fill);
-        // one reader stops reading: its link fills within a second at this rate (6 MB/s)
+        // one reader stops reading: its link fills within two seconds at this rate (3 MB/s)
         slow.signal(libc::SIGSTOP);
-        service.fly_at(HZ, 5.0, 0, fill);
+        service.fly_at(HZ, 6.0, 0, fill);
         // the last residual through the live mirror (on a loaded machine it trails by more than
         // a few hundred milliseconds), then a little more for the reader's queue
         let deadline = Instant::now() + Duration::from_secs(10);
