@@ -356,8 +356,8 @@ impl AlarmEvent {
 
     /// [`AlarmEvent::evidence`] after `prefix`, written where it is formatted (no allocation);
     /// nothing at all, the prefix neither, when there is none.
-    pub fn evidence_after(&self, prefix: &'static str) -> Evidence<'_> {
-        Evidence {
+    pub fn evidence_after(&self, prefix: &'static str) -> EvidenceText<'_> {
+        EvidenceText {
             event: self,
             prefix,
         }
@@ -372,12 +372,12 @@ impl AlarmEvent {
 
 /// An alarm event's evidence, as [`AlarmEvent::evidence_after`] writes it.
 #[derive(Debug, Clone, Copy)]
-pub struct Evidence<'a> {
+pub struct EvidenceText<'a> {
     event: &'a AlarmEvent,
     prefix: &'static str,
 }
 
-impl std::fmt::Display for Evidence<'_> {
+impl std::fmt::Display for EvidenceText<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let e = self.event;
         let firing = e.firing();
