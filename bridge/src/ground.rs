@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use mavlink::{Connection, MavConnection, MavHeader};
 use observer::output::Output;
-use wire::{Alarm, AlarmEvent, AlarmTest, Residual, SIGNAL_NAMES};
+use wire::{AlarmEvent, GROUND_TEXT_CHARS, Residual};
 
 use crate::address::MavAddress;
 use crate::follow::{Destination, Followed};
@@ -113,38 +113,15 @@ impl Ground {
         }
     }
 
-    /// An alarm's raise (a warning) or clear (information) as a STATUSTEXT of vehicle `system`.
+    /// An alarm's raise (a warning) or clear (information) as STATUSTEXTs of vehicle `system`:
+    /// the event, then a raise's evidence on a line of its own ([`AlarmEvent::ground_text`]).
     pub fn alarm(&mut self, system: u8, event: &AlarmEvent) {
-        let class = Alarm::in_bits(event.alarm)
-            .next()
-            .map_or("unknown", Alarm::name);
-        let (verb, severity) = match event.raised {
-            1 => ("raised", MavSeverity::MAV_SEVERITY_WARNING),
-            _ => ("cleared", MavSeverity::MAV_SEVERITY_INFO),
+        let severity = match event.raised {
+            1 => MavSeverity::MAV_SEVERITY_WARNING,
+            _ => MavSeverity::MAV_SEVERITY_INFO,
         };
-        let said = format!(
-            "observer: {class} alarm {verb} at {:.2} s",
-            event.time_us as f64 * 1e-6
-        );
-        let message = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
-            severity,
-            text: said.as_str().into(),
-        });
-        self.send(system, &message);
-        // the evidence on a line of its own, short: a STATUSTEXT holds 50 characters
-        let test = AlarmTest::from_u32(event.test).filter(|t| *t != AlarmTest::None);
-        if let (Some(test), Some(signal)) = (test, SIGNAL_NAMES.get(event.signal as usize)) {
-            let mut text = format!(
-                "observer: {class} {} {signal} {:.1}/{:.1}",
-                test.name(),
-                event.statistic,
-                event.threshold
-            );
-            for (k, c) in Alarm::in_bits(event.candidates).enumerate() {
-                text += if k == 0 { " " } else { "|" };
-                text += c.name();
-            }
-            let text: String = text.chars().take(50).collect();
+        for line in (0..).map_while(|k| event.ground_text(k)) {
+            let text: String = line.to_string().chars().take(GROUND_TEXT_CHARS).collect();
             let message = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
                 severity,
                 text: text.as_str().into(),

@@ -146,6 +146,12 @@ public:
         return shim_ == nullptr ? SITL_SHIM_NO_DATA : sitl_shim_poll_residual(shim_, &out);
     }
 
+    // The oldest alarm event (a raise or a clear, with a raise's evidence) not yet taken:
+    // SITL_SHIM_OK, or SITL_SHIM_NO_DATA if there is none. Never blocks.
+    int poll_alarm(SitlAlarmEvent &out) {
+        return shim_ == nullptr ? SITL_SHIM_NO_DATA : sitl_shim_poll_alarm(shim_, &out);
+    }
+
 private:
     bool ensure_open(uint64_t now_us) {
         if (shim_ != nullptr) {
@@ -191,9 +197,6 @@ inline Link &link(uint32_t sitl_instance = 0) {
     return the_link;
 }
 
-// The names of the alarm classes, in bit order (SITL_ALARM_GPS is bit 0).
-const char *const ALARM_NAMES[7] = {"gps", "baro", "gyro", "accel", "attitude", "actuator", "unexplained"};
-
 // The observer's answers inside the autopilot's own tools: each new residual into SITL's
 // DataFlash log, as three messages of names ArduPilot does not use, so that MAVExplorer and
 // Mission Planner graph them beside the EKF's innovations:
@@ -203,27 +206,40 @@ const char *const ALARM_NAMES[7] = {"gps", "baro", "gyro", "accel", "attitude", 
 //                                                      trip of an earlier publish (us, 0: none)
 //   SOBG  TimeUS,Frame,GN,GE,GD,GVN,GVE,GVD,Baro      the GPS and baro residuals (m, m/s)
 //   SOBI  TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw
-//                                                      the IMU (rad/s, m/s^2) and AHRS (rad) ones
-// (NaN where a channel is not measured); and one ground-station text on each alarm raised or
-// cleared, never per frame. It polls and never waits: with no service it writes nothing.
+//                                                      the IMU and AHRS residuals (rad/s, m/s^2, rad)
+// (NaN where a channel is not measured); and each alarm event the service published (a raise or a
+// clear, never per frame) as a log message and as ground-station texts:
+//   SOBA  TimeUS,PhysUS,Frame,Alarm,Up,Test,Sig,Stat,Thr,Cand
+//                                                      the class's bit, 1 raised / 0 cleared, a
+//                                                      raise's evidence (SITL_ALARM_TEST_*, the
+//                                                      residual's index in SitlAlarmEvent.signal,
+//                                                      255 none; statistic, threshold) and an
+//                                                      unexplained alarm's candidate bits
+//   text  "observer: gps alarm raised at 61.72 s", then "observer: gps jump gps_step_n 9.1/4.0"
+//                                                      (sitl_shim_alarm_text; a warning when raised)
+// It polls and never waits: with no service it writes nothing.
 class Reporter {
 public:
-    // Polls the newest residual on `link` and reports it if it is new. `logger` is AP::logger();
-    // `send_text(raised, text)` sends a text (GCS_SEND_TEXT, a warning when raised); `now_us` is
-    // AP_HAL::micros64().
+    // Polls the newest residual and the alarm events on `link` and reports what is new. `logger`
+    // is AP::logger(); `send_text(raised, text)` sends a text (GCS_SEND_TEXT, a warning when
+    // raised); `now_us` is AP_HAL::micros64().
     template <typename Logger, typename SendText>
     void poll(Link &link, Logger &logger, SendText send_text, uint64_t now_us) {
         SitlResidual residual;
         const int rc = link.poll(residual);
         if (rc == SITL_SHIM_OK || rc == SITL_SHIM_STALE) {
-            report(residual, logger, send_text, now_us);
+            report(residual, logger, now_us);
+        }
+        SitlAlarmEvent event;
+        while (link.poll_alarm(event) == SITL_SHIM_OK) {
+            report_alarm(event, logger, send_text, now_us);
         }
     }
 
-    // Reports `residual` if no earlier call reported it (its link and sequence say which publish
-    // it answers).
-    template <typename Logger, typename SendText>
-    void report(const SitlResidual &residual, Logger &logger, SendText send_text, uint64_t now_us) {
+    // Logs `residual` if no earlier call logged it (its link and sequence say which publish it
+    // answers).
+    template <typename Logger>
+    void report(const SitlResidual &residual, Logger &logger, uint64_t now_us) {
         if (seen_ && residual.link == link_ && residual.sequence == sequence_) {
             return;
         }
@@ -241,30 +257,34 @@ public:
         logger.Write("SOBI", "TimeUS,Frame,GyrX,GyrY,GyrZ,AccX,AccY,AccZ,Roll,Pitch,Yaw", "QIfffffffff", now_us,
                      residual.frame_count, float(r[7]), float(r[8]), float(r[9]), float(r[10]), float(r[11]),
                      float(r[12]), float(r[13]), float(r[14]), float(r[15]));
-        const uint64_t changed = residual.alarms ^ alarms_;
-        for (unsigned bit = 0; bit < 7; bit++) {
-            if ((changed >> bit) & 1u) {
-                const bool raised = (residual.alarms >> bit) & 1u;
-                char text[51];  // MAVLink's STATUSTEXT carries 50 characters
-                snprintf(text, sizeof text, "observer: %s alarm %s at %.2f s", ALARM_NAMES[bit],
-                         raised ? "raised" : "cleared", double(residual.time_us) * 1e-6);
-                send_text(raised, text);
-                texts_++;
-            }
-        }
-        alarms_ = residual.alarms;
     }
 
-    // Residuals logged, and texts sent, so far.
+    // Logs one alarm event and sends its texts.
+    template <typename Logger, typename SendText>
+    void report_alarm(const SitlAlarmEvent &event, Logger &logger, SendText send_text, uint64_t now_us) {
+        events_++;
+        logger.Write("SOBA", "TimeUS,PhysUS,Frame,Alarm,Up,Test,Sig,Stat,Thr,Cand", "QQIIBBBffI", now_us,
+                     event.time_us, event.frame_count, uint32_t(event.alarm), uint8_t(event.raised),
+                     uint8_t(event.test), uint8_t(event.signal < 255u ? event.signal : 255u), float(event.statistic),
+                     float(event.threshold), uint32_t(event.candidates));
+        char text[51];  // MAVLink's STATUSTEXT carries 50 characters
+        for (uint32_t line = 0; sitl_shim_alarm_text(&event, line, text, sizeof text) == SITL_SHIM_OK; line++) {
+            send_text(event.raised != 0, text);
+            texts_++;
+        }
+    }
+
+    // Residuals logged, alarm events reported, and texts sent, so far.
     uint32_t logged() const { return logged_; }
+    uint32_t events() const { return events_; }
     uint32_t texts() const { return texts_; }
 
 private:
     bool seen_ = false;
     uint64_t link_ = 0;
     uint64_t sequence_ = 0;
-    uint64_t alarms_ = 0;
     uint32_t logged_ = 0;
+    uint32_t events_ = 0;
     uint32_t texts_ = 0;
 };
 

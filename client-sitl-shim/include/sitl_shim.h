@@ -665,6 +665,21 @@ int32_t sitl_shim_poll_residual(struct SitlShim *shim, struct SitlResidual *out)
 int32_t sitl_shim_poll_alarm(struct SitlShim *shim, struct SitlAlarmEvent *out);
 
 /**
+ * Writes line `line` of what a ground station is told of `event` into `out`, NUL-terminated and
+ * cut at `size - 1` bytes (51 bytes hold a whole MAVLink STATUSTEXT): line 0 the event
+ * (`observer: gps alarm raised at 61.72 s`), line 1 a raise's evidence
+ * (`observer: gps jump gps_step_n 9.1/4.0`). `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA` (and an
+ * empty `out`) past the event's last line. Allocates nothing: call it from the autopilot's loop.
+ *
+ * # Safety
+ * `event` must be null or valid; `out` must be null or valid for `size` bytes.
+ */
+int32_t sitl_shim_alarm_text(const struct SitlAlarmEvent *event,
+                             uint32_t line,
+                             char *out,
+                             size_t size);
+
+/**
  * Waits at most `timeout_us` (0: the open timeout) for the answer to the latest publish and copies
  * it into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`. The answer is matched by the publish's
  * link and sequence (echoed in the residual), not by `frame_count`, so a resent or restarted

@@ -637,6 +637,70 @@ pub unsafe extern "C" fn sitl_shim_poll_alarm(shim: *mut SitlShim, out: *mut Ala
     })
 }
 
+/// Writes line `line` of what a ground station is told of `event` into `out`, NUL-terminated and
+/// cut at `size - 1` bytes (51 bytes hold a whole MAVLink STATUSTEXT): line 0 the event
+/// (`observer: gps alarm raised at 61.72 s`), line 1 a raise's evidence
+/// (`observer: gps jump gps_step_n 9.1/4.0`). `SITL_SHIM_OK`, or `SITL_SHIM_NO_DATA` (and an
+/// empty `out`) past the event's last line. Allocates nothing: call it from the autopilot's loop.
+///
+/// # Safety
+/// `event` must be null or valid; `out` must be null or valid for `size` bytes.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn sitl_shim_alarm_text(
+    event: *const AlarmEvent,
+    line: u32,
+    out: *mut c_char,
+    size: usize,
+) -> i32 {
+    guarded(|| {
+        // SAFETY: null or a valid event (the contract above)
+        let (Some(event), false) = (unsafe { event.as_ref() }, out.is_null()) else {
+            return Err((
+                SITL_SHIM_ERR_NULL,
+                "sitl_shim_alarm_text: event and out must not be null".to_owned(),
+            ));
+        };
+        if size == 0 {
+            return Err((
+                SITL_SHIM_ERR_INVALID,
+                "sitl_shim_alarm_text: size is 0, no room for the NUL".to_owned(),
+            ));
+        }
+        // SAFETY: `out` is not null and valid for `size` bytes, written only through this slice
+        let out = unsafe { std::slice::from_raw_parts_mut(out.cast::<u8>(), size) };
+        let text = event.ground_text(line as usize);
+        let mut cut = CutText { out, len: 0 };
+        if let Some(text) = text {
+            use std::fmt::Write;
+            // a CutText never fails: what does not fit is left out
+            let _ = write!(cut, "{text}");
+        }
+        let end = cut.len;
+        cut.out[end] = 0;
+        Ok(if text.is_some() {
+            SITL_SHIM_OK
+        } else {
+            SITL_SHIM_NO_DATA
+        })
+    })
+}
+
+/// A text written into a caller's buffer, cut where it fills (one byte is kept for the NUL).
+struct CutText<'a> {
+    out: &'a mut [u8],
+    len: usize,
+}
+
+impl std::fmt::Write for CutText<'_> {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        let room = self.out.len() - 1 - self.len;
+        let take = s.len().min(room);
+        self.out[self.len..self.len + take].copy_from_slice(&s.as_bytes()[..take]);
+        self.len += take;
+        Ok(())
+    }
+}
+
 /// Waits at most `timeout_us` (0: the open timeout) for the answer to the latest publish and copies
 /// it into `*out`: `SITL_SHIM_OK`, or `SITL_SHIM_TIMEOUT`. The answer is matched by the publish's
 /// link and sequence (echoed in the residual), not by `frame_count`, so a resent or restarted

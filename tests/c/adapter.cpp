@@ -139,8 +139,8 @@ void check_reporter() {
     for (uint64_t seq = 1; seq <= 3; seq++) {
         r.sequence = seq;
         r.alarms = seq == 2 ? SITL_ALARM_GPS | SITL_ALARM_UNEXPLAINED : 0;
-        reporter.report(r, logger, Texts{&sent}, 1000 + seq);
-        reporter.report(r, logger, Texts{&sent}, 2000 + seq);  // the same answer polled again
+        reporter.report(r, logger, 1000 + seq);
+        reporter.report(r, logger, 2000 + seq);  // the same answer polled again
     }
     check(reporter.logged() == 3 && logger.messages.size() == 9, "each new residual logged once, in 3 messages");
     check(logger.within_limits, "names, labels and formats within AP_Logger's limits");
@@ -148,20 +148,60 @@ void check_reporter() {
     check(logger.messages[1] == "SOBG 1001 72060 0.5 1 1.5 2 2.5 3 3.5", "the GPS and baro residuals");
     check(logger.messages[2] == "SOBI 1001 72060 4 4.5 5 5.5 6 6.5 7 7.5 8", "the IMU and AHRS residuals");
     check(logger.messages[3] == "SOBS 1002 60026000 72060 1 0 65 2.5 1250", "the alarm bits");
-    check(sent.size() == 4 && reporter.texts() == 4, "one text per raise and per clear");
-    check(sent.size() == 4 && sent[0] == "WARNING observer: gps alarm raised at 60.03 s" &&
-              sent[1] == "WARNING observer: unexplained alarm raised at 60.03 s" &&
-              sent[2] == "INFO observer: gps alarm cleared at 60.03 s" &&
-              sent[3] == "INFO observer: unexplained alarm cleared at 60.03 s",
+    check(sent.empty(), "no text from residuals: the alarm events say what changed");
+    // the events: a GPS raise with its evidence, an unexplained raise with two candidates and a
+    // long evidence (cut to a STATUSTEXT's 50 characters), a clear
+    SitlAlarmEvent gps;
+    memset(&gps, 0, sizeof gps);
+    gps.frame_count = 72060;
+    gps.time_us = 60026000;
+    gps.alarm = SITL_ALARM_GPS;
+    gps.raised = 1;
+    gps.test = SITL_ALARM_TEST_JUMP;
+    gps.signal = 16;  // gps_step_n
+    gps.statistic = 9.125;
+    gps.threshold = 4.0;
+    SitlAlarmEvent unexplained = gps;
+    unexplained.alarm = SITL_ALARM_UNEXPLAINED;
+    unexplained.test = SITL_ALARM_TEST_VARIANCE;
+    unexplained.signal = 12;  // accel_z
+    unexplained.statistic = 1234.5;
+    unexplained.threshold = 123.375;
+    unexplained.candidates = SITL_ALARM_ACCEL | SITL_ALARM_ACTUATOR;
+    SitlAlarmEvent clear = gps;
+    clear.raised = 0;
+    clear.test = SITL_ALARM_TEST_NONE;
+    clear.signal = UINT32_MAX;
+    clear.statistic = clear.threshold = NAN;
+    reporter.report_alarm(gps, logger, Texts{&sent}, 3001);
+    reporter.report_alarm(unexplained, logger, Texts{&sent}, 3002);
+    reporter.report_alarm(clear, logger, Texts{&sent}, 3003);
+    check(reporter.events() == 3 && logger.messages.size() == 12, "one log message per event");
+    check(logger.within_limits, "the event message within AP_Logger's limits");
+    check(logger.messages[9] == "SOBA 3001 60026000 72060 1 1 1 16 9.125 4 0", "the raise's message");
+    check(logger.messages[10] == "SOBA 3002 60026000 72060 64 1 3 12 1234.5 123.375 40", "the candidates");
+    check(logger.messages[11] == "SOBA 3003 60026000 72060 1 0 0 255 nan nan 0", "the clear's message");
+    check(sent.size() == 5 && reporter.texts() == 5, "two texts per raise with evidence, one per clear");
+    check(sent.size() == 5 && sent[0] == "WARNING observer: gps alarm raised at 60.03 s" &&
+              sent[1] == "WARNING observer: gps jump gps_step_n 9.1/4.0" &&
+              sent[2] == "WARNING observer: unexplained alarm raised at 60.03 s" &&
+              sent[3] == "WARNING observer: accel|actuator? variance accel_z 1234.5/" &&
+              sent[4] == "INFO observer: gps alarm cleared at 60.03 s",
           "the texts");
+    char none[51] = "x";
+    check(sitl_shim_alarm_text(&clear, 1, none, sizeof none) == SITL_SHIM_NO_DATA && none[0] == 0,
+          "no evidence line for a clear");
+    check(sitl_shim_alarm_text(&gps, 0, none, 0) == SITL_SHIM_ERR_INVALID, "no room");
     // a restarted link: its first answer is new even at an old sequence
     r.link = 8;
     r.sequence = 3;
-    reporter.report(r, logger, Texts{&sent}, 4000);
+    reporter.report(r, logger, 4000);
     check(reporter.logged() == 4, "a new link's answer is logged");
     // with no service the poll finds nothing and logs nothing
     sitl_shim_ardupilot::reporter().poll(sitl_shim_ardupilot::link(), logger, Texts{&sent}, 5000);
-    check(sitl_shim_ardupilot::reporter().logged() == 0 && logger.messages.size() == 12, "nothing without a service");
+    check(sitl_shim_ardupilot::reporter().logged() == 0 && sitl_shim_ardupilot::reporter().events() == 0 &&
+              logger.messages.size() == 15,
+          "nothing without a service");
 }
 
 }  // namespace

@@ -117,6 +117,14 @@ int main(int argc, char **argv) {
     CHECK(event.statistic > event.threshold && event.threshold > 0.0);
     printf("alarm baro raised at frame %u, %.3f s, onset %.2f over %.2f\n", event.frame_count,
            event.time_us * 1e-6, event.statistic, event.threshold);
+    /* the ground station's texts of it: the event, then its evidence */
+    char text[51];
+    CHECK(sitl_shim_alarm_text(&event, 0, text, sizeof text) == SITL_SHIM_OK);
+    CHECK(strncmp(text, "observer: baro alarm raised at ", 31) == 0);
+    CHECK(sitl_shim_alarm_text(&event, 1, text, sizeof text) == SITL_SHIM_OK);
+    CHECK(strncmp(text, "observer: baro onset baro_alt ", 30) == 0);
+    CHECK(sitl_shim_alarm_text(&event, 2, text, sizeof text) == SITL_SHIM_NO_DATA && text[0] == 0);
+    CHECK(sitl_shim_alarm_text(NULL, 0, text, sizeof text) == SITL_SHIM_ERR_NULL);
     CHECK(sitl_shim_poll_alarm(shim, &event) == SITL_SHIM_NO_DATA);
     sitl_shim_close(shim);
     return 0;

@@ -32,7 +32,7 @@ pub use error::TransportError;
 pub use frame::{Frame, FrameStamp};
 pub use gap::Gap;
 pub use residual::{
-    Alarm, AlarmEvent, AlarmTest, EvidenceText, NO_SIGNAL, RejectReason, Residual, SIGNAL_NAMES,
-    Status,
+    Alarm, AlarmEvent, AlarmTest, EvidenceText, GROUND_TEXT_CHARS, GroundText, NO_SIGNAL,
+    RejectReason, Residual, SIGNAL_NAMES, Status,
 };
 pub use services::{Alarms, Frames, Residuals, Topic, Transport};

@@ -363,6 +363,27 @@ impl AlarmEvent {
         }
     }
 
+    /// Line `line` of what a ground station is told of this event, each line one STATUSTEXT of
+    /// at most [`GROUND_TEXT_CHARS`] once cut there: line 0 the event
+    /// (`observer: gps alarm raised at 61.72 s`), line 1 a raise's evidence in short
+    /// (`observer: gps jump gps_step_n 9.1/4.0`; an unexplained alarm's candidates in place of its
+    /// class: `observer: accel|actuator? onset accel_z 24.2/4.0`). `None` past the last line.
+    pub fn ground_text(&self, line: usize) -> Option<GroundText<'_>> {
+        let has = match line {
+            0 => true,
+            1 => self.firing().is_some(),
+            _ => false,
+        };
+        has.then_some(GroundText { event: self, line })
+    }
+
+    /// The class's name (of the lowest bit of `alarm`; `unknown` with none).
+    fn class_name(&self) -> &'static str {
+        Alarm::in_bits(self.alarm)
+            .next()
+            .map_or("unknown", Alarm::name)
+    }
+
     /// The test and the residual it fired on, if the event has them.
     fn firing(&self) -> Option<(AlarmTest, &'static str)> {
         let test = AlarmTest::from_u32(self.test).filter(|t| *t != AlarmTest::None)?;
@@ -397,6 +418,45 @@ impl std::fmt::Display for EvidenceText<'_> {
             f.write_str(class.name())?;
         }
         Ok(())
+    }
+}
+
+/// The characters a ground station's text holds (MAVLink's STATUSTEXT).
+pub const GROUND_TEXT_CHARS: usize = 50;
+
+/// A line of an alarm event's ground-station text, as [`AlarmEvent::ground_text`] writes it
+/// (ASCII; longer than [`GROUND_TEXT_CHARS`] only when the candidates are many: cut it there).
+#[derive(Debug, Clone, Copy)]
+pub struct GroundText<'a> {
+    event: &'a AlarmEvent,
+    line: usize,
+}
+
+impl std::fmt::Display for GroundText<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let e = self.event;
+        let class = e.class_name();
+        if self.line == 0 {
+            let verb = if e.raised == 1 { "raised" } else { "cleared" };
+            let t = e.time_us as f64 * 1e-6;
+            return write!(f, "observer: {class} alarm {verb} at {t:.2} s");
+        }
+        let Some((test, signal)) = e.firing() else {
+            return Ok(());
+        };
+        f.write_str("observer: ")?;
+        if e.candidates == 0 {
+            f.write_str(class)?;
+        } else {
+            // an unexplained alarm is said by its candidates, first, for a text may be cut
+            for (k, c) in Alarm::in_bits(e.candidates).enumerate() {
+                f.write_str(if k == 0 { "" } else { "|" })?;
+                f.write_str(c.name())?;
+            }
+            f.write_str("?")?;
+        }
+        let (name, s, t) = (test.name(), e.statistic, e.threshold);
+        write!(f, " {name} {signal} {s:.1}/{t:.1}")
     }
 }
 
@@ -552,6 +612,22 @@ mod tests {
             e.evidence(),
             "onset of accel_z at 24.17 (threshold 4.00), accel or actuator"
         );
+        let lines: Vec<String> = (0..3)
+            .filter_map(|k| e.ground_text(k).map(|t| t.to_string()))
+            .collect();
+        assert_eq!(
+            lines,
+            [
+                "observer: unexplained alarm raised at 0.00 s",
+                "observer: accel|actuator? onset accel_z 24.2/4.0"
+            ]
+        );
+        let clear = AlarmEvent::bare(0, 1, 61_726_000, Alarm::Gps.bit(), false);
+        assert_eq!(
+            clear.ground_text(0).unwrap().to_string(),
+            "observer: gps alarm cleared at 61.73 s"
+        );
+        assert!(clear.ground_text(1).is_none());
         let bits: Vec<u64> = Alarm::ALL.iter().map(|a| a.bit()).collect();
         assert_eq!(bits, (0..7).map(|i| 1u64 << i).collect::<Vec<_>>());
         for (i, class) in Alarm::ALL.into_iter().enumerate() {
