@@ -378,6 +378,9 @@ const SECOND_MARGIN: [f64; 4] = [1.25, 1.25, 3.0, 1.25];
 /// once a GPS alarm rises.
 const RELEARN_FIXES: u32 = 5;
 
+/// [`Detector::risen`]'s frame of a test that has never responded: quiet for ever.
+const NEVER: i64 = i64::MIN / 2;
+
 /// Nominal GPS fixes per second, for the windows of the structured residuals.
 const GPS_FIXES_PER_S: f64 = 5.0;
 
@@ -652,8 +655,11 @@ pub struct Detector {
     standing: [Option<Standing>; Alarm::COUNT],
     /// The decision being gathered, if any.
     window: Option<Window>,
-    /// Per group and test ([`TESTS`]), frames since it last responded (saturating).
-    since: [[u32; 4]; GROUPS],
+    /// Frames [`Detector::risen`] has counted.
+    counted: i64,
+    /// Per group and test ([`TESTS`]), the frame (of `counted`) at which it last responded
+    /// ([`NEVER`] if it has not).
+    last_fired: [[i64; 4]; GROUPS],
     /// Per group, the tests that have risen ([`Detector::risen`]).
     rising: Groups,
     warmup: u32,
@@ -706,7 +712,8 @@ impl Detector {
             warming: warmup,
             standing: [None; Alarm::COUNT],
             window: None,
-            since: [[u32::MAX; 4]; GROUPS],
+            counted: 0,
+            last_fired: [[NEVER; 4]; GROUPS],
             rising: [0; GROUPS],
             warmup,
             decide: settings.frames(settings.decide_s),
@@ -903,20 +910,25 @@ impl Detector {
     /// tests are sampled at a fix, `fix`, and hold in between). Counts every test's quiet
     /// frames.
     fn risen(&mut self, now: &Signature, fix: bool) -> (Signature, Signature) {
-        let release = self.release;
+        self.counted += 1;
+        let (frame, release) = (self.counted, i64::from(self.release));
         let mut rose = Signature::default();
         for g in 0..GROUPS {
-            let sampled = fix || !matches!(g, GPS_STEP | BARO_GPS);
-            for t in 0..TESTS.len() {
-                let (bit, since) = (1 << t, &mut self.since[g][t]);
-                let fired = now.0[g] & bit != 0;
-                if fired && *since >= release {
-                    rose.0[g] |= bit;
-                    self.rising[g] |= bit;
-                } else if !fired && sampled {
-                    self.rising[g] &= !bit;
+            let fired = now.0[g];
+            if fix || !matches!(g, GPS_STEP | BARO_GPS) {
+                self.rising[g] &= fired;
+            }
+            // only the tests that respond are looked at: most frames, none
+            let mut bits = fired;
+            while bits != 0 {
+                let t = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                // quiet for `release` frames between its last response and this one
+                if frame - self.last_fired[g][t] > release {
+                    rose.0[g] |= 1 << t;
+                    self.rising[g] |= 1 << t;
                 }
-                *since = if fired { 0 } else { since.saturating_add(1) };
+                self.last_fired[g][t] = frame;
             }
         }
         (rose, Signature(self.rising))
@@ -1050,7 +1062,7 @@ impl Detector {
         self.settling = 0;
         self.standing = [None; Alarm::COUNT];
         self.window = None;
-        (self.since, self.rising) = ([[u32::MAX; 4]; GROUPS], [0; GROUPS]);
+        (self.last_fired, self.rising) = ([[NEVER; 4]; GROUPS], [0; GROUPS]);
         self.warming = self.warmup;
     }
 
