@@ -45,37 +45,18 @@ fn named_within_s(kind: FaultKind) -> f64 {
     }
 }
 
-/// Metres per degree of latitude as ArduPilot's `Location` measures them (a sphere:
-/// LOCATION_SCALING_FACTOR), for SIM_GPS1_GLTCH_X, which is in degrees.
-const METRES_PER_DEGREE: f64 = 111_318.84;
-
-/// The size of the single-fault flights: a GPS glitch of 0.0001 deg north (11 m), an
-/// accelerometer bias of 1 m/s^2 along x, gyro noise of 30 deg/s, a baro drift of 0.5 m/s,
-/// motor 1 left with 80 % of its thrust; in [`campaign::flights::Case::size`]'s units.
-fn single_size(kind: FaultKind) -> f64 {
-    match kind {
-        FaultKind::GpsGlitch => 1e-4 * METRES_PER_DEGREE,
-        FaultKind::AccelBias => 1.0,
-        FaultKind::GyroNoise => 30.0,
-        FaultKind::BaroDrift => 0.5,
-        FaultKind::Motor => 0.8,
-    }
-}
-
-/// A fault of `kind` and `size` ([`campaign::flights::Case::size`]'s units) as SITL's own
-/// parameters set it, `at_s` after the take-off for `for_s`: a GPS glitch north, an
-/// accelerometer bias along x, gyro noise, a baro drift, motor 1's thrust.
-fn sitl_fault(kind: FaultKind, size: f64, at_s: f64, for_s: f64) -> Value {
+/// A fault of `kind` as SITL's own parameters set it, `at_s` after the take-off for `for_s`, at
+/// the size every real-SITL flight sets: a GPS glitch of 0.0001 deg north (11 m), an
+/// accelerometer bias of 1 m/s^2 along x, gyro noise of 30 deg/s, a baro drift of 0.5 m/s, motor
+/// 1 left with 80 % of its thrust.
+fn sitl_fault(kind: FaultKind, at_s: f64, for_s: f64) -> Value {
     let (params, off) = match kind {
-        FaultKind::GpsGlitch => (
-            json!({"SIM_GPS1_GLTCH_X": size / METRES_PER_DEGREE}),
-            json!({}),
-        ),
-        FaultKind::AccelBias => (json!({"SIM_ACC1_BIAS_X": size}), json!({})),
-        FaultKind::GyroNoise => (json!({"SIM_GYR1_RND": size}), json!({})),
-        FaultKind::BaroDrift => (json!({"SIM_BARO_DRIFT": size}), json!({})),
+        FaultKind::GpsGlitch => (json!({"SIM_GPS1_GLTCH_X": 0.0001}), json!({})),
+        FaultKind::AccelBias => (json!({"SIM_ACC1_BIAS_X": 1.0}), json!({})),
+        FaultKind::GyroNoise => (json!({"SIM_GYR1_RND": 30}), json!({})),
+        FaultKind::BaroDrift => (json!({"SIM_BARO_DRIFT": 0.5}), json!({})),
         FaultKind::Motor => (
-            json!({"SIM_ENGINE_FAIL": 1, "SIM_ENGINE_MUL": size}),
+            json!({"SIM_ENGINE_FAIL": 1, "SIM_ENGINE_MUL": 0.8}),
             json!({"SIM_ENGINE_MUL": 1}),
         ),
     };
@@ -386,30 +367,10 @@ fn the_detector_calibrated_on_three_real_flights_names_sitls_faults_and_nothing_
     // the sensors' faults, one after the other; the baro's last, for its offset stays
     let mut plan = square(12.0, 25.0);
     plan["faults"] = json!([
-        sitl_fault(
-            FaultKind::GpsGlitch,
-            single_size(FaultKind::GpsGlitch),
-            10.0,
-            8.0
-        ),
-        sitl_fault(
-            FaultKind::AccelBias,
-            single_size(FaultKind::AccelBias),
-            35.0,
-            8.0
-        ),
-        sitl_fault(
-            FaultKind::GyroNoise,
-            single_size(FaultKind::GyroNoise),
-            60.0,
-            8.0
-        ),
-        sitl_fault(
-            FaultKind::BaroDrift,
-            single_size(FaultKind::BaroDrift),
-            85.0,
-            8.0
-        ),
+        sitl_fault(FaultKind::GpsGlitch, 10.0, 8.0),
+        sitl_fault(FaultKind::AccelBias, 35.0, 8.0),
+        sitl_fault(FaultKind::GyroNoise, 60.0, 8.0),
+        sitl_fault(FaultKind::BaroDrift, 85.0, 8.0),
     ]);
     plan["after_faults_s"] = json!(3);
     faults_are_named(&setup, calibration, plan, &dir.join("sensors"));
@@ -417,12 +378,7 @@ fn the_detector_calibrated_on_three_real_flights_names_sitls_faults_and_nothing_
 
     // a motor's lost thrust, in a flight of its own: the autopilot may end it with a failsafe
     let mut plan = square(12.0, 25.0);
-    plan["faults"] = json!([sitl_fault(
-        FaultKind::Motor,
-        single_size(FaultKind::Motor),
-        10.0,
-        5.0
-    )]);
+    plan["faults"] = json!([sitl_fault(FaultKind::Motor, 10.0, 5.0)]);
     plan["after_faults_s"] = json!(3);
     faults_are_named(&setup, calibration, plan, &dir.join("motor"));
 }
@@ -440,7 +396,7 @@ fn second_after_s(p: usize) -> f64 {
 }
 
 /// The flights that fly every ordered pair of [`PAIRS`] once, each fault at the size of the
-/// single-fault flights ([`single_size`]; a motor left with 70 % of its thrust beside a 5 m
+/// single-fault flights ([`sitl_fault`]; a motor left with 70 % of its thrust beside a 5 m
 /// glitch makes ArduCopter's EKF failsafe land the vehicle), two pairs a flight: the second fault lasts 6 s and the first until it ends, and
 /// 30 s follow before the next pair (the autopilot's own answer to a fault, an EKF3 glitch state
 /// and its reset, lasts up to 20 s). A baro drift's offset stays once it ends, so the 8 pairs
@@ -469,8 +425,8 @@ fn pairs_plan(pairs: &[usize]) -> Value {
     for &p in pairs {
         let (first, second) = (PAIRS[p].first_case().kind, PAIRS[p].second_case().kind);
         let after_s = second_after_s(p);
-        faults.push(sitl_fault(first, single_size(first), at_s, after_s + 6.0));
-        faults.push(sitl_fault(second, single_size(second), at_s + after_s, 6.0));
+        faults.push(sitl_fault(first, at_s, after_s + 6.0));
+        faults.push(sitl_fault(second, at_s + after_s, 6.0));
         at_s += after_s + 6.0 + 30.0;
     }
     let mut plan = square(12.0, 25.0);
@@ -597,7 +553,7 @@ fn a_gps_glitch_in_real_sitl_is_named_gps_before_ekf3_reports_it() {
         "waypoints": [[0, 0, 0]],
         "hold_s": 2,
         "params": {"SIM_VIB_MOT_MASK": 15},
-        "faults": [sitl_fault(FaultKind::GpsGlitch, single_size(FaultKind::GpsGlitch), 10.0, 10.0)],
+        "faults": [sitl_fault(FaultKind::GpsGlitch, 10.0, 10.0)],
         "after_faults_s": 12,
     });
     let record = dir.join("glitch");
