@@ -8,6 +8,7 @@ use observer::detection::calibration::{Calibration, CalibrationError};
 use observer::detection::detector::{Decision, Detector, Sample};
 use observer::detection::gate::Gate;
 use observer::detection::settings::DetectionSettings;
+use observer::detection::signal::Signal;
 use observer::output::Sensor::{Accel, Ahrs, Baro, Gps, Gyro, Truth};
 use observer::output::{N_OUTPUTS, Output};
 use wire::Alarm;
@@ -52,6 +53,9 @@ enum Injected {
     /// The barometer's residual shifted by an estimate a glitch pulled (no barometer fault: its
     /// measurement and the GPS height agree).
     PulledHeight,
+    /// A bias of 0.2 m/s^2 on the accelerometer's z (along the thrust) that the observer's
+    /// residuals do not show (it follows it): only the GPS velocity disagrees.
+    ThrustBias,
 }
 
 /// The fault-free residual level of a sensor channel.
@@ -111,11 +115,20 @@ fn faulty_flight(
     let velocity = |t: f64| -> [f64; 3] {
         std::array::from_fn(|i| mean[i] + swing[i] * omega[i] * (omega[i] * t).cos())
     };
+    // what the accelerometer reads (body axes level with the world's): the acceleration less
+    // gravity
+    let specific_force = |t: f64| -> [f64; 3] {
+        let mut f: [f64; 3] =
+            std::array::from_fn(|i| -swing[i] * omega[i] * omega[i] * (omega[i] * t).sin());
+        f[2] -= 9.80665;
+        f
+    };
     let start = [10.0, -5.0, -30.0];
     let mut correlated = [0.0; 16];
     let (mut gps_p, mut gps_v) = ([f64::NAN; 3], [f64::NAN; 3]);
     let mut glitched = false;
-    let mut imu = [0.0; N_OUTPUTS];
+    // the IMU's last read: its residuals and its measurements
+    let (mut imu, mut imu_y) = ([0.0; N_OUTPUTS], [0.0; N_OUTPUTS]);
     for k in 0..frames {
         let read = k % imu_every == 0;
         let t = k as f64 / RATE;
@@ -147,9 +160,9 @@ fn faulty_flight(
         for (i, o) in Output::SENSORS.iter().enumerate() {
             let on_imu = !matches!(o.sensor(), Baro | Gps);
             if on_imu && !read {
-                // the last read holds: its residual, and its measurement (the residual here)
+                // the last read holds: its residual, and its measurement
                 r[i] = imu[i];
-                y[i] = imu[i];
+                y[i] = imu_y[i];
                 continue;
             }
             // lag-1 correlation 0.97, stationary level sigma(o)
@@ -160,8 +173,20 @@ fn faulty_flight(
                 if acting(Injected::GyroNoise).is_some() && o.sensor() == Gyro {
                     r[i] += 0.05 * imu_noise.next();
                 }
-                imu[i] = r[i];
+                // the accelerometer reads the specific force (and a bias), the others their
+                // residual
                 y[i] = r[i];
+                if o.sensor() == Accel {
+                    let axis = i - Output::AccelX.index();
+                    y[i] += specific_force(t)[axis];
+                    if axis == 0 && acting(Injected::AccelBias).is_some() {
+                        y[i] += 1.0;
+                    }
+                    if axis == 2 && acting(Injected::ThrustBias).is_some() {
+                        y[i] += 0.2;
+                    }
+                }
+                (imu[i], imu_y[i]) = (r[i], y[i]);
             }
         }
         for (fault, _) in faults {
@@ -275,8 +300,8 @@ fn calibration_learns_levels_and_the_gps_lag() {
     assert_eq!(s.rate_hz, RATE);
     assert_eq!(
         s.channel.len(),
-        20,
-        "16 sensor channels and 4 structured residuals"
+        21,
+        "16 sensor channels and 5 structured residuals"
     );
     let gyro = s.channel["gyro_x"];
     assert!((gyro.sigma / 0.002 - 1.0).abs() < 0.1, "{}", gyro.sigma);
@@ -590,6 +615,124 @@ fn the_autopilot_gate_needs_a_second_outside_five_sigma() {
     let (t, class) = first.expect("the 10-sigma bias fails the gate");
     assert_eq!(class, Alarm::Accel);
     assert!((onset + 0.99..onset + 1.05).contains(&t), "{t}");
+}
+
+#[test]
+fn a_small_bias_along_the_thrust_is_named_by_the_gps_velocity_it_disagrees_with() {
+    let s = calibrated();
+    let onset = 20.0;
+    let raised = raises(&s, 31, &[(Injected::ThrustBias, (onset, 40.0))]);
+    let (t, class, _, d) = raised.first().expect("the bias is found");
+    assert_eq!(*class, Alarm::Accel, "{raised:?}");
+    assert!((onset..onset + 5.0).contains(t), "at {t} s");
+    let evidence = d.evidence.expect("a raise has its evidence");
+    assert_eq!(evidence.signal, Signal::AccelGps, "{evidence:?}");
+    // nothing else is raised, before it or while the bias stands
+    assert_eq!(raised.len(), 1, "{raised:?}");
+}
+
+#[test]
+fn the_cusum_of_a_level_carried_from_fix_to_fix_raises_nothing() {
+    // the same bias, the jump and onset tests of accel_gps out of reach: its CUSUM climbs past
+    // its threshold, and no alarm rises
+    let mut s = calibrated();
+    let c = s.channel.get_mut("accel_gps").expect("calibrated");
+    (c.jump, c.onset) = (1e9, 1e9);
+    let threshold = c.cusum;
+    let mut detector = Detector::new(&s, Output::SENSORS).unwrap();
+    let mut largest = 0.0f64;
+    faulty_flight(
+        31,
+        40.0,
+        &[(Injected::ThrustBias, (20.0, 40.0))],
+        1,
+        |t, y, r| {
+            let d = detector.update(taken(t, t == 0, y, r));
+            assert_eq!(d.raised, None, "at {t} us: {d:?}");
+            let (_, stats) = detector
+                .signals()
+                .zip(detector.statistics())
+                .find(|(signal, _)| *signal == Signal::AccelGps)
+                .expect("accel_gps is tested");
+            largest = largest.max(stats.cusum);
+        },
+    );
+    assert!(largest > 2.0 * threshold, "{largest} against {threshold}");
+}
+
+#[test]
+fn the_gps_lag_is_learnt_before_the_sigmas_of_the_height_disagreement() {
+    let shape = DetectionSettings {
+        margin: 1.5,
+        false_alarms_per_hour: 0.0,
+        ..DetectionSettings::default()
+    };
+    let seeds = 0..3u64;
+    let feed = |c: &mut Calibration| {
+        for seed in seeds.clone() {
+            c.begin_flight(seed as usize);
+            flight(seed, 60.0, Injected::None, NEVER, |t, y, r| {
+                c.add(taken(t, t == 0, y, r))
+            });
+            c.end_flight();
+        }
+    };
+    let learn = |lag_pass: bool| {
+        let mut c = Calibration::new(&shape, RATE, Output::SENSORS).unwrap();
+        if lag_pass {
+            feed(&mut c);
+            c.learn_lag();
+        }
+        feed(&mut c);
+        c.second_pass().unwrap();
+        feed(&mut c);
+        c.finish().unwrap()
+    };
+    let (with, without) = (learn(true), learn(false));
+    for learnt in [&with, &without] {
+        assert!(
+            (learnt.gps_lag_s - GPS_LAG_S).abs() < 0.01,
+            "{}",
+            learnt.gps_lag_s
+        );
+    }
+    // the departures the detector takes with the table learnt, on the same flights
+    let mut seen = (0u64, 0.0, 0.0);
+    for seed in seeds {
+        let mut detector = Detector::new(&with, Output::SENSORS).unwrap();
+        let mut count = 0;
+        flight(seed, 60.0, Injected::None, NEVER, |t, y, r| {
+            let decision = detector.update(taken(t, t == 0, y, r));
+            assert_eq!(decision.alarms, 0, "fault-free at {t} us");
+            let (_, s) = detector
+                .signals()
+                .zip(detector.statistics())
+                .find(|(signal, _)| *signal == Signal::BaroGps)
+                .expect("the height disagreement is tested");
+            if s.count != count {
+                count = s.count;
+                seen = (
+                    seen.0 + 1,
+                    seen.1 + s.departure,
+                    seen.2 + s.departure.powi(2),
+                );
+            }
+        });
+    }
+    let n = seen.0 as f64;
+    let sigma = (seen.2 / n - (seen.1 / n).powi(2)).sqrt();
+    let sigma_of = |s: &DetectionSettings| s.channel["baro_gps"].sigma_departure;
+    assert!(
+        (sigma_of(&with) / sigma - 1.0).abs() < 0.02,
+        "learnt {} against {sigma} seen",
+        sigma_of(&with)
+    );
+    // without it, the first pass's disagreement lacks the lag's term
+    assert!(
+        sigma_of(&without) > 1.5 * sigma,
+        "learnt {} against {sigma} seen",
+        sigma_of(&without)
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
-//! Calibration of the detector from fault-free flights, recorded or simulated: every flight is
-//! run through the pipeline twice (the two passes of
-//! [`observer::detection::calibration::Calibration`]), on every core, and the result is the
-//! `[detection]` table.
+//! Calibration of the detector from fault-free flights, recorded or simulated: the first
+//! [`LAG_FLIGHTS`] flights are run through the pipeline for the GPS lag, then every flight twice
+//! (the two passes of [`observer::detection::calibration::Calibration`]), on every core, and the
+//! result is the `[detection]` table.
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -35,6 +35,10 @@ pub enum CalibrateError<E> {
     },
 }
 
+/// Flights the GPS lag is learnt from before the first pass (it is one number, known to a
+/// millisecond from a few minutes of climbs and descents).
+pub const LAG_FLIGHTS: usize = 20;
+
 /// Learns the `[detection]` table of `settings` (its shapes kept) from `flights` flights at
 /// `rate_hz`, on `threads` threads (0: every core). `fly(i, settings, each)` runs flight `i`
 /// through a pipeline of `settings` (its detection off) and calls `each` with every frame's
@@ -56,10 +60,17 @@ pub fn calibrate<E: Send>(
         n => n,
     }
     .clamp(1, flights.max(1));
-    for pass in 0..2 {
-        if pass == 1 {
-            calibration.second_pass()?;
+    for pass in 0..3 {
+        match pass {
+            1 => calibration.learn_lag(),
+            2 => calibration.second_pass()?,
+            _ => {}
         }
+        let flights = if pass == 0 {
+            flights.min(LAG_FLIGHTS)
+        } else {
+            flights
+        };
         let next = AtomicUsize::new(0);
         let failed: Mutex<Option<(usize, E)>> = Mutex::new(None);
         let misfit: Mutex<Option<(usize, Misfit)>> = Mutex::new(None);

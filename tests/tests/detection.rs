@@ -270,7 +270,7 @@ fn calibrate_learns_from_recordings_and_refuses_bad_ones_in_one_line() {
     let said = String::from_utf8_lossy(&done.stdout).into_owned();
     assert!(said.contains("no false-alarm rate promised"), "{said}");
     assert!(
-        said.contains("calibrated 20 residual(s) from 3 recording(s)"),
+        said.contains("calibrated 21 residual(s) from 3 recording(s)"),
         "{said}"
     );
     let learnt = Settings::load(Some(&out)).unwrap();

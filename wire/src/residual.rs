@@ -258,7 +258,7 @@ impl AlarmTest {
 /// The residuals an alarm's test can fire on, by `AlarmEvent::signal`: the 16 sensor channels
 /// in the order of `Residual::y`, then the structured residuals.
 /// cbindgen:ignore
-pub const SIGNAL_NAMES: [&str; 20] = [
+pub const SIGNAL_NAMES: [&str; 21] = [
     "gps_n",
     "gps_e",
     "gps_d",
@@ -279,6 +279,7 @@ pub const SIGNAL_NAMES: [&str; 20] = [
     "gps_step_e",
     "gps_step_d",
     "baro_gps",
+    "accel_gps",
 ];
 
 /// `AlarmEvent::signal` when no test raised the alarm.

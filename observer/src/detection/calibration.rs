@@ -217,7 +217,8 @@ impl Default for FlightStats {
 
 /// A calibration in progress: feed every flight's frames with [`Calibration::add`], closing each
 /// flight with [`Calibration::end_flight`], once in the first pass, then again after
-/// [`Calibration::second_pass`]; [`Calibration::finish`] gives the `[detection]` table. Flights
+/// [`Calibration::second_pass`] (before the first pass, some flights may be fed for the GPS lag
+/// alone, ended by [`Calibration::learn_lag`]); [`Calibration::finish`] gives the `[detection]` table. Flights
 /// may be fed to [`Calibration::worker`]s on threads of their own, [`Calibration::merge`]d
 /// after each pass: the result does not depend on which worker flew which flight.
 #[derive(Debug, Clone)]
@@ -229,6 +230,8 @@ pub struct Calibration {
     flights: Vec<FlightStats>,
     current: FlightStats,
     learnt: Option<DetectionSettings>,
+    /// Whether the GPS lag was learnt by a pass of its own ([`Calibration::learn_lag`]).
+    lag_learnt: bool,
     largest: [[f64; 4]; SIGNALS],
     /// The second pass's whole blocks (a flight's own): each test's largest statistic in each
     /// block with its flight, the block now filling, its
@@ -281,6 +284,7 @@ impl Calibration {
             flights: Vec::new(),
             current: FlightStats::default(),
             learnt: None,
+            lag_learnt: false,
             largest: [[0.0; 4]; SIGNALS],
             maxima: Vec::new(),
             block: [[0.0; 4]; SIGNALS],
@@ -399,6 +403,30 @@ impl Calibration {
         }
     }
 
+    /// The GPS lag the flights taken show: the height disagreement without its lag term is
+    /// `-lag * vd`, so the lag is the least-squares slope on the down velocity, its sign turned
+    /// (none without enough fixes or vertical motion).
+    fn fitted_lag(&self) -> Option<f64> {
+        let [n, x, y, xx, xy] = self.flights.iter().fold([0.0; 5], |mut sum, f| {
+            sum.iter_mut().zip(f.lag_fit).for_each(|(s, v)| *s += v);
+            sum
+        });
+        let var = xx / n.max(1.0) - (x / n.max(1.0)).powi(2);
+        (n > 10.0 && var > 1e-6).then(|| (-(xy / n - x * y / (n * n)) / var).max(0.0))
+    }
+
+    /// Ends a pass that learnt only the GPS lag (over some of the flights, before the first
+    /// pass): the first pass then measures the height disagreement the detector will test, with
+    /// that lag, where without it its sigmas take the lag's error in every climb and descent.
+    pub fn learn_lag(&mut self) {
+        if let Some(lag) = self.fitted_lag() {
+            self.shape.gps_lag_s = lag;
+        }
+        self.detector = Detector::new(&self.shape, &self.measured)
+            .expect("the shape's detector was built with another lag");
+        (self.flights, self.seen, self.lag_learnt) = (Vec::new(), [0; SIGNALS], true);
+    }
+
     /// Checks the flights of the first pass and starts the second, with the sigmas learnt.
     pub fn second_pass(&mut self) -> Result<(), CalibrationError> {
         self.flights.sort_by_key(|f| f.flight);
@@ -453,15 +481,10 @@ impl Calibration {
         }
         let mut learnt = self.shape.clone();
         learnt.channel.clear();
-        // the disagreement is -lag * vd: the least-squares slope, with its sign turned
-        let [n, x, y, xx, xy] = self.flights.iter().fold([0.0; 5], |mut sum, f| {
-            sum.iter_mut().zip(f.lag_fit).for_each(|(s, v)| *s += v);
-            sum
-        });
-        let var = xx / n.max(1.0) - (x / n.max(1.0)).powi(2);
-        if n > 10.0 && var > 1e-6 {
-            let slope = (xy / n - x * y / (n * n)) / var;
-            learnt.gps_lag_s = (-slope).max(0.0);
+        if !self.lag_learnt
+            && let Some(lag) = self.fitted_lag()
+        {
+            learnt.gps_lag_s = lag;
         }
         for &signal in &signals {
             let k = index(signal);

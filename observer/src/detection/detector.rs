@@ -2,7 +2,8 @@
 //! change tests, and isolation of the sensor at fault from which residuals respond and how.
 //!
 //! Each residual `r` is followed by a slow baseline `b` (the mean of the warm-up, then an
-//! exponential mean over `baseline_s`, frozen while an alarm stands), and the tests see
+//! exponential mean over `baseline_s`, frozen while an alarm stands; a structured residual's
+//! only while an alarm that owns it stands), and the tests see
 //! - the departure `z = (r - b) / sigma_departure`: a step test, for jumps;
 //! - the departure's mean over blocks of `block_s`, normalised by the block means' own sigma:
 //!   Page's CUSUM, for biases and drifts. The residuals are correlated over a few tens of
@@ -28,7 +29,7 @@
 //! evidence but the other standing alarms'. A GPS alarm also holds while the fixes stay off the
 //! position their own velocity carries from the last fix trusted ([`GlitchHold`]): the observer
 //! follows a glitch, the carried position does not; meanwhile the barometer is compared with
-//! that carried height.
+//! the GPS height carried by the fixes' velocity alone.
 
 use crate::output::{N_OUTPUTS, Output, Sensor};
 
@@ -112,9 +113,10 @@ struct Monitor {
     calibration: ChannelCalibration,
     /// 1 / sigma_departure, 1 / sigma_block, 1 / sigma_step, 1 / block_len.
     inverse: [f64; 4],
-    /// How far the baseline follows each sample (0 for a GPS step, whose baseline is the
-    /// calibrated mean: it is zero-mean by construction, and a baseline learnt from the few fixes
-    /// of a warm-up, a take-off's, is off by more than the test's threshold).
+    /// How far the baseline follows each sample (0 for a GPS step and `accel_gps`, whose
+    /// baseline is the calibrated mean: they are zero-mean by construction, `accel_gps` leaking
+    /// back to 0 by itself, and a baseline learnt from the few fixes of a warm-up, a take-off's,
+    /// is off by more than the test's threshold).
     baseline_weight: f64,
     baseline: f64,
     previous: f64,
@@ -128,8 +130,8 @@ struct Monitor {
     /// The last few block means, block sigmas (an exponential mean over [`RECENT_S`]).
     recent: f64,
     recent_weight: f64,
-    /// Whether added noise is a fault of this residual's sensor (not of the AHRS attitude: its
-    /// steps follow the autopilot's own fusion, not a sensor's noise).
+    /// Whether the CUSUM and the variance test may raise ([`raises`]).
+    shift_tested: bool,
     noise_tested: bool,
     noise: Variance,
     /// The measurement of the last frame (NaN for a structured residual), and the frames since
@@ -137,11 +139,10 @@ struct Monitor {
     measurement: f64,
     since_sample: u32,
     statistics: Statistics,
-    /// Samples left of a baseline being learnt afresh (none tested meanwhile), how many were
-    /// taken, and the baseline it replaces until [`Monitor::restore`].
+    /// Samples left of a baseline being learnt afresh (none tested meanwhile), and how many
+    /// were taken.
     relearning: u32,
     relearnt: u32,
-    saved_baseline: f64,
 }
 
 impl Monitor {
@@ -149,7 +150,10 @@ impl Monitor {
         // a GPS step comes once per fix: one sample above is a jump
         // the structured residuals come once per GPS fix: one sample above is a jump, and each
         // sample is its own block
-        let per_fix = matches!(signal, Signal::GpsStep(_) | Signal::BaroGps);
+        let per_fix = matches!(
+            signal,
+            Signal::GpsStep(_) | Signal::BaroGps | Signal::AccelGps
+        );
         let (persistence, samples_per_s, block_len) = if per_fix {
             (1, GPS_FIXES_PER_S, 1)
         } else {
@@ -168,7 +172,7 @@ impl Monitor {
                 c.sigma_step.recip(),
                 f64::from(block_len).recip(),
             ],
-            baseline_weight: if matches!(signal, Signal::GpsStep(_)) {
+            baseline_weight: if matches!(signal, Signal::GpsStep(_) | Signal::AccelGps) {
                 0.0
             } else {
                 1.0 / (settings.baseline_s * samples_per_s).max(1.0)
@@ -183,40 +187,25 @@ impl Monitor {
             shift: false,
             recent: 0.0,
             recent_weight: 1.0 - (-f64::from(block_len) / samples_per_s / RECENT_S).exp(),
-            noise_tested: !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs),
+            shift_tested: raises(signal, 1),
+            noise_tested: raises(signal, 2),
             noise: Variance::new(settings.variance_s * samples_per_s, c.variance),
             measurement: f64::NAN,
             since_sample: 1,
             statistics: Statistics::default(),
             relearning: 0,
             relearnt: 0,
-            saved_baseline: f64::NAN,
         }
     }
 
     /// Learns the baseline afresh from the next `samples` samples, testing none of them (what the
-    /// residual measures changed: a GPS alarm's carried height replaced the fixes'), and keeps
-    /// the one it had for [`Monitor::restore`].
+    /// residual measures changed: the smoothed GPS height started again from the fixes).
     fn relearn(&mut self, samples: u32) {
-        if self.relearning == 0 && self.relearnt == 0 {
-            self.saved_baseline = self.baseline;
-        }
         (self.relearning, self.relearnt) = (samples, 0);
         self.cusum.reset();
         self.jump.reset();
         (self.shift, self.recent) = (false, 0.0);
-    }
-
-    /// Takes back the baseline [`Monitor::relearn`] replaced.
-    fn restore(&mut self) {
-        if self.saved_baseline.is_finite() {
-            self.baseline = self.saved_baseline;
-        }
-        (self.relearning, self.relearnt, self.saved_baseline) = (0, 0, f64::NAN);
-        self.cusum.reset();
-        (self.shift, self.recent) = (false, 0.0);
-        // what it measures changes back: no step across
-        self.resume();
+        self.previous = f64::NAN;
     }
 
     /// Forgets the last sample, not the baseline nor the tests' sums: the next is no step from it
@@ -228,7 +217,7 @@ impl Monitor {
     }
 
     fn reset(&mut self) {
-        (self.relearning, self.relearnt, self.saved_baseline) = (0, 0, f64::NAN);
+        (self.relearning, self.relearnt) = (0, 0);
         self.baseline = f64::NAN;
         self.previous = f64::NAN;
         (self.block_n, self.block_sum) = (0, 0.0);
@@ -326,7 +315,7 @@ impl Monitor {
         let evidence = Evidence {
             onset: step_z > self.calibration.onset,
             jump: self.jump.update(z),
-            shift: self.shift,
+            shift: self.shift_tested && self.shift,
             noise: self.noise_tested && noise,
         };
         // the baseline follows the fault-free residual only: not a sample any test flags
@@ -374,8 +363,9 @@ const ACCEL_WAIT: u32 = 3;
 /// five times).
 const SECOND_MARGIN: [f64; 4] = [1.25, 1.25, 3.0, 1.25];
 
-/// Fixes over which the barometer's disagreement with the carried GPS height learns its baseline
-/// once a GPS alarm rises.
+/// Fixes over which the barometer's disagreement with the smoothed GPS height learns its
+/// baseline once that height starts again (the accelerometer's disagreement, a leaky sum against
+/// its calibrated mean, needs none: a baseline learnt from a few fixes would hold their error).
 const RELEARN_FIXES: u32 = 5;
 
 /// [`Detector::risen`]'s frame of a test that has never responded: quiet for ever.
@@ -436,13 +426,16 @@ const GYRO: usize = 4;
 const ACCEL_XY: usize = 5;
 const ACCEL_Z: usize = 6;
 const AHRS: usize = 7;
-const GROUPS: usize = 8;
+/// The accelerometer against the GPS velocity: its bias along the thrust, which no motor moves.
+const ACCEL_GPS: usize = 8;
+const GROUPS: usize = 9;
 
 /// The group of a signal.
 fn group(signal: Signal) -> usize {
     match signal {
         Signal::GpsStep(_) => GPS_STEP,
         Signal::BaroGps => BARO_GPS,
+        Signal::AccelGps => ACCEL_GPS,
         Signal::Sensor(output) => match output.sensor() {
             Sensor::Gps => GPS,
             Sensor::Baro => BARO,
@@ -470,7 +463,7 @@ const fn owns(class: Alarm) -> Groups {
         Alarm::Gps => (g[GPS], g[GPS_STEP]) = (ALL_TESTS, ALL_TESTS),
         Alarm::Baro => (g[BARO], g[BARO_GPS]) = (ALL_TESTS, ALL_TESTS),
         Alarm::Gyro => (g[GYRO], g[AHRS]) = (ALL_TESTS, ALL_TESTS),
-        Alarm::Accel => (g[ACCEL_XY], g[ACCEL_Z]) = (ALL_TESTS, ALL_TESTS),
+        Alarm::Accel => (g[ACCEL_XY], g[ACCEL_Z], g[ACCEL_GPS]) = (ALL_TESTS, ALL_TESTS, ALL_TESTS),
         Alarm::Attitude => g[AHRS] = ALL_TESTS,
         // a lost thrust's torque and force move the rates' and the accelerometer's levels and
         // steps the rates at onset; it adds no noise, nor later steps to the accelerometer
@@ -490,7 +483,7 @@ const fn owns(class: Alarm) -> Groups {
 /// without the estimate: those open a second decision.
 const CONSEQUENCES: Groups = {
     let mut g = [LEVEL; GROUPS];
-    (g[GPS_STEP], g[BARO_GPS]) = (0, 0);
+    (g[GPS_STEP], g[BARO_GPS], g[ACCEL_GPS]) = (0, 0, 0);
     g
 };
 
@@ -552,7 +545,7 @@ impl Signature {
             any(GPS) || any(GPS_STEP),
             any(BARO) || any(BARO_GPS),
             any(GYRO),
-            any(ACCEL_XY) || any(ACCEL_Z),
+            any(ACCEL_XY) || any(ACCEL_Z) || any(ACCEL_GPS),
         ];
         if sensors.iter().filter(|s| **s).count() >= 3 {
             Alarm::Unexplained
@@ -560,6 +553,9 @@ impl Signature {
             Alarm::Gps
         } else if self.get(GYRO).noise && !any(ACCEL_XY) && !any(ACCEL_Z) {
             Alarm::Gyro
+        } else if any(ACCEL_GPS) {
+            // the accelerometer disagrees with the GPS velocity: no lost thrust does that
+            Alarm::Accel
         } else if any(GYRO) {
             Alarm::Actuator
         } else if any(ACCEL_XY) || any(ACCEL_Z) {
@@ -578,14 +574,28 @@ impl Signature {
 /// `variance`, `step_z`).
 pub const TESTS: [&str; 4] = ["jump", "cusum", "variance", "onset"];
 
+/// Whether test `test` ([`TESTS`]) of `signal` may raise an alarm. Not the variance of the AHRS
+/// attitude: its steps follow the autopilot's own fusion, not a sensor's noise. Not the CUSUM of
+/// `baro_gps` or `accel_gps`: each is a level carried from fix to fix (a smoothed height, a leaky
+/// sum), whose departures a CUSUM sums a second time, and whose CUSUM's tail outgrew the fitted
+/// one on flights calibration never saw (development seeds 1-313: 7 false alarms in 18.3 h, all
+/// from these two CUSUMs, against 0.06 per hour promised). Their jump and onset tests found
+/// every barometer drift and accelerometer bias as soon without them.
+fn raises(signal: Signal, test: usize) -> bool {
+    match test {
+        1 => !matches!(signal, Signal::BaroGps | Signal::AccelGps),
+        2 => !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs),
+        _ => true,
+    }
+}
+
 /// The class an alarm names when test `test` ([`TESTS`]) of `signal` alone responds; none for a
-/// test that raises nothing (the variance of the AHRS attitude).
+/// test that raises nothing ([`raises`]).
 pub fn class_alone(signal: Signal, test: usize) -> Option<Alarm> {
-    let noise_tested = !matches!(signal, Signal::Sensor(o) if o.sensor() == Sensor::Ahrs);
     let evidence = Evidence {
         jump: test == 0,
-        shift: test == 1,
-        noise: test == 2 && noise_tested,
+        shift: test == 1 && raises(signal, 1),
+        noise: test == 2 && raises(signal, 2),
         onset: test == 3,
     };
     let mut signature = Signature::default();
@@ -705,9 +715,18 @@ impl Detector {
         };
         let sigmas = || Some([step_sigma(0)?, step_sigma(1)?, step_sigma(2)?]);
         let hold = GlitchHold::new(sigmas());
+        // the smoothed GPS height takes no fix the GPS step's test would flag
+        let step_gate = std::array::from_fn(|axis| {
+            monitors
+                .iter()
+                .find(|m| m.signal == Signal::GpsStep(axis))
+                .map_or(f64::INFINITY, |m| {
+                    m.calibration.jump * m.calibration.sigma_departure
+                })
+        });
         Ok(Detector {
             monitors,
-            parity: Parity::new(settings.gps_lag_s),
+            parity: Parity::new(settings.gps_lag_s, step_gate),
             parity_values: None,
             warming: warmup,
             standing: [None; Alarm::COUNT],
@@ -794,20 +813,17 @@ impl Detector {
             self.settling -= 1;
             return self.decision(before, None);
         }
-        let mut parity = self.parity.update(time_us, y);
+        // while a GPS alarm stands, the barometer is compared with the height carried by the
+        // fixes' velocity alone: what is left is the barometer's
+        let coast = self.standing[Alarm::Gps.index()].is_some();
+        let parity = self.parity.update(time_us, y, coast);
         self.hold.take(parity.fix, parity.gps_step);
-        if self.standing[Alarm::Gps.index()].is_some() {
-            // a standing glitch explains its own height in the barometer's disagreement with
-            // the GPS: what is left is the barometer's
-            if let Some(offset) = self.hold.mean_offset() {
-                parity.baro_gps -= offset[2];
-            }
-        }
         self.parity_values = Some(parity);
         let value = |signal: Signal| match signal {
             Signal::Sensor(o) => (r[o.index()], y[o.index()]),
             Signal::GpsStep(axis) => (parity.gps_step[axis], f64::NAN),
             Signal::BaroGps => (parity.baro_gps, f64::NAN),
+            Signal::AccelGps => (parity.accel_gps, f64::NAN),
         };
         if !self.running() {
             for m in &mut self.monitors {
@@ -823,16 +839,27 @@ impl Detector {
             }
             return self.decision(before, None);
         }
+        if parity.restarted {
+            self.monitors
+                .iter_mut()
+                .filter(|m| m.signal == Signal::BaroGps)
+                .for_each(|m| m.relearn(RELEARN_FIXES));
+        }
         let standing = self.alarms();
         let owned = self.owned_except(0);
-        let adapt = standing == 0 && self.window.is_none();
+        // the baselines freeze while an alarm stands or is decided, since its estimate moves
+        // every observer residual; a structured residual no standing alarm owns is not moved
+        // by it, and follows its own slow wander on
+        let undecided = self.window.is_none();
+        let adapt =
+            |g: usize| undecided && (standing == 0 || CONSEQUENCES[g] == 0 && owned[g] == 0);
         // each residual's evidence, and each group's
         let mut evidence = [0u8; SIGNALS];
         let mut now = Signature::default();
         for (m, bits) in self.monitors.iter_mut().zip(&mut evidence) {
             let (v, measured) = value(m.signal);
             if v.is_finite() {
-                let e = m.update(v, measured, adapt);
+                let e = m.update(v, measured, adapt(group(m.signal)));
                 now.add(m.signal, e);
                 *bits = e.bits();
             }
@@ -895,7 +922,6 @@ impl Detector {
             Err(open) => Some(open),
         });
         self.release_quiet(now, time_us, raised.map(|(c, _, _)| c));
-        self.follow_gps_alarm(standing);
         if self.alarms() == 0 && self.window.is_none() {
             self.hold.trust(parity.fix, time_us);
         }
@@ -915,7 +941,7 @@ impl Detector {
         let mut rose = Signature::default();
         for g in 0..GROUPS {
             let fired = now.0[g];
-            if fix || !matches!(g, GPS_STEP | BARO_GPS) {
+            if fix || !matches!(g, GPS_STEP | BARO_GPS | ACCEL_GPS) {
                 self.rising[g] &= fired;
             }
             // only the tests that respond are looked at: most frames, none
@@ -932,29 +958,6 @@ impl Detector {
             }
         }
         (rose, Signature(self.rising))
-    }
-
-    /// While a GPS alarm stands, the barometer's disagreement with the GPS height is taken
-    /// against the carried height, whose error (the trusted fix's noise) is a constant of its
-    /// own: its baseline is learnt afresh over [`RELEARN_FIXES`] once the alarm rises, and the
-    /// one before is taken back when it clears. `before`: the alarms standing before the frame.
-    fn follow_gps_alarm(&mut self, before: u64) {
-        let gps = Alarm::Gps.bit();
-        let (was, is) = (before & gps != 0, self.alarms() & gps != 0);
-        if was == is {
-            return;
-        }
-        for m in self
-            .monitors
-            .iter_mut()
-            .filter(|m| m.signal == Signal::BaroGps)
-        {
-            if is {
-                m.relearn(RELEARN_FIXES);
-            } else {
-                m.restore();
-            }
-        }
     }
 
     /// The groups the standing alarms other than `except` (bits) take as their own.
@@ -975,9 +978,9 @@ impl Detector {
         let seen = w.signature.or(w.hidden).class();
         // the rates' response is what tells a lost thrust from an accelerometer's bias: with
         // the gyro's level taken by a standing alarm, a step of the accelerometer along the
-        // thrust alone may be either
+        // thrust alone may be either, unless the GPS velocity disagrees with it
         let blind_to_torque = self.owned_except(0)[GYRO] & LEVEL != 0;
-        let along_thrust = !w.signature.get(ACCEL_XY).any();
+        let along_thrust = !w.signature.get(ACCEL_XY).any() && !w.signature.get(ACCEL_GPS).any();
         let other = if class == Alarm::Accel && blind_to_torque && along_thrust {
             Some(Alarm::Actuator)
         } else {

@@ -42,8 +42,6 @@ pub struct GlitchHold {
     inverse_sigma: Option<[f64; 3]>,
     /// The last fixes' summed steps since the last trusted fix, m.
     offset: [f64; 3],
-    /// The same before the last fix's step.
-    before: [f64; 3],
     /// Whether every fix since the trusted one gave its step (none was missed).
     unbroken: bool,
     /// The time of the last trusted fix, us.
@@ -58,7 +56,6 @@ impl GlitchHold {
         GlitchHold {
             inverse_sigma: sigma.map(|s| s.map(f64::recip)),
             offset: [0.0; 3],
-            before: [0.0; 3],
             unbroken: false,
             trusted_us: 0,
             peak_z2: 0.0,
@@ -71,7 +68,6 @@ impl GlitchHold {
         if !fix {
             return;
         }
-        self.before = self.offset;
         if step.iter().all(|s| s.is_finite()) {
             (0..3).for_each(|i| self.offset[i] += step[i]);
             self.peak_z2 = self.peak_z2.max(self.z2());
@@ -83,7 +79,7 @@ impl GlitchHold {
     /// Trusts the frame's fix (no alarm stands after it): the carried position starts from it.
     pub fn trust(&mut self, fix: bool, time_us: u64) {
         if fix {
-            (self.offset, self.before) = ([0.0; 3], [0.0; 3]);
+            self.offset = [0.0; 3];
             self.unbroken = true;
             self.trusted_us = time_us;
             self.peak_z2 = 0.0;
@@ -92,7 +88,7 @@ impl GlitchHold {
 
     /// Forgets the carried position (the tests start again, or frames were lost).
     pub fn reset(&mut self) {
-        (self.offset, self.before) = ([0.0; 3], [0.0; 3]);
+        self.offset = [0.0; 3];
         self.unbroken = false;
         self.peak_z2 = 0.0;
     }
@@ -102,14 +98,6 @@ impl GlitchHold {
         self.inverse_sigma.map_or(0.0, |inverse| {
             (0..3).map(|i| (self.offset[i] * inverse[i]).powi(2)).sum()
         })
-    }
-
-    /// The last two fixes' mean offset from the carried position, m (north, east, down), while
-    /// it is carried unbroken: what a glitch adds to a mean of their positions (the barometer's
-    /// disagreement with the GPS height takes one).
-    pub fn mean_offset(&self) -> Option<[f64; 3]> {
-        (self.unbroken && self.inverse_sigma.is_some())
-            .then(|| std::array::from_fn(|i| 0.5 * (self.offset[i] + self.before[i])))
     }
 
     /// Whether the fixes at `time_us` stand off the carried position: a glitch still stands.
@@ -209,7 +197,7 @@ mod tests {
         let (mut parity, mut hold) = (Parity::default(), GlitchHold::new(sigma));
         let mut held = Vec::new();
         for &(time_us, ref y) in fixes {
-            let values = parity.update(time_us, y);
+            let values = parity.update(time_us, y, false);
             hold.take(values.fix, values.gps_step);
             let t = time_us as f64 * 1e-6;
             if t < alarm_s {

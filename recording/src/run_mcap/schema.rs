@@ -53,7 +53,7 @@ uint64 alarms # the alarms standing after it, one bit each
 string class # the class's name
 string standing # the alarms standing after it, by name (gps+baro; - for none)
 uint32 test # the test that opened a raise's decision: 0 none, 1 jump, 2 cusum, 3 variance, 4 onset
-uint32 signal # the residual it fired on: 0-15 the sensor channels (gps_n ... ahrs_yaw), 16-18 the fix steps (n, e, d), 19 baro_gps; 4294967295 none
+uint32 signal # the residual it fired on: 0-15 the sensor channels (gps_n ... ahrs_yaw), 16-18 the fix steps (n, e, d), 19 baro_gps, 20 accel_gps; 4294967295 none
 uint64 candidates # for an unexplained alarm beside another, the bits of the classes it could not tell apart
 float64 statistic # the test's statistic (sigmas, a CUSUM sum or a variance ratio; NaN: none)
 float64 threshold # its threshold, in the same unit
