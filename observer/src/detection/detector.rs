@@ -579,8 +579,9 @@ pub const TESTS: [&str; 4] = ["jump", "cusum", "variance", "onset"];
 /// `baro_gps` or `accel_gps`: each is a level carried from fix to fix (a smoothed height, a leaky
 /// sum), whose departures a CUSUM sums a second time, and whose CUSUM's tail outgrew the fitted
 /// one on flights calibration never saw (development seeds 1-313: 7 false alarms in 18.3 h, all
-/// from these two CUSUMs, against 0.06 per hour promised). Their jump and onset tests found
-/// every barometer drift and accelerometer bias as soon without them.
+/// from these two CUSUMs, against 0.06 per hour promised). Without them, their jump and onset
+/// tests found the same flights' barometer drifts as soon, and 17 of the 18 small accelerometer
+/// biases the CUSUM had found.
 fn raises(signal: Signal, test: usize) -> bool {
     match test {
         1 => !matches!(signal, Signal::BaroGps | Signal::AccelGps),
