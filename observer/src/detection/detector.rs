@@ -110,6 +110,8 @@ pub struct Statistics {
 #[derive(Debug, Clone)]
 struct Monitor {
     signal: Signal,
+    /// The signal's sensor group ([`group`]), looked up once.
+    group: usize,
     calibration: ChannelCalibration,
     /// 1 / sigma_departure, 1 / sigma_block, 1 / sigma_step, 1 / block_len.
     inverse: [f64; 4],
@@ -165,6 +167,7 @@ impl Monitor {
         };
         Monitor {
             signal,
+            group: group(signal),
             calibration: c,
             inverse: [
                 c.sigma_departure.recip(),
@@ -511,8 +514,9 @@ impl Evidence {
 struct Signature(Groups);
 
 impl Signature {
-    fn add(&mut self, signal: Signal, e: Evidence) {
-        self.0[group(signal)] |= e.bits();
+    /// Adds the evidence `e` of a residual of sensor group `group`.
+    fn add(&mut self, group: usize, e: Evidence) {
+        self.0[group] |= e.bits();
     }
 
     fn get(&self, group: usize) -> Evidence {
@@ -600,7 +604,7 @@ pub fn class_alone(signal: Signal, test: usize) -> Option<Alarm> {
         onset: test == 3,
     };
     let mut signature = Signature::default();
-    signature.add(signal, evidence);
+    signature.add(group(signal), evidence);
     signature.any().then(|| signature.class())
 }
 
@@ -860,8 +864,8 @@ impl Detector {
         for (m, bits) in self.monitors.iter_mut().zip(&mut evidence) {
             let (v, measured) = value(m.signal);
             if v.is_finite() {
-                let e = m.update(v, measured, adapt(group(m.signal)));
-                now.add(m.signal, e);
+                let e = m.update(v, measured, adapt(m.group));
+                now.add(m.group, e);
                 *bits = e.bits();
             }
         }
@@ -893,7 +897,7 @@ impl Detector {
                 .iter()
                 .zip(evidence)
                 .find_map(|(m, bits)| {
-                    let opening = bits & triggers.0[group(m.signal)];
+                    let opening = bits & triggers.0[m.group];
                     let firing = (opening != 0).then(|| m.firing(Evidence::from_bits(opening)))?;
                     // beside a standing fault, a second one must stand out
                     let margin = if standing == 0 {
@@ -905,7 +909,10 @@ impl Detector {
                 })
                 .map(|opened_by| {
                     let mut signature = fresh;
-                    signature.add(opened_by.signal, Evidence::from_bits(1 << opened_by.test));
+                    signature.add(
+                        group(opened_by.signal),
+                        Evidence::from_bits(1 << opened_by.test),
+                    );
                     Window {
                         frames: 1,
                         signature,
