@@ -218,9 +218,10 @@ impl Default for FlightStats {
 /// A calibration in progress: feed every flight's frames with [`Calibration::add`], closing each
 /// flight with [`Calibration::end_flight`], once in the first pass, then again after
 /// [`Calibration::second_pass`] (before the first pass, some flights may be fed for the GPS lag
-/// alone, ended by [`Calibration::learn_lag`]); [`Calibration::finish`] gives the `[detection]` table. Flights
-/// may be fed to [`Calibration::worker`]s on threads of their own, [`Calibration::merge`]d
-/// after each pass: the result does not depend on which worker flew which flight.
+/// alone, ended by [`Calibration::learn_lag`]); [`Calibration::finish`] gives the `[detection]`
+/// table. Flights may be fed to [`Calibration::worker`]s on threads of their own,
+/// [`Calibration::merge`]d after each pass: the result does not depend on which worker flew which
+/// flight.
 #[derive(Debug, Clone)]
 pub struct Calibration {
     shape: DetectionSettings,
@@ -423,7 +424,7 @@ impl Calibration {
             self.shape.gps_lag_s = lag;
         }
         self.detector = Detector::new(&self.shape, &self.measured)
-            .expect("the shape's detector was built with another lag");
+            .expect("Calibration::new took this shape, and a fitted lag is finite, not negative");
         (self.flights, self.seen, self.lag_learnt) = (Vec::new(), [0; SIGNALS], true);
     }
 

@@ -280,8 +280,8 @@ pub struct ParityValues {
     pub baro_gps: f64,
     /// The specific force's disagreement with the GPS velocity, at a new fix.
     pub accel_gps: f64,
-    /// Whether the structured residuals' levels start anew at this frame (the smoothed GPS
-    /// height started again from the fixes, or a fix came after a gap).
+    /// Whether the smoothed GPS height started again at this frame (from the fixes it refused,
+    /// or at a fix after a gap): the barometer's disagreement then learns its baseline afresh.
     pub restarted: bool,
     /// That disagreement without the lag term, and the down velocity it was fitted on.
     pub baro_gps_unlagged: (f64, f64),
@@ -453,9 +453,10 @@ impl Parity {
     }
 
     /// The velocity along the thrust after the fix `fix`, `dt` s of fix epochs after `last`
-    /// (the epoch already advanced, by `span_s`): the accelerometer's specific force integrated
-    /// between the two epochs less the GPS lag, less the one the velocity's change gives over as
-    /// long (NaN while the frames do not reach back so far). A fix whose step the GPS step test
+    /// (the epoch already advanced, by `span_s`): the last one, leaked by one fix's share of
+    /// [`FORCE_LEAK_FIXES`], plus the accelerometer's specific force integrated between the two
+    /// epochs less the GPS lag, less the one the velocity's change gives over as long (NaN while
+    /// the frames do not reach back so far). A fix whose step the GPS step test
     /// would flag (`flagged`), or whose velocity changed by more than the force allows
     /// ([`MAX_FORCE_DISAGREEMENT`]), adds nothing: its velocity is in doubt, not the force.
     fn along_thrust(&mut self, fix: &Fix, last: &Fix, dt: f64, span_s: f64, flagged: bool) -> f64 {
